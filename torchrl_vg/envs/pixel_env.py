@@ -1,0 +1,175 @@
+"""The env contract every torchrl_vg component relies on, for any gymnasium env.
+
+A gymnasium wrapper turns an env's step into: ``"pixels"`` (uint8 ``[3, H, W]``, upright), optionally
+``"observation"`` (float32 state), ``info["success"]`` (bool) and ``task_name``/``task_text``
+attributes; :func:`to_torchrl` wraps it in TorchRL's ``GymWrapper`` with a ``"success"`` entry on
+every step. ``make_metaworld_env`` and ``make_gym_env`` are both built from these two pieces.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torchrl.data import Categorical
+from torchrl.envs import GymWrapper
+from torchrl.envs.gym_like import default_info_dict_reader
+
+from torchrl_vg import keys
+
+logger = logging.getLogger(__name__)
+
+SuccessFn = Callable[[Mapping[str, Any]], Any]
+
+
+def default_success(info: Mapping[str, Any]) -> Any:
+    """Reads success from ``info["success"]`` (Meta-World, LIBERO) or ``info["is_success"]`` (Fetch).
+
+    Returns ``None`` when neither key is there.
+
+    Examples:
+        >>> default_success({"success": 1.0}), default_success({"is_success": 0.0}), default_success({})
+        (1.0, 0.0, None)
+    """
+    if "success" in info:
+        return info["success"]
+    return info.get("is_success")
+
+
+class PixelTaskWrapper(gym.Wrapper):
+    """Gives a gymnasium env the torchrl_vg observation contract.
+
+    Args:
+        env: the gymnasium env.
+
+    Keyword Args:
+        render_pixels: a callable returning the current frame as uint8 ``[3, H, W]`` (upright).
+        task_name: a short identifier of the task (e.g. ``"door-open-v3"``).
+        task_text: the task description given to video models (e.g. ``"open the door"``).
+        state_fn: maps the env's observation to a float state vector stored under
+            ``"observation"``; ``None`` leaves the state out.
+        success_fn: ``info -> bool-like``; defaults to :func:`default_success`.
+        terminate_on_success: end the episode (``terminated``) at the first success.
+        close_fn: called on ``close()`` before the env is closed (e.g. to free a renderer).
+
+    Examples:
+        >>> import gymnasium as gym, numpy as np
+        >>> env = gym.make("CartPole-v1")
+        >>> frame = lambda: np.zeros((3, 8, 8), np.uint8)
+        >>> wrapped = PixelTaskWrapper(env, render_pixels=frame, task_name="cartpole",
+        ...     task_text="balance the pole", success_fn=lambda info: False)
+        >>> obs, info = wrapped.reset(seed=0)
+        >>> obs["pixels"].shape, info["success"], wrapped.task_text
+        ((3, 8, 8), array([False]), 'balance the pole')
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        render_pixels: Callable[[], np.ndarray],
+        task_name: str,
+        task_text: str,
+        state_fn: Callable[[Any], np.ndarray] | None = None,
+        success_fn: SuccessFn | None = None,
+        terminate_on_success: bool = False,
+        close_fn: Callable[[], None] | None = None,
+    ) -> None:
+        super().__init__(env)
+        if not isinstance(task_text, str) or not task_text.strip():
+            raise ValueError(f"task_text={task_text!r} must be a non-empty string describing the task")
+        self._render_pixels = render_pixels
+        self._state_fn = state_fn
+        self._success_fn = success_fn or default_success
+        self._terminate_on_success = terminate_on_success
+        self._close_fn = close_fn
+        self.task_name = task_name
+        self.task_text = task_text
+        first = render_pixels()
+        if not (isinstance(first, np.ndarray) and first.dtype == np.uint8 and first.ndim == 3
+                and first.shape[0] == 3):
+            raise ValueError(
+                f"render_pixels must return uint8 [3, H, W], got "
+                f"{getattr(first, 'dtype', type(first))} {getattr(first, 'shape', '')}"
+            )
+        spaces = {keys.PIXELS: gym.spaces.Box(0, 255, first.shape, np.uint8)}
+        if state_fn is not None:
+            obs, _ = env.reset()
+            dim = np.asarray(state_fn(obs)).reshape(-1).shape[0]
+            spaces[keys.OBSERVATION] = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+        self.observation_space = gym.spaces.Dict(spaces)
+        self.image_shape = first.shape
+
+    def _observe(self, obs: Any) -> dict[str, np.ndarray]:
+        out = {keys.PIXELS: self._render_pixels()}
+        if self._state_fn is not None:
+            out[keys.OBSERVATION] = np.asarray(self._state_fn(obs), dtype=np.float32).reshape(-1)
+        return out
+
+    def _success(self, info: Mapping[str, Any], *, at_reset: bool) -> bool:
+        value = self._success_fn(info)
+        if value is None:
+            if at_reset:
+                return False
+            raise ValueError(
+                f"env {self.task_name!r} reports no success in info (keys: {sorted(info)}); pass "
+                "success_fn=lambda info: ... to compute it"
+            )
+        return bool(np.asarray(value).item())
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        info = dict(info)
+        info[keys.SUCCESS] = np.array([self._success(info, at_reset=True)])
+        return self._observe(obs), info
+
+    def step(self, action):
+        action = np.asarray(action)
+        expected = self.action_space.shape
+        if expected is not None and action.shape != expected:
+            raise ValueError(
+                f"action of shape {tuple(action.shape)} does not fit env {self.task_name!r}: its "
+                f"action space has shape {tuple(expected)}"
+            )
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = dict(info)
+        success = self._success(info, at_reset=False)
+        # TorchRL's info reader takes arrays; shape [1] like "done".
+        info[keys.SUCCESS] = np.array([success])
+        terminated = bool(terminated) or (self._terminate_on_success and success)
+        return self._observe(obs), reward, terminated, truncated, info
+
+    def close(self):
+        if self._close_fn is not None:
+            self._close_fn()
+            self._close_fn = None
+        return super().close()
+
+
+def to_torchrl(env: PixelTaskWrapper, *, device: str | torch.device = "cpu") -> GymWrapper:
+    """Wraps a :class:`PixelTaskWrapper` in TorchRL's ``GymWrapper`` with a bool ``"success"`` entry.
+
+    The returned env forwards unknown attributes to the gymnasium env, so ``env.task_text`` and
+    ``env.task_name`` work on it (and, as lists, on ``SerialEnv``/``ParallelEnv`` of it).
+
+    Examples:
+        >>> import gymnasium as gym, numpy as np
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> base = PixelTaskWrapper(gym.make("CartPole-v1"), render_pixels=lambda: np.zeros((3, 8, 8), np.uint8),
+        ...     task_name="cartpole", task_text="balance the pole", success_fn=lambda info: False)
+        >>> env = to_torchrl(base)
+        >>> check_env_specs(env)
+        >>> td = env.rollout(3)
+        >>> td["pixels"].dtype, td["next", "success"].shape
+        (torch.uint8, torch.Size([3, 1]))
+    """
+    torchrl_env = GymWrapper(env, device=device)
+    reader = default_info_dict_reader(
+        [keys.SUCCESS], spec=[Categorical(2, shape=(1,), dtype=torch.bool, device=device)]
+    )
+    torchrl_env.set_info_dict_reader(reader)
+    return torchrl_env

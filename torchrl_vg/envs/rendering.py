@@ -1,0 +1,176 @@
+"""Fast headless MuJoCo rendering straight to uint8 channels-first images.
+
+MuJoCo's default offscreen settings (a 4096² shadow map, 4x multisampling, reflections, a large
+offscreen buffer) cost ~10x more in software rendering (llvmpipe) than the images we need. This
+renderer sizes the offscreen buffer to the image, turns those off, and returns ``[3, H, W]`` uint8.
+
+It subclasses :class:`mujoco.Renderer` only to fix the order in which contexts are freed: MuJoCo's
+``close`` frees the GL context first and the ``MjrContext`` afterwards, so the ``MjrContext``'s GL
+objects get deleted in whatever context is current then, which can be a newer env's, and that env
+then renders black frames. We make our own context current, free the ``MjrContext``, then the GL
+context.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from typing import Union
+
+import mujoco
+import numpy as np
+
+CameraLike = Union[str, int, Mapping, None]
+
+GL_INSTALL_HINT = (
+    "install a headless GL backend: `apt-get install -y libegl1 libegl-mesa0 libgl1-mesa-dri` "
+    "(MUJOCO_GL=egl) or `apt-get install -y libosmesa6` and set MUJOCO_GL=osmesa before importing "
+    "mujoco"
+)
+
+
+def as_image_size(image_size: int | Sequence[int]) -> tuple[int, int]:
+    """Returns ``(H, W)`` from an int (square) or an ``(H, W)`` pair, with a clear error otherwise.
+
+    Examples:
+        >>> as_image_size(64)
+        (64, 64)
+        >>> as_image_size((96, 128))
+        (96, 128)
+    """
+    if isinstance(image_size, (int, np.integer)) and not isinstance(image_size, bool):
+        hw = (int(image_size), int(image_size))
+    elif (
+        isinstance(image_size, Sequence)
+        and len(image_size) == 2
+        and all(isinstance(v, (int, np.integer)) for v in image_size)
+    ):
+        hw = (int(image_size[0]), int(image_size[1]))
+    else:
+        raise ValueError(
+            f"image_size={image_size!r} is not valid: pass an int (square) or an (H, W) pair of ints"
+        )
+    if min(hw) < 8 or max(hw) > 4096:
+        raise ValueError(f"image_size={image_size!r} is out of range: each side must be in [8, 4096]")
+    return hw
+
+
+def _free_camera(model: mujoco.MjModel, config: Mapping) -> mujoco.MjvCamera:
+    cam = mujoco.MjvCamera()
+    mujoco.mjv_defaultFreeCamera(model, cam)
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    for key, value in config.items():
+        if key not in ("distance", "azimuth", "elevation", "lookat"):
+            raise ValueError(
+                f"free camera key {key!r} is unknown: use distance, azimuth, elevation and lookat"
+            )
+        if key == "lookat":
+            cam.lookat[:] = np.asarray(value, dtype=np.float64)
+        else:
+            setattr(cam, key, float(value))
+    return cam
+
+
+def _resolve_camera(model: mujoco.MjModel, camera: CameraLike) -> int | mujoco.MjvCamera:
+    if camera is None:
+        return -1
+    if isinstance(camera, Mapping):
+        return _free_camera(model, camera)
+    names = [model.camera(i).name for i in range(model.ncam)]
+    if isinstance(camera, str):
+        if camera not in names:
+            raise ValueError(f"camera={camera!r} is not in this model; its cameras are {names}")
+        return names.index(camera)
+    if isinstance(camera, (int, np.integer)) and -1 <= int(camera) < model.ncam:
+        return int(camera)
+    raise ValueError(
+        f"camera={camera!r} is not valid: pass one of {names}, an id in [-1, {model.ncam}), None "
+        "(free camera) or a dict with distance/azimuth/elevation/lookat"
+    )
+
+
+class MujocoPixelRenderer(mujoco.Renderer):
+    """Renders a MuJoCo model's camera to uint8 ``[3, H, W]`` images, fast and headless.
+
+    Args:
+        model: the ``MjModel``; its offscreen buffer size and quality settings are changed when
+            ``fast`` is set (this affects render contexts created afterwards).
+        image_size: ``H`` (square) or ``(H, W)``.
+
+    Keyword Args:
+        camera: a camera name or id of the model, ``None`` for MuJoCo's default free camera, or a
+            dict ``{distance, azimuth, elevation, lookat}`` for a free camera.
+        rotate180: rotate frames by 180 degrees (Meta-World's cameras are mounted upside down).
+        fast: offscreen buffer = image size, no multisampling, no shadows, no reflections.
+
+    Raises:
+        RuntimeError: no GL backend works; the message names the apt packages to install.
+
+    Examples:
+        >>> import mujoco
+        >>> model = mujoco.MjModel.from_xml_string(
+        ...     "<mujoco><worldbody><light pos='0 0 3'/><geom type='sphere' size='.1'/>"
+        ...     "</worldbody></mujoco>")
+        >>> data = mujoco.MjData(model)
+        >>> renderer = MujocoPixelRenderer(model, 32)
+        >>> renderer.render_pixels(data).shape, renderer.render_pixels(data).dtype
+        ((3, 32, 32), dtype('uint8'))
+        >>> renderer.close()
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        image_size: int | Sequence[int],
+        *,
+        camera: CameraLike = None,
+        rotate180: bool = False,
+        fast: bool = True,
+    ) -> None:
+        height, width = as_image_size(image_size)
+        self._camera = _resolve_camera(model, camera)
+        self._rotate180 = rotate180
+        if fast:
+            model.vis.global_.offwidth = width
+            model.vis.global_.offheight = height
+            model.vis.quality.shadowsize = 0
+            model.vis.quality.offsamples = 0
+        else:
+            model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+            model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        self._gl_context = None
+        self._mjr_context = None
+        try:
+            super().__init__(model, height, width)
+        except Exception as err:  # noqa: BLE001 - any GL failure gets the same actionable message
+            backend = os.environ.get("MUJOCO_GL", "<unset>")
+            raise RuntimeError(
+                f"No OpenGL backend works for headless rendering (MUJOCO_GL={backend}: "
+                f"{type(err).__name__}: {str(err).strip().splitlines()[0] if str(err).strip() else ''}); "
+                f"{GL_INSTALL_HINT}"
+            ) from err
+        if fast:
+            self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._out = np.empty((height, width, 3), dtype=np.uint8)
+
+    def render_pixels(self, data: mujoco.MjData) -> np.ndarray:
+        """Renders ``data`` from the configured camera as a contiguous uint8 ``[3, H, W]`` array."""
+        self.update_scene(data, self._camera)
+        img = self.render(out=self._out)
+        if self._rotate180:
+            img = img[::-1, ::-1]
+        return np.ascontiguousarray(img.transpose(2, 0, 1))
+
+    def close(self) -> None:
+        """Frees the ``MjrContext`` inside its own GL context, then the GL context."""
+        gl_context = getattr(self, "_gl_context", None)
+        mjr_context = getattr(self, "_mjr_context", None)
+        if mjr_context is not None:
+            if gl_context is not None:
+                gl_context.make_current()
+            mjr_context.free()
+        self._mjr_context = None
+        if gl_context is not None:
+            gl_context.free()
+        self._gl_context = None

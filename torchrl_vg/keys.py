@@ -1,0 +1,35 @@
+"""The tensordict key names used across torchrl_vg, in one place.
+
+TorchRL's own names are reused where they exist (``pixels``, ``observation``, ``action``, ``done``,
+``terminated``, ``truncated``, ``is_init``, ``action_is_pad``, ``desired_goal``). Everything else that
+torchrl_vg writes into a tensordict is named here, so that components agree on it.
+
+Examples:
+    >>> from torchrl_vg import keys
+    >>> keys.PIXELS, keys.SUCCESS
+    ('pixels', 'success')
+"""
+
+from __future__ import annotations
+
+#: Camera image of the current step: uint8 ``[..., 3, H, W]``, upright, channels first.
+PIXELS = "pixels"
+#: Proprioceptive / simulator state, float32 (optional).
+OBSERVATION = "observation"
+#: The visual goal of the goal-conditioned policy: uint8 ``[..., 3, H, W]``.
+GOAL_PIXELS = "goal_pixels"
+#: Whether the task is solved at this step (bool ``[..., 1]``).
+SUCCESS = "success"
+#: The action executed by the env.
+ACTION = "action"
+#: A chunk of actions ``[..., h, A]`` predicted or sampled at once.
+ACTION_CHUNK = "action_chunk"
+#: TorchRL's per-step padding mask for action chunks.
+ACTION_IS_PAD = "action_is_pad"
+#: TorchRL's "first step of an episode" flag (written by ``InitTracker``).
+IS_INIT = "is_init"
+DONE = "done"
+TERMINATED = "terminated"
+TRUNCATED = "truncated"
+#: Trajectory ids written by TorchRL collectors.
+TRAJ_IDS = ("collector", "traj_ids")
