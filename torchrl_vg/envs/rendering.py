@@ -4,16 +4,21 @@ MuJoCo's default offscreen settings (a 4096² shadow map, 4x multisampling, refl
 offscreen buffer) cost ~10x more in software rendering (llvmpipe) than the images we need. This
 renderer sizes the offscreen buffer to the image, turns those off, and returns ``[3, H, W]`` uint8.
 
-It subclasses :class:`mujoco.Renderer` only to fix the order in which contexts are freed: MuJoCo's
-``close`` frees the GL context first and the ``MjrContext`` afterwards, so the ``MjrContext``'s GL
-objects get deleted in whatever context is current then, which can be a newer env's, and that env
-then renders black frames. We make our own context current, free the ``MjrContext``, then the GL
-context.
+It subclasses :class:`mujoco.Renderer` (which has no hook for these settings) for two reasons:
+- contexts are freed explicitly and in order: our GL context made current, the ``MjrContext`` freed
+  inside it, then the GL context (``mujoco.Renderer.close`` frees the GL context first). Gymnasium's
+  own viewer leaves its ``MjrContext`` to the garbage collector, which frees it later inside whatever
+  context is current then, and a newer env renders black frames; envs built here never create that
+  viewer and free their renderer on ``close()``.
+- renderers still alive at interpreter exit are closed by an ``atexit`` hook, before EGL is torn
+  down (otherwise ``__del__`` raises EGL errors at exit).
 """
 
 from __future__ import annotations
 
+import atexit
 import os
+import weakref
 from collections.abc import Mapping, Sequence
 from typing import Union
 
@@ -27,6 +32,25 @@ GL_INSTALL_HINT = (
     "(MUJOCO_GL=egl) or `apt-get install -y libosmesa6` and set MUJOCO_GL=osmesa before importing "
     "mujoco"
 )
+
+
+_LIVE_RENDERERS: weakref.WeakSet = weakref.WeakSet()
+_EXIT_HOOK_REGISTERED = False
+
+
+def _close_live_renderers() -> None:
+    for renderer in list(_LIVE_RENDERERS):
+        renderer.close()
+
+
+def _track(renderer: "MujocoPixelRenderer") -> None:
+    # Registered after the first GL context exists: MuJoCo's EGL module registers its own
+    # eglTerminate hook then, and atexit runs hooks last-in first-out, so ours runs before it.
+    global _EXIT_HOOK_REGISTERED
+    if not _EXIT_HOOK_REGISTERED:
+        atexit.register(_close_live_renderers)
+        _EXIT_HOOK_REGISTERED = True
+    _LIVE_RENDERERS.add(renderer)
 
 
 def as_image_size(image_size: int | Sequence[int]) -> tuple[int, int]:
@@ -153,6 +177,7 @@ class MujocoPixelRenderer(mujoco.Renderer):
             self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self._out = np.empty((height, width, 3), dtype=np.uint8)
+        _track(self)
 
     def render_pixels(self, data: mujoco.MjData) -> np.ndarray:
         """Renders ``data`` from the configured camera as a contiguous uint8 ``[3, H, W]`` array."""

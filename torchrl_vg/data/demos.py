@@ -1,0 +1,245 @@
+"""Action-free expert demonstrations from Meta-World's scripted policies.
+
+The video model learns from the frames of these episodes only; the behaviour-cloning baselines also
+ask for their actions (``keep_actions=True``). Episodes run with fresh object layouts, stop at the
+first success, and only successful ones are kept.
+"""
+
+from __future__ import annotations
+
+import logging
+import zipfile
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tqdm.auto import tqdm
+
+from torchrl_vg import keys
+
+logger = logging.getLogger(__name__)
+
+
+class ScriptedExpertPolicy(TensorDictModuleBase):
+    """Meta-World's scripted V3 expert as a TorchRL policy.
+
+    Reads the full 39-D state (``"observation"``, from ``make_metaworld_env(..., state="full")``)
+    and writes ``"action"``. Leading batch dimensions are handled one state at a time.
+
+    Args:
+        task: a Meta-World v3 task name.
+
+    Examples:
+        >>> from torchrl_vg.envs import make_metaworld_env
+        >>> env = make_metaworld_env("handle-press", image_size=32, state="full", seed=0)
+        >>> td = env.rollout(3, ScriptedExpertPolicy("handle-press"))
+        >>> td["action"].shape
+        torch.Size([3, 4])
+        >>> env.close()
+    """
+
+    def __init__(self, task: str) -> None:
+        super().__init__()
+        from metaworld.policies import ENV_POLICY_MAP
+
+        from torchrl_vg.envs.metaworld import resolve_task
+
+        self.task = resolve_task(task)
+        self._expert = ENV_POLICY_MAP[self.task]()
+        self.in_keys = [keys.OBSERVATION]
+        self.out_keys = [keys.ACTION]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        state = tensordict.get(keys.OBSERVATION)
+        if state.shape[-1] != 39:
+            raise ValueError(
+                f"the scripted expert needs Meta-World's full 39-D state, got {state.shape[-1]}-D: make "
+                "the env with state='full'"
+            )
+        flat = state.reshape(-1, 39).detach().cpu().double().numpy()
+        actions = np.stack([self._expert.get_action(s) for s in flat]).astype(np.float32)
+        action = torch.from_numpy(actions).reshape(*state.shape[:-1], -1).to(state.device)
+        tensordict.set(keys.ACTION, action)
+        return tensordict
+
+
+@dataclass
+class ExpertEpisode:
+    """One successful expert episode.
+
+    Attributes:
+        frames: uint8 ``[T + 1, 3, H, W]``: the first observation to the success frame.
+        task: the task name; ``task_text`` its description.
+        actions: float32 ``[T, A]`` (``actions[t]`` leads from ``frames[t]`` to ``frames[t + 1]``),
+            or ``None`` when actions were not kept.
+    """
+
+    frames: torch.Tensor
+    task: str
+    task_text: str
+    actions: torch.Tensor | None = None
+
+    def __len__(self) -> int:
+        return self.frames.shape[0]
+
+
+@dataclass
+class ExpertDemos:
+    """The episodes of :func:`record_expert_episodes` and how many attempts failed."""
+
+    episodes: list[ExpertEpisode] = field(default_factory=list)
+    n_failed: int = 0
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def __iter__(self) -> Iterator[ExpertEpisode]:
+        return iter(self.episodes)
+
+    def __getitem__(self, index: int) -> ExpertEpisode:
+        return self.episodes[index]
+
+
+def record_expert_episodes(
+    task: str,
+    n_episodes: int,
+    *,
+    image_size: int | Sequence[int] = 128,
+    camera: str = "corner",
+    seed: int = 0,
+    keep_actions: bool = False,
+    out_dir: str | Path | None = None,
+    max_episode_steps: int = 200,
+    max_attempts: int | None = None,
+    progress: bool = True,
+) -> ExpertDemos:
+    """Records ``n_episodes`` successful scripted-expert episodes of a Meta-World task.
+
+    Each attempt starts from a fresh object layout (reproducible from ``seed``) and stops at the
+    first success; failed attempts (no success within ``max_episode_steps``) are dropped, counted and
+    logged, and more attempts are made, up to ``max_attempts`` (default ``2 * n_episodes + 10``).
+
+    Args:
+        task: a Meta-World v3 task name.
+        n_episodes: how many successful episodes to return.
+
+    Keyword Args:
+        image_size, camera: as in :func:`~torchrl_vg.envs.make_metaworld_env`.
+        seed: seeds the sequence of layouts.
+        keep_actions: also keep the expert's actions (for behaviour-cloning baselines).
+        out_dir: if given, each episode is also saved there as ``{task}_{i:04d}.npz`` (uint8 frames,
+            compressed); :func:`load_expert_episodes` reads them back.
+        max_episode_steps: the step limit of one attempt.
+        max_attempts: stop after this many attempts even if fewer episodes succeeded.
+        progress: show a tqdm bar.
+
+    Examples:
+        >>> demos = record_expert_episodes("handle-press", 1, image_size=32, progress=False)
+        >>> len(demos), demos[0].frames.dtype, demos[0].task_text, demos[0].actions is None
+        (1, torch.uint8, 'press the handle down', True)
+    """
+    from torchrl_vg.envs.metaworld import make_metaworld_env
+
+    if not (isinstance(n_episodes, int) and n_episodes >= 1):
+        raise ValueError(f"n_episodes={n_episodes!r} must be a positive int")
+    max_attempts = 2 * n_episodes + 10 if max_attempts is None else max_attempts
+    env = make_metaworld_env(
+        task,
+        image_size=image_size,
+        camera=camera,
+        max_episode_steps=max_episode_steps,
+        seed=seed,
+        state="full",
+        terminate_on_success=True,
+    )
+    policy = ScriptedExpertPolicy(task)
+    out_path = Path(out_dir) if out_dir is not None else None
+    if out_path is not None:
+        out_path.mkdir(parents=True, exist_ok=True)
+    demos = ExpertDemos()
+    bar = tqdm(total=n_episodes, desc=f"expert {env.task_name}", disable=not progress)
+    attempts = 0
+    try:
+        while len(demos) < n_episodes and attempts < max_attempts:
+            attempts += 1
+            td = env.rollout(max_episode_steps, policy, break_when_any_done=True)
+            if not bool(td["next", keys.SUCCESS][-1].item()):
+                demos.n_failed += 1
+                bar.set_postfix(failed=demos.n_failed)
+                continue
+            frames = torch.cat([td[keys.PIXELS], td["next", keys.PIXELS][-1:]], dim=0).contiguous()
+            episode = ExpertEpisode(
+                frames=frames,
+                task=env.task_name,
+                task_text=env.task_text,
+                actions=td[keys.ACTION].clone() if keep_actions else None,
+            )
+            if out_path is not None:
+                save_expert_episode(episode, out_path / f"{env.task_name}_{len(demos):04d}.npz")
+            demos.episodes.append(episode)
+            bar.update(1)
+    finally:
+        bar.close()
+        env.close()
+    if demos.n_failed:
+        logger.warning(
+            "%s: %d of %d expert attempts failed and were dropped", env.task_name, demos.n_failed, attempts
+        )
+    if len(demos) < n_episodes:
+        logger.warning(
+            "%s: only %d of %d episodes succeeded within %d attempts",
+            env.task_name, len(demos), n_episodes, max_attempts,
+        )
+    return demos
+
+
+def save_expert_episode(episode: ExpertEpisode, path: str | Path) -> None:
+    """Saves one episode as a compressed ``.npz`` (uint8 frames, optional float32 actions).
+
+    Examples:
+        >>> import tempfile, torch
+        >>> ep = ExpertEpisode(torch.zeros(3, 3, 8, 8, dtype=torch.uint8), "reach-v3", "reach the goal")
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     save_expert_episode(ep, f"{d}/ep.npz")
+        ...     load_expert_episodes(d)[0].frames.shape
+        torch.Size([3, 3, 8, 8])
+    """
+    arrays = {
+        "frames": episode.frames.numpy(),
+        "task": np.array(episode.task),
+        "task_text": np.array(episode.task_text),
+    }
+    if episode.actions is not None:
+        arrays["actions"] = episode.actions.numpy()
+    np.savez_compressed(path, **arrays)
+
+
+def load_expert_episodes(path: str | Path, *, task: str | None = None) -> ExpertDemos:
+    """Loads the ``.npz`` episodes of a folder (optionally of one task), in file-name order.
+
+    Raises:
+        FileNotFoundError: the folder holds no episode files.
+        ValueError: a file is not a valid episode (the message names it).
+    """
+    folder = Path(path)
+    files = sorted(folder.glob("*.npz"))
+    if not files:
+        raise FileNotFoundError(f"no expert episodes (*.npz) in {folder}; record them with record_expert_episodes")
+    demos = ExpertDemos()
+    for file in files:
+        try:
+            with np.load(file, allow_pickle=False) as data:
+                frames = torch.from_numpy(data["frames"])
+                name, text = str(data["task"]), str(data["task_text"])
+                actions = torch.from_numpy(data["actions"]) if "actions" in data else None
+        except (KeyError, ValueError, OSError, zipfile.BadZipFile) as err:
+            raise ValueError(f"{file} is not a valid expert episode file ({err}); record it again") from err
+        if frames.dtype != torch.uint8 or frames.ndim != 4 or frames.shape[1] != 3:
+            raise ValueError(f"{file}: frames must be uint8 [T, 3, H, W], got {frames.dtype} {tuple(frames.shape)}")
+        if task is None or name == task:
+            demos.episodes.append(ExpertEpisode(frames, name, text, actions))
+    return demos
