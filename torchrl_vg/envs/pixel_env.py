@@ -52,7 +52,8 @@ class PixelTaskWrapper(gym.Wrapper):
         task_text: the task description given to video models (e.g. ``"open the door"``).
         state_fn: maps the env's observation to a float state vector stored under
             ``"observation"``; ``None`` leaves the state out.
-        success_fn: ``info -> bool-like``; defaults to :func:`default_success`.
+        success_fn: ``info -> bool-like``, called on each step's info; defaults to
+            :func:`default_success`. ``"success"`` is ``False`` after a reset.
         terminate_on_success: end the episode (``terminated``) at the first success.
         close_fn: called on ``close()`` before the env is closed (e.g. to free a renderer).
 
@@ -89,6 +90,8 @@ class PixelTaskWrapper(gym.Wrapper):
         self._close_fn = close_fn
         self.task_name = task_name
         self.task_text = task_text
+        # One reset to learn the frame shape and state size (gymnasium envs may not render before it).
+        obs, _ = env.reset()
         first = render_pixels()
         if not (isinstance(first, np.ndarray) and first.dtype == np.uint8 and first.ndim == 3
                 and first.shape[0] == 3):
@@ -98,7 +101,6 @@ class PixelTaskWrapper(gym.Wrapper):
             )
         spaces = {keys.PIXELS: gym.spaces.Box(0, 255, first.shape, np.uint8)}
         if state_fn is not None:
-            obs, _ = env.reset()
             dim = np.asarray(state_fn(obs)).reshape(-1).shape[0]
             spaces[keys.OBSERVATION] = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
         self.observation_space = gym.spaces.Dict(spaces)
@@ -110,11 +112,9 @@ class PixelTaskWrapper(gym.Wrapper):
             out[keys.OBSERVATION] = np.asarray(self._state_fn(obs), dtype=np.float32).reshape(-1)
         return out
 
-    def _success(self, info: Mapping[str, Any], *, at_reset: bool) -> bool:
+    def _success(self, info: Mapping[str, Any]) -> bool:
         value = self._success_fn(info)
         if value is None:
-            if at_reset:
-                return False
             raise ValueError(
                 f"env {self.task_name!r} reports no success in info (keys: {sorted(info)}); pass "
                 "success_fn=lambda info: ... to compute it"
@@ -124,7 +124,7 @@ class PixelTaskWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         info = dict(info)
-        info[keys.SUCCESS] = np.array([self._success(info, at_reset=True)])
+        info[keys.SUCCESS] = np.array([False])  # no step taken yet
         return self._observe(obs), info
 
     def step(self, action):
@@ -137,7 +137,7 @@ class PixelTaskWrapper(gym.Wrapper):
             )
         obs, reward, terminated, truncated, info = self.env.step(action)
         info = dict(info)
-        success = self._success(info, at_reset=False)
+        success = self._success(info)
         # TorchRL's info reader takes arrays; shape [1] like "done".
         info[keys.SUCCESS] = np.array([success])
         terminated = bool(terminated) or (self._terminate_on_success and success)
