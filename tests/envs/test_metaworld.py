@@ -187,3 +187,16 @@ def test_no_gl_backend_gives_one_clear_error():
     line = [line for line in out.stdout.splitlines() if line.startswith("ERR")]
     assert line, out.stdout + out.stderr
     assert "MUJOCO_GL=glfw" in line[0] and "apt-get install -y libegl1" in line[0] and "libosmesa6" in line[0]
+
+
+def test_importing_torch_stack_after_rendering_does_not_crash():
+    code = (
+        "from torchrl_vg.envs.rendering import MujocoPixelRenderer\n"
+        "import mujoco\n"
+        "m = mujoco.MjModel.from_xml_string(\"<mujoco><worldbody><geom type='sphere' size='.1'/></worldbody></mujoco>\")\n"
+        "r = MujocoPixelRenderer(m, 16); r.render_pixels(mujoco.MjData(m))\n"
+        "import tensordict, torchrl.collectors\n"
+        "print('ok')\n"
+    )
+    out = _run(code, dict(os.environ))
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), (out.returncode, out.stderr[-500:])
