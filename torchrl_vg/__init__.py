@@ -5,13 +5,7 @@ replay buffer, chunked random exploration, a goal-conditioned diffusion policy a
 
 Examples:
     >>> import torchrl_vg
-    >>> torchrl_vg.# Loading triton's shared library (torch and tensordict import it lazily) after Mesa's llvmpipe was
-# loaded by a GL context segfaults the process (two LLVMs in one process; measured here), so it is
-# loaded first. A script that renders before importing torchrl_vg has to import torch's stack first.
-if importlib.util.find_spec("triton") is not None:
-    import triton  # noqa: F401
-
-__version__
+    >>> torchrl_vg.__version__
     '0.1.0'
 """
 
