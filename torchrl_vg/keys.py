@@ -33,3 +33,12 @@ TERMINATED = "terminated"
 TRUNCATED = "truncated"
 #: Trajectory ids written by TorchRL collectors.
 TRAJ_IDS = ("collector", "traj_ids")
+#: Integer id of an episode's task (the buffer's ``tasks`` list gives its text).
+TASK_ID = "task_id"
+#: Episode id of each stored frame in the replay buffer's index storage.
+EPISODE = "episode"
+#: Whether a sampled slice came from the replay buffer's random-exploration pool.
+FROM_RANDOM_POOL = "from_random_pool"
+#: Per-env state of the chunked random policy (kept in the tensordict, restarted on ``is_init``).
+RANDOM_CHUNK_MEAN = "random_chunk_mean"
+RANDOM_CHUNK_STEP = "random_chunk_step"

@@ -1,5 +1,6 @@
-"""Data: expert demonstrations (and, later, the hindsight replay buffer)."""
+"""Data: the hindsight replay buffer and expert demonstrations."""
 
+from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.data.demos import (
     ExpertDemos,
     ExpertEpisode,
@@ -12,6 +13,7 @@ from torchrl_vg.data.demos import (
 __all__ = [
     "ExpertDemos",
     "ExpertEpisode",
+    "HindsightReplayBuffer",
     "ScriptedExpertPolicy",
     "load_expert_episodes",
     "record_expert_episodes",

@@ -1,0 +1,128 @@
+"""Chunk-level random exploration (the paper's periodic random action bootstrapping).
+
+For each env and each chunk of ``chunk_len`` steps, a chunk mean is drawn uniformly in
+``[low, high]``; each step's action is then drawn from ``N(mean, sigma)`` and clipped to the action
+spec. Gripper dims take one value in {-1, +1} per chunk. Such chunks move the arm coherently across
+the workspace (a per-step uniform policy only jitters in place), which gives the goal-conditioned
+policy data that actually reaches places.
+
+The per-env chunk state (mean, step within the chunk) lives in the tensordict, so each env of a
+batch keeps its own chunk and restarts it when it resets (``is_init``, from TorchRL's
+``InitTracker``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Bounded, TensorSpec
+
+from torchrl_vg import keys
+
+
+class ChunkedRandomPolicy(TensorDictModuleBase):
+    """Random actions in chunks of ``chunk_len`` steps around a per-chunk uniform mean.
+
+    Args:
+        action_spec: the env's bounded action spec (``env.action_spec``).
+
+    Keyword Args:
+        chunk_len: steps per chunk (24 in the paper).
+        sigma: standard deviation of each step around the chunk mean (0.003 in the release).
+        low, high: bounds of the chunk mean, per dim or scalar; default: the action spec's bounds.
+            (LIBERO uses +-1 for xyz and +-0.01 for orientation.)
+        gripper_dims: action dims that take one discrete value in {-1, +1} per chunk.
+        seed: seeds the policy's own generator; the same seed repeats the same actions.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> spec = Bounded(-1.0, 1.0, shape=(2, 4))  # two envs, 4-D actions
+        >>> policy = ChunkedRandomPolicy(spec, chunk_len=3, gripper_dims=(3,), seed=0)
+        >>> td = TensorDict({"is_init": torch.ones(2, 1, dtype=torch.bool)}, [2])
+        >>> td = policy(td)
+        >>> td["action"].shape, sorted(td["action"][:, 3].abs().tolist())
+        (torch.Size([2, 4]), [1.0, 1.0])
+    """
+
+    def __init__(
+        self,
+        action_spec: TensorSpec,
+        *,
+        chunk_len: int = 24,
+        sigma: float = 0.003,
+        low: float | Sequence[float] | torch.Tensor | None = None,
+        high: float | Sequence[float] | torch.Tensor | None = None,
+        gripper_dims: Sequence[int] = (),
+        seed: int | None = None,
+    ) -> None:
+        super().__init__()
+        if not isinstance(action_spec, Bounded):
+            raise TypeError(
+                f"ChunkedRandomPolicy needs a bounded action spec, got {type(action_spec).__name__}; "
+                "discrete actions need a discrete random policy"
+            )
+        if not (isinstance(chunk_len, int) and chunk_len >= 1):
+            raise ValueError(f"chunk_len={chunk_len!r} must be a positive int")
+        if sigma < 0:
+            raise ValueError(f"sigma={sigma!r} must be >= 0")
+        dim = action_spec.shape[-1]
+        spec_low = action_spec.space.low.reshape(-1, dim)[0].float()
+        spec_high = action_spec.space.high.reshape(-1, dim)[0].float()
+        self.register_buffer("spec_low", spec_low)
+        self.register_buffer("spec_high", spec_high)
+        mean_low = spec_low if low is None else torch.as_tensor(low, dtype=torch.float32).expand(dim).clone()
+        mean_high = spec_high if high is None else torch.as_tensor(high, dtype=torch.float32).expand(dim).clone()
+        if (mean_low > mean_high).any():
+            raise ValueError(f"low={mean_low.tolist()} must not exceed high={mean_high.tolist()}")
+        self.register_buffer("mean_low", mean_low)
+        self.register_buffer("mean_high", mean_high)
+        bad = [d for d in gripper_dims if not -dim <= d < dim]
+        if bad:
+            raise ValueError(f"gripper_dims={tuple(gripper_dims)} has dims {bad} outside a {dim}-D action")
+        mask = torch.zeros(dim, dtype=torch.bool)
+        mask[list(gripper_dims)] = True
+        self.register_buffer("gripper_mask", mask)
+        self.chunk_len, self.sigma, self.action_dim = chunk_len, float(sigma), dim
+        self.generator = torch.Generator()
+        if seed is None:
+            self.generator.seed()
+        else:
+            self.generator.manual_seed(seed)
+        self.in_keys = [keys.IS_INIT]
+        self.out_keys = [keys.ACTION, keys.RANDOM_CHUNK_MEAN, keys.RANDOM_CHUNK_STEP]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        batch = tensordict.batch_size
+        is_init = tensordict.get(keys.IS_INIT, None)
+        if is_init is None:
+            raise KeyError(
+                "ChunkedRandomPolicy needs 'is_init' to restart chunks at resets: wrap the env with "
+                "torchrl.envs.InitTracker() (TransformedEnv(env, InitTracker()))"
+            )
+        is_init = is_init.reshape(*batch, 1)
+        step = tensordict.get(keys.RANDOM_CHUNK_STEP, None)
+        mean = tensordict.get(keys.RANDOM_CHUNK_MEAN, None)
+        if step is None or mean is None:
+            new = torch.ones(*batch, 1, dtype=torch.bool)
+            step = torch.zeros(*batch, 1, dtype=torch.int64)
+            mean = torch.zeros(*batch, self.action_dim)
+        else:
+            new = is_init | (step >= self.chunk_len)
+        # Draw for every env and keep the draws only where a chunk starts: the generator advances
+        # by the same amount whatever the resets, so seeded runs repeat.
+        uniform = torch.rand(*batch, self.action_dim, generator=self.generator)
+        fresh = self.mean_low + uniform * (self.mean_high - self.mean_low)
+        fresh = torch.where(self.gripper_mask, torch.where(uniform < 0.5, -1.0, 1.0), fresh)
+        mean = torch.where(new, fresh, mean.to(fresh.dtype))
+        noise = torch.randn(*batch, self.action_dim, generator=self.generator) * self.sigma
+        action = torch.where(self.gripper_mask, mean, mean + noise)
+        action = torch.maximum(torch.minimum(action, self.spec_high), self.spec_low)
+        tensordict.set(keys.ACTION, action)
+        tensordict.set(keys.RANDOM_CHUNK_MEAN, mean)
+        tensordict.set(keys.RANDOM_CHUNK_STEP, torch.where(new, torch.ones_like(step), step + 1))
+        return tensordict
