@@ -46,10 +46,11 @@ _EPISODE_FIELDS = 5  # uid, start, length, task id, source id
 _SOURCES = ("random", "video")
 
 
-def _tensor_bytes(storage) -> int:
-    if not storage.initialized:
+def _bytes_per_slot(storage) -> int:
+    if not storage.initialized or len(storage) == 0:
         return 0
-    return sum(t.numel() * t.element_size() for t in storage[:].values(True, True))
+    written = storage[:]
+    return sum(t.numel() * t.element_size() for t in written.values(True, True)) // written.shape[0]
 
 
 class _EpisodePool:
@@ -101,24 +102,27 @@ class _EpisodePool:
             self._evict_oldest()
         while self.episodes and self._overlaps(self.episodes[0], self.cursor, length):
             self._evict_oldest()
+        if not self.index.initialized:
+            # Every slot starts dead: lazily allocated slots hold arbitrary values (often zeros,
+            # which would read as one long episode 0), and SliceSampler looks at all of them.
+            every = torch.arange(self.capacity_frames)
+            self.index.set(every, self._index_row(-(every + 1), actions.new_zeros(self.capacity_frames, actions.shape[-1]), -1))
         slots = torch.arange(self.cursor, self.cursor + length)
         self.frames.set(slots, TensorDict({keys.PIXELS: pixels}, [length]))
         padded = torch.cat([actions, actions.new_zeros(1, actions.shape[-1])])
-        self.index.set(
-            slots,
-            TensorDict(
-                {
-                    keys.EPISODE: torch.full((length,), uid, dtype=torch.int64),
-                    keys.ACTION: padded,
-                    keys.TASK_ID: torch.full((length,), task_id, dtype=torch.int64),
-                },
-                [length],
-            ),
-        )
+        self.index.set(slots, self._index_row(torch.full((length,), uid, dtype=torch.int64), padded, task_id))
         self.sampler.extend(slots)  # clears the sampler's cached trajectory boundaries
         self.episodes.append([uid, self.cursor, length, task_id, source])
         self.cursor += length
         self.n_added += 1
+
+    @staticmethod
+    def _index_row(episode: torch.Tensor, actions: torch.Tensor, task_id: int) -> TensorDict:
+        n = episode.shape[0]
+        return TensorDict(
+            {keys.EPISODE: episode, keys.ACTION: actions, keys.TASK_ID: torch.full((n,), task_id, dtype=torch.int64)},
+            [n],
+        )
 
     @staticmethod
     def _overlaps(episode: list[int], start: int, length: int) -> bool:
@@ -161,7 +165,9 @@ class _EpisodePool:
             "sampleable_episodes": self.n_sampleable,
             "too_short_episodes": len(lengths) - self.n_sampleable,
             "evicted_episodes": self.n_evicted,
-            "bytes": _tensor_bytes(self.frames) + _tensor_bytes(self.index),
+            # TorchRL's lazy storages allocate every slot at the first write (memmap: on disk).
+            "bytes_per_frame": _bytes_per_slot(self.frames) + _bytes_per_slot(self.index),
+            "bytes": (_bytes_per_slot(self.frames) + _bytes_per_slot(self.index)) * self.capacity_frames,
             "capacity_frames": self.capacity_frames,
         }
 
@@ -299,7 +305,7 @@ class HindsightReplayBuffer:
         pool = self._pool_for(source)
         for name in (keys.PIXELS, keys.ACTION, ("next", keys.PIXELS), ("next", keys.DONE)):
             if name not in tensordict.keys(True):
-                raise KeyError(f"extend() needs {name!r} in the collected steps; got keys {sorted(map(str, tensordict.keys(True, True)))}")
+                raise ValueError(f"extend() needs {name!r} in the collected steps; got keys {sorted(map(str, tensordict.keys(True, True)))}")
         if tensordict.ndim not in (1, 2):
             raise ValueError(f"extend() takes steps shaped [T] or [B, T], got batch size {tuple(tensordict.shape)}")
         task_id = self._task_id(task)
