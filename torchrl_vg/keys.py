@@ -24,6 +24,8 @@ SUCCESS = "success"
 ACTION = "action"
 #: A chunk of actions ``[..., h, A]`` predicted or sampled at once.
 ACTION_CHUNK = "action_chunk"
+#: Logits over discrete actions (discrete goal-conditioned policies).
+ACTION_LOGITS = "action_logits"
 #: TorchRL's per-step padding mask for action chunks.
 ACTION_IS_PAD = "action_is_pad"
 #: TorchRL's "first step of an episode" flag (written by ``InitTracker``).

@@ -1,0 +1,243 @@
+"""The goal-conditioned chunked diffusion policy pi(a_{t:t+h} | x_t, x_goal) of the paper.
+
+Horizon convention (written once, used everywhere)::
+
+    observation x_t ──┐                      the policy predicts h actions at once
+    goal x_goal ──────┤──> a_t a_{t+1} ... a_{t+n-1} | a_{t+n} ... a_{t+h-1}
+                      │    └──── executed (n) ─────┘   └──── discarded ────┘
+                      └─ then the actor is called again on x_{t+n} (receding horizon)
+
+    h = ``horizon`` (16 in the paper), n = ``n_action_steps`` (8). During training the target chunk
+    is a_t .. a_{t+h-1} of a replay slice whose goal is x_{t+h} (hindsight relabelling).
+
+The split follows Diffusion Policy: :class:`~torchrl_vg.modules.ConditionalUnet1D` is the pure noise
+network, this module normalises actions, encodes images and samples with diffusers' schedulers, and
+TorchRL's ``MultiStepActorWrapper`` (see :meth:`ChunkedDiffusionActor.as_multistep`) executes the
+chunks in envs with the chunk cache in the tensordict.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import torch
+from diffusers import DDIMScheduler, DDPMScheduler
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+from torchrl.data import Bounded, TensorSpec
+from torchrl.modules.tensordict_module.actors import MultiStepActorWrapper
+
+from torchrl_vg import keys
+from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.modules.conditional_unet1d import ConditionalUnet1D
+from torchrl_vg.modules.image_encoder import ImageEncoder
+
+
+@dataclass(frozen=True)
+class PolicyPreset:
+    """Network sizes of the chunked diffusion actor."""
+
+    encoder: str
+    feature_dim: int
+    num_keypoints: int
+    down_dims: tuple[int, ...]
+    kernel_size: int
+    step_embed_dim: int
+    n_groups: int
+    small_channels: tuple[int, ...] = field(default=(16, 32, 64, 128))
+
+
+PRESETS: dict[str, PolicyPreset] = {
+    # The release: two GroupNorm ResNet18 encoders, 32 keypoints, UNet 256/512/1024, kernel 5.
+    "paper": PolicyPreset("resnet18", 64, 32, (256, 512, 1024), 5, 128, 8),
+    # CPU: narrow trunks and UNet, sized for a <= 0.25 s train step at 64x64, batch 64, on 2 cores.
+    "small": PolicyPreset("small", 64, 16, (64, 128, 256), 5, 64, 8, (16, 32, 64, 64)),
+}
+
+
+class ChunkedDiffusionActor(TensorDictModuleBase):
+    """Goal-conditioned diffusion actor: ``"pixels"`` and ``"goal_pixels"`` in, ``"action_chunk"`` out.
+
+    Args:
+        action_spec: the env's bounded action spec; actions are normalised to [-1, 1] inside from
+            its bounds and returned in env units.
+
+    Keyword Args:
+        image_size: ``H`` or ``(H, W)`` of the images.
+        horizon: ``h``, actions predicted per call (16).
+        n_action_steps: actions executed per call before replanning (8), see :meth:`as_multistep`.
+        preset: ``"paper"`` (the release's sizes) or ``"small"`` (CPU).
+        num_train_timesteps: DDPM steps (100, squaredcos_cap_v2 betas, epsilon prediction).
+        num_inference_steps: denoising steps when sampling (8 with DDIM in the release); also a
+            :meth:`sample_chunk` option.
+        scheduler: ``"ddim"`` or ``"ddpm"`` for sampling.
+        seed: seeds the sampling noise of :meth:`forward` (``None``: torch's global generator).
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> actor = ChunkedDiffusionActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, preset="small")
+        >>> td = TensorDict({"pixels": torch.zeros(2, 3, 32, 32, dtype=torch.uint8),
+        ...                  "goal_pixels": torch.zeros(2, 3, 32, 32, dtype=torch.uint8)}, [2])
+        >>> actor(td)["action_chunk"].shape
+        torch.Size([2, 16, 4])
+    """
+
+    def __init__(
+        self,
+        action_spec: TensorSpec,
+        *,
+        image_size: int | Sequence[int],
+        horizon: int = 16,
+        n_action_steps: int = 8,
+        preset: str | PolicyPreset = "paper",
+        num_train_timesteps: int = 100,
+        num_inference_steps: int = 8,
+        scheduler: str = "ddim",
+        seed: int | None = None,
+    ) -> None:
+        super().__init__()
+        if not isinstance(action_spec, Bounded):
+            raise TypeError(f"the action spec must be Bounded (got {type(action_spec).__name__}): actions are normalised by its bounds")
+        low = action_spec.space.low.reshape(-1, action_spec.shape[-1])[0].float()
+        high = action_spec.space.high.reshape(-1, action_spec.shape[-1])[0].float()
+        if not (torch.isfinite(low).all() and torch.isfinite(high).all() and (high > low).all()):
+            raise ValueError(f"the action spec bounds low={low.tolist()} high={high.tolist()} must be finite with high > low")
+        if isinstance(preset, str):
+            if preset not in PRESETS:
+                raise ValueError(f"preset={preset!r} is unknown; use one of {sorted(PRESETS)} or a PolicyPreset")
+            preset = PRESETS[preset]
+        self.image_size = as_image_size(image_size)
+        self.preset = preset
+        factor = 2 ** (len(preset.down_dims) - 1)
+        if not (isinstance(horizon, int) and horizon >= factor and horizon % factor == 0):
+            raise ValueError(
+                f"horizon={horizon!r} must be a positive multiple of {factor}: the UNet halves the chunk "
+                f"{len(preset.down_dims) - 1} times (down_dims={preset.down_dims})"
+            )
+        if not (isinstance(n_action_steps, int) and 1 <= n_action_steps <= horizon):
+            raise ValueError(f"n_action_steps={n_action_steps!r} must be in [1, horizon={horizon}]")
+        if scheduler not in ("ddim", "ddpm"):
+            raise ValueError(f"scheduler={scheduler!r} must be 'ddim' or 'ddpm'")
+        self.horizon, self.n_action_steps, self.action_dim = horizon, n_action_steps, low.numel()
+        self.register_buffer("action_low", low)
+        self.register_buffer("action_high", high)
+
+        encoders = [
+            ImageEncoder(preset.encoder, num_keypoints=preset.num_keypoints, feature_dim=preset.feature_dim, small_channels=preset.small_channels)
+            for _ in range(2)
+        ]
+        self.obs_encoder, self.goal_encoder = encoders
+        min_size = self.obs_encoder.min_size
+        if min(self.image_size) < min_size:
+            raise ValueError(f"image_size={self.image_size} is too small for the {preset.encoder!r} encoder: each side must be >= {min_size}")
+        self.unet = ConditionalUnet1D(
+            self.action_dim,
+            2 * preset.feature_dim,
+            down_dims=preset.down_dims,
+            kernel_size=preset.kernel_size,
+            step_embed_dim=preset.step_embed_dim,
+            n_groups=preset.n_groups,
+        )
+        self.noise_scheduler = DDPMScheduler(
+            num_train_timesteps=num_train_timesteps,
+            beta_schedule="squaredcos_cap_v2",
+            clip_sample=True,
+            prediction_type="epsilon",
+        )
+        self.scheduler_kind = scheduler
+        self.num_inference_steps = self._check_steps(num_inference_steps)
+        self._sampler = (DDIMScheduler if scheduler == "ddim" else DDPMScheduler).from_config(self.noise_scheduler.config)
+        self.generator = None
+        if seed is not None:
+            self.generator = torch.Generator().manual_seed(seed)
+        self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS]
+        self.out_keys = [keys.ACTION_CHUNK]
+
+    # -- pieces the loss uses -------------------------------------------------------------------
+    @property
+    def num_train_timesteps(self) -> int:
+        return self.noise_scheduler.config.num_train_timesteps
+
+    def _check_steps(self, steps: int) -> int:
+        if not (isinstance(steps, int) and 1 <= steps <= self.num_train_timesteps):
+            raise ValueError(f"num_inference_steps={steps!r} must be an int in [1, num_train_timesteps={self.num_train_timesteps}]")
+        return steps
+
+    def normalize(self, action: torch.Tensor) -> torch.Tensor:
+        """Env units -> [-1, 1] by the action spec's bounds."""
+        return (action - self.action_low) / (self.action_high - self.action_low) * 2 - 1
+
+    def denormalize(self, action: torch.Tensor) -> torch.Tensor:
+        """[-1, 1] -> env units (clamped to the bounds, so actions always lie in the spec)."""
+        return (action.clamp(-1, 1) + 1) / 2 * (self.action_high - self.action_low) + self.action_low
+
+    def _check_images(self, pixels: torch.Tensor, name: str) -> None:
+        if pixels.dtype != torch.uint8 or pixels.ndim < 3 or pixels.shape[-3] != 3:
+            raise ValueError(f"{name} must be uint8 [..., 3, H, W], got {pixels.dtype} {tuple(pixels.shape)}")
+        if tuple(pixels.shape[-2:]) != self.image_size:
+            raise ValueError(
+                f"{name} of size {tuple(pixels.shape[-2:])} do not match the actor's image_size={self.image_size}; "
+                "render the env at that size"
+            )
+
+    def condition(self, pixels: torch.Tensor, goal_pixels: torch.Tensor) -> torch.Tensor:
+        """The FiLM condition ``[B, 2 * feature_dim]`` from uint8 observation and goal images."""
+        self._check_images(pixels, keys.PIXELS)
+        self._check_images(goal_pixels, keys.GOAL_PIXELS)
+        return torch.cat([self.obs_encoder(pixels), self.goal_encoder(goal_pixels)], dim=-1)
+
+    def predict_noise(self, noisy_chunk: torch.Tensor, timestep: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """epsilon(noisy normalised chunk ``[B, h, A]``, step ``[B]``, condition)."""
+        return self.unet(noisy_chunk, timestep, cond)
+
+    # -- sampling -------------------------------------------------------------------------------
+    @torch.no_grad()
+    def sample_chunk(
+        self,
+        pixels: torch.Tensor,
+        goal_pixels: torch.Tensor,
+        *,
+        num_inference_steps: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Samples action chunks ``[B, h, A]`` in env units for uint8 images ``[B, 3, H, W]``."""
+        steps = self.num_inference_steps if num_inference_steps is None else self._check_steps(num_inference_steps)
+        generator = self.generator if generator is None else generator
+        cond = self.condition(pixels, goal_pixels)
+        sample = torch.randn(cond.shape[0], self.horizon, self.action_dim, generator=generator).to(cond.device)
+        self._sampler.set_timesteps(steps, device=cond.device)
+        for t in self._sampler.timesteps:
+            eps = self.predict_noise(sample, t.expand(cond.shape[0]).to(cond.device), cond)
+            sample = self._sampler.step(eps, t, sample, generator=generator).prev_sample
+        return self.denormalize(sample)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        pixels, goal = tensordict.get(keys.PIXELS), tensordict.get(keys.GOAL_PIXELS)
+        batch = pixels.shape[:-3]
+        chunk = self.sample_chunk(pixels.reshape(-1, *pixels.shape[-3:]), goal.reshape(-1, *goal.shape[-3:]))
+        tensordict.set(keys.ACTION_CHUNK, chunk.reshape(*batch, self.horizon, self.action_dim))
+        return tensordict
+
+    def as_multistep(self) -> MultiStepActorWrapper:
+        """This actor under TorchRL's ``MultiStepActorWrapper``: each env executes ``n_action_steps``
+        actions of a chunk, then the actor replans; the chunk cache lives in the tensordict and an
+        env's ``is_init`` (``InitTracker``) restarts its chunk without touching the others."""
+        return MultiStepActorWrapper(
+            self,
+            n_steps=self.horizon,
+            action_keys=[keys.ACTION],
+            chunk_keys=[keys.ACTION_CHUNK],
+            init_key=keys.IS_INIT,
+            replan_interval=self.n_action_steps,
+        )
+
+    def extra_repr(self) -> str:
+        params = sum(p.numel() for p in self.parameters())
+        return (
+            f"image_size={self.image_size}, horizon={self.horizon}, n_action_steps={self.n_action_steps}, "
+            f"scheduler={self.scheduler_kind}, num_inference_steps={self.num_inference_steps}, params={params / 1e6:.1f}M"
+        )

@@ -1,0 +1,115 @@
+"""The paper's single-action goal-conditioned policy: ResNet18 + 3-layer MLP on (x_t, x_goal).
+
+Observation and goal are stacked channel-wise into one encoder; a 3-layer MLP maps the features to
+one action: a continuous action in the spec's bounds (regressed with MSE), or logits over discrete
+actions (cross-entropy), as for the visual navigation task. It is also the "single action" ablation
+of the chunked diffusion actor, and the GCBC baseline's network.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+from torchrl.data import Bounded, Categorical, OneHot, TensorSpec
+
+from torchrl_vg import keys
+from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.modules.image_encoder import ENCODERS, ImageEncoder
+
+
+class GoalConditionedMLPActor(TensorDictModuleBase):
+    """``"pixels"`` and ``"goal_pixels"`` in, one ``"action"`` out.
+
+    Args:
+        action_spec: a ``Bounded`` spec (continuous) or a ``Categorical``/``OneHot`` spec (discrete).
+
+    Keyword Args:
+        image_size: ``H`` or ``(H, W)`` of the images.
+        discrete: ``True`` for discrete actions (must match the spec).
+        encoder: ``"resnet18"`` (the paper) or ``"small"`` (CPU).
+        hidden_dim: width of the MLP's two hidden layers.
+        feature_dim: image feature size.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Categorical
+        >>> actor = GoalConditionedMLPActor(Categorical(4), image_size=32, discrete=True, encoder="small")
+        >>> td = TensorDict({"pixels": torch.zeros(2, 3, 32, 32, dtype=torch.uint8),
+        ...                  "goal_pixels": torch.zeros(2, 3, 32, 32, dtype=torch.uint8)}, [2])
+        >>> out = actor(td)
+        >>> out["action"].shape, out["action"].dtype, out["action_logits"].shape
+        (torch.Size([2]), torch.int64, torch.Size([2, 4]))
+    """
+
+    def __init__(
+        self,
+        action_spec: TensorSpec,
+        *,
+        image_size: int | Sequence[int],
+        discrete: bool = False,
+        encoder: str = "resnet18",
+        hidden_dim: int = 256,
+        feature_dim: int = 256,
+    ) -> None:
+        super().__init__()
+        is_discrete_spec = isinstance(action_spec, (Categorical, OneHot))
+        if discrete != is_discrete_spec:
+            raise ValueError(
+                f"discrete={discrete} does not match the action spec {type(action_spec).__name__}: use discrete=True "
+                "with Categorical/OneHot specs and discrete=False with Bounded specs"
+            )
+        if encoder not in ENCODERS:
+            raise ValueError(f"encoder={encoder!r} is unknown; use one of {ENCODERS}")
+        self.image_size, self.discrete = as_image_size(image_size), discrete
+        self.one_hot = isinstance(action_spec, OneHot)
+        if discrete:
+            self.n_actions = int(action_spec.space.n)
+            out_dim = self.n_actions
+        else:
+            if not isinstance(action_spec, Bounded):
+                raise TypeError(f"continuous actions need a Bounded spec, got {type(action_spec).__name__}")
+            dim = action_spec.shape[-1]
+            self.register_buffer("action_low", action_spec.space.low.reshape(-1, dim)[0].float())
+            self.register_buffer("action_high", action_spec.space.high.reshape(-1, dim)[0].float())
+            out_dim = dim
+        self.encoder = ImageEncoder(encoder, feature_dim=feature_dim, in_channels=6)
+        if min(self.image_size) < self.encoder.min_size:
+            raise ValueError(f"image_size={self.image_size} is too small for the {encoder!r} encoder (>= {self.encoder.min_size})")
+        self.mlp = nn.Sequential(
+            nn.Linear(feature_dim, hidden_dim), nn.ReLU(),
+            nn.Linear(hidden_dim, hidden_dim), nn.ReLU(),
+            nn.Linear(hidden_dim, out_dim),
+        )
+        self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS]
+        self.out_keys = [keys.ACTION, keys.ACTION_LOGITS] if discrete else [keys.ACTION]
+
+    def head(self, pixels: torch.Tensor, goal_pixels: torch.Tensor) -> torch.Tensor:
+        """Raw outputs ``[B, out]``: logits (discrete) or the normalised action before clamping."""
+        for name, x in ((keys.PIXELS, pixels), (keys.GOAL_PIXELS, goal_pixels)):
+            if x.dtype != torch.uint8 or tuple(x.shape[-3:]) != (3, *self.image_size):
+                raise ValueError(f"{name} must be uint8 [..., 3, {self.image_size[0]}, {self.image_size[1]}], got {x.dtype} {tuple(x.shape)}")
+        return self.mlp(self.encoder(torch.cat([pixels, goal_pixels], dim=-3)))
+
+    def normalize(self, action: torch.Tensor) -> torch.Tensor:
+        return (action - self.action_low) / (self.action_high - self.action_low) * 2 - 1
+
+    def denormalize(self, action: torch.Tensor) -> torch.Tensor:
+        return (action.clamp(-1, 1) + 1) / 2 * (self.action_high - self.action_low) + self.action_low
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        pixels, goal = tensordict.get(keys.PIXELS), tensordict.get(keys.GOAL_PIXELS)
+        batch = pixels.shape[:-3]
+        out = self.head(pixels.reshape(-1, *pixels.shape[-3:]), goal.reshape(-1, *goal.shape[-3:]))
+        if self.discrete:
+            index = out.argmax(-1)
+            action = nn.functional.one_hot(index, self.n_actions) if self.one_hot else index
+            tensordict.set(keys.ACTION_LOGITS, out.reshape(*batch, -1))
+            tensordict.set(keys.ACTION, action.reshape(*batch, *action.shape[1:]))
+        else:
+            tensordict.set(keys.ACTION, self.denormalize(out).reshape(*batch, -1))
+        return tensordict

@@ -1,0 +1,75 @@
+"""The loss of the single-action goal-conditioned policy: MSE (continuous) or cross-entropy (discrete)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.objectives.common import LossModule
+
+from torchrl_vg import keys
+from torchrl_vg.modules.goal_conditioned_mlp_actor import GoalConditionedMLPActor
+
+
+class GoalConditionedBCLoss(LossModule):
+    """Regresses (or classifies) the action taken from ``x_t`` towards ``x_goal``.
+
+    With hindsight-relabelled replay batches the target is the first action of the slice:
+    ``batch["action"] = batch["action_chunk"][:, 0]``.
+
+    Args:
+        actor: a :class:`~torchrl_vg.modules.GoalConditionedMLPActor`.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from torchrl_vg.modules import GoalConditionedMLPActor
+        >>> actor = GoalConditionedMLPActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, encoder="small")
+        >>> batch = TensorDict({"pixels": torch.zeros(8, 3, 32, 32, dtype=torch.uint8),
+        ...     "goal_pixels": torch.zeros(8, 3, 32, 32, dtype=torch.uint8), "action": torch.zeros(8, 4)}, [8])
+        >>> GoalConditionedBCLoss(actor)(batch)["loss_bc"].shape
+        torch.Size([])
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Configurable tensordict keys.
+
+        Attributes:
+            pixels: the observation image (uint8).
+            goal_pixels: the goal image (uint8).
+            action: the target action (env units; an index or one-hot vector when discrete).
+        """
+
+        pixels: NestedKey = keys.PIXELS
+        goal_pixels: NestedKey = keys.GOAL_PIXELS
+        action: NestedKey = keys.ACTION
+
+    default_keys = _AcceptedKeys
+    out_keys = ["loss_bc"]
+
+    def __init__(self, actor: GoalConditionedMLPActor) -> None:
+        super().__init__()
+        self.actor = actor
+
+    @property
+    def in_keys(self) -> list[NestedKey]:
+        k = self.tensor_keys
+        return [k.pixels, k.goal_pixels, k.action]
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        k = self.tensor_keys
+        out = self.actor.head(tensordict.get(k.pixels), tensordict.get(k.goal_pixels))
+        target = tensordict.get(k.action)
+        if self.actor.discrete:
+            index = target.argmax(-1) if self.actor.one_hot else target.reshape(-1).long()
+            loss = torch.nn.functional.cross_entropy(out, index)
+        else:
+            loss = torch.nn.functional.mse_loss(out, self.actor.normalize(target.float()))
+        return TensorDict({"loss_bc": loss}, [])
