@@ -52,8 +52,9 @@ class PolicyPreset:
 PRESETS: dict[str, PolicyPreset] = {
     # The release: two GroupNorm ResNet18 encoders, 32 keypoints, UNet 256/512/1024, kernel 5.
     "paper": PolicyPreset("resnet18", 64, 32, (256, 512, 1024), 5, 128, 8),
-    # CPU: narrow trunks and UNet, sized for a <= 0.25 s train step at 64x64, batch 64, on 2 cores.
-    "small": PolicyPreset("small", 64, 16, (64, 128, 256), 5, 64, 8, (16, 32, 64, 64)),
+    # CPU: narrow trunks and a two-level UNet, sized on 2 cores at 64x64 for a train step of batch
+    # 64 under 0.25 s (measured ~0.17 s) and DDIM-8 at batch 1 under 30 ms (~21 ms).
+    "small": PolicyPreset("small", 64, 16, (96, 192), 5, 64, 8, (16, 32, 64, 64)),
 }
 
 

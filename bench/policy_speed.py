@@ -1,0 +1,79 @@
+"""Chunked diffusion actor speed: train step and batch-1 inference (DDIM-8 vs DDPM-100).
+
+For each preset and image size: the train step (loss forward + backward + AdamW step, batch 64)
+and the time to sample one chunk at batch 1 with DDIM 8 steps and with DDPM 100 steps, measured
+in one run; prints a table and the DDPM/DDIM ratio. (bench/replay_sample.py gives the buffer's
+sample() time to set beside the train step.)
+
+    python bench/policy_speed.py [--presets small paper] [--sizes 64 128] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded
+
+from torchrl_vg.modules import ChunkedDiffusionActor
+from torchrl_vg.objectives import ChunkedDiffusionLoss
+
+
+def timed(fn, repeats: int, warmup: int = 1) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--presets", nargs="+", default=["small", "paper"])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[64, 128])
+    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    spec = Bounded(-1.0, 1.0, shape=(4,))
+    print(f"threads={args.threads} batch={args.batch} horizon=16 action_dim=4")
+    print(f"{'preset':>6} {'size':>5} {'params':>8} {'train s':>8} {'DDIM-8 ms':>10} {'DDPM-100 ms':>12} {'DDPM/DDIM':>10}")
+    for preset in args.presets:
+        for size in args.sizes:
+            actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, num_inference_steps=8)
+            loss_fn = ChunkedDiffusionLoss(actor)
+            opt = torch.optim.AdamW(actor.parameters(), lr=1e-4)
+            batch = TensorDict(
+                {
+                    "pixels": torch.randint(0, 256, (args.batch, 3, size, size), dtype=torch.uint8),
+                    "goal_pixels": torch.randint(0, 256, (args.batch, 3, size, size), dtype=torch.uint8),
+                    "action_chunk": torch.rand(args.batch, 16, 4) * 2 - 1,
+                },
+                [args.batch],
+            )
+
+            def train_step():
+                loss = loss_fn(batch)["loss_diffusion"]
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+
+            train = timed(train_step, args.repeats)
+            pix, goal = batch["pixels"][:1], batch["goal_pixels"][:1]
+            ddim = timed(lambda: actor.sample_chunk(pix, goal, num_inference_steps=8), args.repeats * 2)
+            ddpm_actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, scheduler="ddpm", num_inference_steps=100)
+            ddpm_actor.load_state_dict(actor.state_dict())
+            ddpm = timed(lambda: ddpm_actor.sample_chunk(pix, goal), max(args.repeats // 2, 2))
+            params = sum(p.numel() for p in actor.parameters()) / 1e6
+            print(f"{preset:>6} {size:>5} {params:>7.1f}M {train:>8.3f} {ddim * 1e3:>10.1f} {ddpm * 1e3:>12.1f} {ddpm / ddim:>10.1f}")
+
+
+if __name__ == "__main__":
+    main()
