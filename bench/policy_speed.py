@@ -67,7 +67,7 @@ def main() -> None:
 
             train = timed(train_step, args.repeats)
             pix, goal = batch["pixels"][:1], batch["goal_pixels"][:1]
-            ddim = timed(lambda: actor.sample_chunk(pix, goal, num_inference_steps=8), args.repeats * 2)
+            ddim = timed(lambda: actor.sample_chunk(pix, goal, num_inference_steps=8), args.repeats * 4, warmup=3)
             ddpm_actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, scheduler="ddpm", num_inference_steps=100)
             ddpm_actor.load_state_dict(actor.state_dict())
             ddpm = timed(lambda: ddpm_actor.sample_chunk(pix, goal), max(args.repeats // 2, 2))
