@@ -7,6 +7,7 @@ every reset drawn from the env's own seeded generator.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Literal
 
@@ -14,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from torchrl_vg import keys
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
 from torchrl_vg.envs.rendering import MujocoPixelRenderer, as_image_size
 
@@ -145,6 +147,7 @@ def make_metaworld_gym_env(
     random_init: bool = True,
     state: StateMode | None = None,
     terminate_on_success: bool = False,
+    sim_state: bool = False,
 ) -> PixelTaskWrapper:
     """The gymnasium side of :func:`make_metaworld_env` (same arguments, no TorchRL wrapper).
 
@@ -184,9 +187,39 @@ def make_metaworld_gym_env(
         state_fn=state_fn,
         terminate_on_success=terminate_on_success,
         close_fn=renderer.close,
+        extra_observations={keys.SIM_STATE: functools.partial(get_sim_state, raw)} if sim_state else None,
     )
     env.camera = camera
     return env
+
+
+def get_sim_state(raw_env) -> np.ndarray:
+    """The simulator state that :func:`set_sim_state` restores: the object layout (Meta-World's
+    ``rand_vec``), joint positions and velocities, and the mocap pose that drives the hand."""
+    data = raw_env.unwrapped.data
+    return np.concatenate(
+        [np.asarray(raw_env.unwrapped._last_rand_vec, dtype=np.float64), data.qpos, data.qvel, data.mocap_pos.ravel(), data.mocap_quat.ravel()]
+    )
+
+
+def set_sim_state(raw_env, state: np.ndarray) -> np.ndarray:
+    """Puts a Meta-World env (the raw one) in the state of :func:`get_sim_state`; returns its observation."""
+    env = raw_env.unwrapped
+    model, data = env.model, env.data
+    n_rand = np.asarray(env._last_rand_vec).size
+    sizes = [n_rand, model.nq, model.nv, data.mocap_pos.size, data.mocap_quat.size]
+    if state.size != sum(sizes):
+        raise ValueError(f"a sim state of {state.size} values does not fit {env.task_name} (expected {sum(sizes)})")
+    rand_vec, qpos, qvel, mocap_pos, mocap_quat = np.split(np.asarray(state, dtype=np.float64), np.cumsum(sizes)[:-1])
+    frozen = env._freeze_rand_vec
+    env._last_rand_vec, env._freeze_rand_vec = rand_vec, True
+    env.reset()
+    env._freeze_rand_vec = frozen
+    data.mocap_pos[:] = mocap_pos.reshape(data.mocap_pos.shape)
+    data.mocap_quat[:] = mocap_quat.reshape(data.mocap_quat.shape)
+    env.set_state(qpos, qvel)
+    env._prev_obs = env._get_curr_obs_combined_no_goal()
+    return env._get_obs()
 
 
 def _proprio(obs: np.ndarray) -> np.ndarray:
@@ -207,6 +240,7 @@ def make_metaworld_env(
     random_init: bool = True,
     state: StateMode | None = None,
     terminate_on_success: bool = False,
+    sim_state: bool = False,
     device: str | torch.device = "cpu",
 ):
     """A Meta-World task as a TorchRL env with uint8 ``"pixels"`` and a ``"success"`` flag.
@@ -222,6 +256,8 @@ def make_metaworld_env(
         random_init: a fresh object layout at every reset (``True``) or one fixed layout.
         state: also return the state under ``"observation"``: ``"proprio"`` (hand xyz and gripper,
             4-D) or ``"full"`` (Meta-World's 39-D vector, which includes the goal position).
+        sim_state: also return ``"sim_state"`` (float64: layout, qpos, qvel, mocap), which lets
+            :class:`~torchrl_vg.video.OracleVideoModel` replay the scripted expert from here.
         terminate_on_success: set ``terminated`` at the first success (evaluation); exploration
             keeps going until the step limit.
         device: the TorchRL env's device.
@@ -247,6 +283,7 @@ def make_metaworld_env(
         random_init=random_init,
         state=state,
         terminate_on_success=terminate_on_success,
+        sim_state=sim_state,
     )
     env = to_torchrl(gym_env, device=device)
     if seed is not None:

@@ -56,6 +56,8 @@ class PixelTaskWrapper(gym.Wrapper):
             :func:`default_success`. ``"success"`` is ``False`` after a reset.
         terminate_on_success: end the episode (``terminated``) at the first success.
         close_fn: called on ``close()`` before the env is closed (e.g. to free a renderer).
+        extra_observations: more observation entries, name -> callable returning a 1-D array after
+            each reset and step (dtype kept; e.g. Meta-World's ``"sim_state"`` for the oracle).
 
     Examples:
         >>> import gymnasium as gym, numpy as np
@@ -79,6 +81,7 @@ class PixelTaskWrapper(gym.Wrapper):
         success_fn: SuccessFn | None = None,
         terminate_on_success: bool = False,
         close_fn: Callable[[], None] | None = None,
+        extra_observations: Mapping[str, Callable[[], np.ndarray]] | None = None,
     ) -> None:
         super().__init__(env)
         if not isinstance(task_text, str) or not task_text.strip():
@@ -88,6 +91,7 @@ class PixelTaskWrapper(gym.Wrapper):
         self._success_fn = success_fn or default_success
         self._terminate_on_success = terminate_on_success
         self._close_fn = close_fn
+        self._extra = dict(extra_observations or {})
         self.task_name = task_name
         self.task_text = task_text
         # One reset to learn the frame shape and state size (gymnasium envs may not render before it).
@@ -103,6 +107,9 @@ class PixelTaskWrapper(gym.Wrapper):
         if state_fn is not None:
             dim = np.asarray(state_fn(obs)).reshape(-1).shape[0]
             spaces[keys.OBSERVATION] = gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+        for name, fn in self._extra.items():
+            value = np.asarray(fn())
+            spaces[name] = gym.spaces.Box(-np.inf, np.inf, value.shape, value.dtype)
         self.observation_space = gym.spaces.Dict(spaces)
         self.image_shape = first.shape
 
@@ -110,6 +117,8 @@ class PixelTaskWrapper(gym.Wrapper):
         out = {keys.PIXELS: self._render_pixels()}
         if self._state_fn is not None:
             out[keys.OBSERVATION] = np.asarray(self._state_fn(obs), dtype=np.float32).reshape(-1)
+        for name, fn in self._extra.items():
+            out[name] = np.asarray(fn())
         return out
 
     def _success(self, info: Mapping[str, Any]) -> bool:

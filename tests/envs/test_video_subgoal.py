@@ -1,0 +1,99 @@
+import functools
+
+import pytest
+import torch
+from torchrl.envs import SerialEnv, TransformedEnv
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.envs.transforms import VideoSubgoalTransform
+from torchrl_vg.video import VideoModel
+
+pytestmark = pytest.mark.metaworld
+
+
+class CountingModel(VideoModel):
+    """Plan number p (1-based, over all calls) has frames of value 10 * p + k for frame k."""
+
+    num_frames = 4
+
+    def __init__(self):
+        self.calls, self.tasks = [], []
+
+    def generate(self, pixels, tasks, *, num_frames=None, generator=None):
+        self.check_inputs(pixels, tasks)
+        frames = torch.zeros(len(tasks), num_frames or self.num_frames, *pixels.shape[1:], dtype=torch.uint8)
+        for i in range(len(tasks)):
+            plan_id = sum(self.calls) + i + 1
+            for k in range(frames.shape[1]):
+                frames[i, k] = 10 * plan_id + k
+        self.calls.append(len(tasks))
+        self.tasks.extend(tasks)
+        return frames
+
+
+def goal_values(td):
+    return td["goal_pixels"][..., 0, 0, 0].long()
+
+
+def test_goal_schedule_and_replanning():
+    model = CountingModel()
+    env = TransformedEnv(make_metaworld_env("door-open", image_size=16, max_episode_steps=50, seed=0), VideoSubgoalTransform(model, steps_per_subgoal=3))
+    check_env_specs(env)
+    model.calls.clear()
+    model.tasks.clear()
+    td = env.rollout(15)
+    # plan 1: frames 10..13, three steps each; used up after 12 steps, then plan 2 from the latest frame
+    assert goal_values(td).tolist() == [10, 10, 10, 11, 11, 11, 12, 12, 12, 13, 13, 13, 20, 20, 20]
+    assert model.calls == [1, 1] and model.tasks == ["open the door"] * 2
+    assert td["next", "goal_pixels"][2].equal(td["goal_pixels"][3])  # the next goal is the following step's goal
+    env.close()
+
+
+def test_without_replan_the_goal_stays_on_the_last_frame():
+    model = CountingModel()
+    env = TransformedEnv(make_metaworld_env("door-open", image_size=16, max_episode_steps=50), VideoSubgoalTransform(model, steps_per_subgoal=2, replan=False))
+    td = env.rollout(12)
+    assert goal_values(td).tolist() == [10, 10, 11, 11, 12, 12, 13, 13, 13, 13, 13, 13]
+    env.close()
+
+
+def test_budget_range_draws_per_frame():
+    env = TransformedEnv(
+        make_metaworld_env("door-open", image_size=16, max_episode_steps=120),
+        VideoSubgoalTransform(CountingModel(), steps_per_subgoal=(2, 5), seed=0),
+    )
+    values = goal_values(env.rollout(60)).tolist()
+    runs = [len(list(g)) for _, g in __import__("itertools").groupby(values)]
+    assert all(2 <= r <= 5 for r in runs[:-1]) and len(set(runs[:-1])) > 1
+    env.close()
+
+
+def test_batched_envs_plan_and_reset_independently():
+    model = CountingModel()
+    make = functools.partial(make_metaworld_env, "door-open", image_size=16)
+    base = SerialEnv(2, [functools.partial(make, max_episode_steps=5), functools.partial(make, max_episode_steps=9)])
+    env = TransformedEnv(base, VideoSubgoalTransform(model, steps_per_subgoal=2))
+    check_env_specs(env)
+    model.calls.clear()
+    model.tasks.clear()
+    td = env.rollout(12, break_when_any_done=False)
+    goals = goal_values(td)
+    # reset: plans 1 (env 0) and 2 (env 1) in one call; env 0 resets after 5 steps -> plan 3, alone
+    assert model.calls[:2] == [2, 1]
+    assert goals[0, :5].tolist() == [10, 10, 11, 11, 12] and goals[0, 5:7].tolist() == [30, 30]
+    assert goals[1, :9].tolist() == [20, 20, 21, 21, 22, 22, 23, 23, 40]  # env 1 untouched by env 0's reset
+    assert td["video_plan"].shape == (2, 12, 4, 3, 16, 16)
+    env.close()
+
+
+def test_wrong_video_model_output_is_named():
+    class Bad(CountingModel):
+        def generate(self, pixels, tasks, **kwargs):
+            return super().generate(pixels, tasks, **kwargs).float()
+
+    env = TransformedEnv(make_metaworld_env("door-open", image_size=16), VideoSubgoalTransform(Bad(), steps_per_subgoal=2))
+    with pytest.raises(ValueError, match="the video model returned torch.float32"):
+        env.reset()
+    with pytest.raises(ValueError, match="steps_per_subgoal=\\(5, 2\\)"):
+        VideoSubgoalTransform(Bad(), steps_per_subgoal=(5, 2))

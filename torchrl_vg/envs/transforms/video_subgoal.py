@@ -1,0 +1,182 @@
+"""The video model's imagined frames as the policy's goals, one after the other.
+
+On reset, the video model plans from the first frame and the task text; the current plan frame is
+written as ``"goal_pixels"`` on every step. After ``steps_per_subgoal`` env steps the goal moves to
+the next frame (a range draws a budget per frame, as the paper's release does: 4-6 policy calls of 8
+actions); when the plan is used up and ``replan`` is set, the model plans again from the latest
+frame (long-horizon replanning), otherwise the goal stays on the last frame.
+
+Per-env state (plan, frame index, steps on the frame, its budget) lives in the tensordict as
+observations, declared in the specs, so batched envs keep one plan each and reset independently.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+from torchrl_vg import keys
+from torchrl_vg.video.video_model import VideoModel
+
+
+class VideoSubgoalTransform(Transform):
+    """Writes the video model's current subgoal frame as ``"goal_pixels"``.
+
+    Args:
+        video_model: any :class:`~torchrl_vg.video.VideoModel`.
+
+    Keyword Args:
+        steps_per_subgoal: env steps per plan frame: an int, or a ``(low, high)`` range drawn
+            uniformly (inclusive) for each frame.
+        replan: plan again from the latest frame when the plan is used up.
+        num_frames: frames per plan (default: the model's).
+        tasks: task texts, one per env of the batch (default: the env's ``task_text``).
+        seed: seeds the per-frame budgets and the video model's sampling.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.envs import TransformedEnv
+        >>> from torchrl_vg.envs import make_metaworld_env
+        >>> from torchrl_vg.video import OracleVideoModel
+        >>> env = TransformedEnv(make_metaworld_env("handle-press", image_size=32, seed=0, sim_state=True),
+        ...     VideoSubgoalTransform(OracleVideoModel(image_size=32), steps_per_subgoal=4))
+        >>> td = env.rollout(6)
+        >>> td["goal_pixels"].shape, td["video_plan"].shape, td["subgoal_index"].flatten().tolist()
+        (torch.Size([6, 3, 32, 32]), torch.Size([6, 7, 3, 32, 32]), [0, 0, 0, 0, 1, 1])
+        >>> env.close()
+    """
+
+    def __init__(
+        self,
+        video_model: VideoModel,
+        *,
+        steps_per_subgoal: int | Sequence[int] = (32, 48),
+        replan: bool = True,
+        num_frames: int | None = None,
+        tasks: Sequence[str] | None = None,
+        seed: int | None = None,
+    ) -> None:
+        super().__init__(in_keys=[keys.PIXELS], out_keys=[keys.GOAL_PIXELS])
+        if not callable(getattr(video_model, "generate", None)):
+            raise TypeError(f"video_model must implement generate(pixels, tasks, ...), got {type(video_model).__name__}")
+        low, high = (steps_per_subgoal, steps_per_subgoal) if isinstance(steps_per_subgoal, int) else tuple(steps_per_subgoal)
+        if not (isinstance(low, int) and isinstance(high, int) and 1 <= low <= high):
+            raise ValueError(f"steps_per_subgoal={steps_per_subgoal!r} must be a positive int or a (low, high) range with low <= high")
+        self.video_model, self.replan = video_model, replan
+        self.budget_range = (low, high)
+        self.num_frames = num_frames or video_model.num_frames
+        self._tasks = list(tasks) if tasks is not None else None
+        self.generator = torch.Generator()
+        if seed is None:
+            self.generator.seed()
+        else:
+            self.generator.manual_seed(seed)
+        #: how many plans were generated (resets and replans)
+        self.n_plans = 0
+
+    # -- specs --------------------------------------------------------------------------------
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        pixels = observation_spec[keys.PIXELS]
+        batch = pixels.shape[:-3]
+        observation_spec[keys.GOAL_PIXELS] = pixels.clone()
+        observation_spec[keys.VIDEO_PLAN] = Bounded(
+            0, 255, shape=(*batch, self.num_frames, *pixels.shape[-3:]), dtype=torch.uint8, device=pixels.device
+        )
+        for key in (keys.SUBGOAL_INDEX, keys.SUBGOAL_STEPS, keys.SUBGOAL_BUDGET):
+            observation_spec[key] = Unbounded(shape=(*batch, 1), dtype=torch.int64, device=pixels.device)
+        return observation_spec
+
+    # -- helpers ------------------------------------------------------------------------------
+    def _task_list(self, n: int) -> list[str]:
+        if self._tasks is None:
+            value = getattr(self.parent, "task_text", None)
+            if value is None:
+                raise ValueError("the env has no task_text: pass tasks=[...] to VideoSubgoalTransform")
+            self._tasks = [value] if isinstance(value, str) else list(value)
+        if len(self._tasks) == 1 and n > 1:
+            self._tasks = self._tasks * n
+        if len(self._tasks) != n:
+            raise ValueError(f"{len(self._tasks)} task texts for {n} envs; pass one per env")
+        return self._tasks
+
+    def _budgets(self, n: int) -> torch.Tensor:
+        low, high = self.budget_range
+        return torch.randint(low, high + 1, (n, 1), generator=self.generator)
+
+    def _plan(self, source: TensorDictBase, which: torch.Tensor, tasks: list[str]) -> torch.Tensor:
+        pixels = source.get(keys.PIXELS)
+        extra = {k: source.get(k)[which] for k in getattr(self.video_model, "condition_keys", ())}
+        plan = self.video_model.generate(
+            pixels[which], [t for t, w in zip(tasks, which.tolist()) if w], num_frames=self.num_frames, generator=self.generator, **extra
+        )
+        expected = (int(which.sum()), self.num_frames, *pixels.shape[-3:])
+        if plan.dtype != torch.uint8 or tuple(plan.shape) != expected:
+            raise ValueError(f"the video model returned {plan.dtype} {tuple(plan.shape)}; expected uint8 {expected}")
+        self.n_plans += int(which.sum())
+        return plan.to(pixels.device)
+
+    @staticmethod
+    def _flat(td: TensorDictBase) -> TensorDictBase:
+        return td.reshape(-1) if td.ndim else td.unsqueeze(0)
+
+    def _write(self, out: TensorDictBase, flat_state: dict[str, torch.Tensor]) -> None:
+        plan, index = flat_state[keys.VIDEO_PLAN], flat_state[keys.SUBGOAL_INDEX]
+        goal = plan[torch.arange(plan.shape[0]), index.squeeze(-1)]
+        batch = out.batch_size
+        for key, value in flat_state.items():
+            out.set(key, value.reshape(*batch, *value.shape[1:]))
+        out.set(keys.GOAL_PIXELS, goal.reshape(*batch, *goal.shape[1:]))
+
+    # -- hooks --------------------------------------------------------------------------------
+    def _reset(self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        flat_new = self._flat(tensordict_reset)
+        n = flat_new.shape[0]
+        reset = tensordict.get("_reset", None) if tensordict is not None else None
+        which = torch.ones(n, dtype=torch.bool) if reset is None else reset.reshape(n).cpu()
+        # On a partial reset TorchRL keeps the other envs' entries from before and only takes the
+        # reset envs' rows of what this returns, so those rows are the only ones computed.
+        pixels = flat_new.get(keys.PIXELS)
+        state = {
+            keys.VIDEO_PLAN: torch.zeros(n, self.num_frames, *pixels.shape[1:], dtype=torch.uint8, device=pixels.device),
+            keys.SUBGOAL_INDEX: torch.zeros(n, 1, dtype=torch.int64),
+            keys.SUBGOAL_STEPS: torch.zeros(n, 1, dtype=torch.int64),
+            keys.SUBGOAL_BUDGET: torch.ones(n, 1, dtype=torch.int64),
+        }
+        if which.any():
+            state[keys.VIDEO_PLAN][which] = self._plan(flat_new, which, self._task_list(n))
+            state[keys.SUBGOAL_INDEX][which] = 0
+            state[keys.SUBGOAL_STEPS][which] = 0
+            state[keys.SUBGOAL_BUDGET][which] = self._budgets(int(which.sum()))
+        self._write(tensordict_reset, state)
+        return tensordict_reset
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        flat_now, flat_next = self._flat(tensordict), self._flat(next_tensordict)
+        n = flat_now.shape[0]
+        plan = flat_now.get(keys.VIDEO_PLAN)
+        index = flat_now.get(keys.SUBGOAL_INDEX).clone()
+        steps = flat_now.get(keys.SUBGOAL_STEPS) + 1
+        budget = flat_now.get(keys.SUBGOAL_BUDGET).clone()
+        advance = (steps >= budget).reshape(n)
+        if advance.any():
+            index[advance] += 1
+            steps[advance] = 0
+            budget[advance] = self._budgets(int(advance.sum()))
+        exhausted = (index >= self.num_frames).reshape(n)
+        if exhausted.any():
+            if self.replan:
+                plan = plan.clone()
+                plan[exhausted] = self._plan(flat_next, exhausted, self._task_list(n))
+                index[exhausted] = 0
+            else:
+                index = index.clamp(max=self.num_frames - 1)
+        state = {keys.VIDEO_PLAN: plan, keys.SUBGOAL_INDEX: index, keys.SUBGOAL_STEPS: steps, keys.SUBGOAL_BUDGET: budget}
+        self._write(next_tensordict, state)
+        return next_tensordict
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        raise NotImplementedError("VideoSubgoalTransform only works inside an env (TransformedEnv), not on stored data")
