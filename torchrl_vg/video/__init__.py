@@ -1,6 +1,9 @@
-"""Video models: the interface and the Meta-World oracle."""
+"""Video models: the interface, an AVDC-style diffusion model, the Meta-World oracle, text encoders."""
 
+from torchrl_vg.video.avdc_unet import AVDCUnet, AVDCUnetConfig
+from torchrl_vg.video.avdc_video_model import AVDCVideoModel
 from torchrl_vg.video.oracle import OracleVideoModel
+from torchrl_vg.video.text import CLIPTextEncoder, MiniLMTextEncoder
 from torchrl_vg.video.video_model import VideoModel
 
-__all__ = ["OracleVideoModel", "VideoModel"]
+__all__ = ["AVDCUnet", "AVDCUnetConfig", "AVDCVideoModel", "CLIPTextEncoder", "MiniLMTextEncoder", "OracleVideoModel", "VideoModel"]

@@ -1,0 +1,25 @@
+# python examples/train_video_model.py [section.key=value ...]
+
+run:
+  out_dir: runs/video_model_door_open
+  seed: 0
+
+demos:                      # torchrl_vg.data.record_expert_episodes (frames only)
+  task: door-open-v3
+  n_episodes: 20
+  image_size: 64
+  camera: corner
+  dir: null                 # a folder of saved demos to use instead of recording
+
+model:                      # torchrl_vg.video.AVDCVideoModel
+  preset: small
+  num_frames: 7
+  num_inference_steps: 10
+
+train:                      # torchrl_vg.video.training.train_video_model
+  steps: 100000
+  minutes: 60               # time budget; training stops at whichever comes first
+  batch_size: 8
+  lr: 0.0003                # AVDC: 1e-4 over 60k steps; a CPU budget of ~2k steps needs more
+  sample_every: 250
+  ckpt_every: 500

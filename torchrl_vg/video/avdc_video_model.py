@@ -1,0 +1,229 @@
+"""A text-conditioned video diffusion model in AVDC's design, trained from action-free demo videos.
+
+The denoiser (:class:`~torchrl_vg.video.avdc_unet.AVDCUnet`) sees the noisy future frames beside the
+start frame; the text embedding joins the step embedding. Diffusion follows AVDC: 100 steps, cosine
+schedule (diffusers' ``squaredcos_cap_v2``), v-prediction, min-SNR(5) loss weights, targets in
+[-1, 1] and the start frame in [0, 1] (as AVDC feeds it, so that its checkpoint works unchanged),
+10 % text dropout for classifier-free guidance; DDIM sampling from diffusers.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import torch
+from diffusers import DDIMScheduler, DDPMScheduler
+from torch import nn
+
+from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.video.avdc_unet import AVDCUnet, AVDCUnetConfig
+from torchrl_vg.video.video_model import VideoModel
+
+logger = logging.getLogger(__name__)
+
+TextEncoder = Callable[[Sequence[str]], torch.Tensor]
+
+PRESETS: dict[str, AVDCUnetConfig] = {
+    # AVDC's Meta-World UnetMW (CLIP ViT-B/32 text, 128x128, 7 frames): 201M parameters.
+    "avdc": AVDCUnetConfig(),
+    # CPU, 64x64, MiniLM text: the same blocks, narrow and shallow (3.4M parameters; a train step
+    # of 8 clips of 7 frames takes ~2 s on 2 cores: the full-resolution convolutions dominate).
+    "small": AVDCUnetConfig(
+        model_channels=16,
+        channel_mult=(1, 2, 4, 4),
+        num_res_blocks=1,
+        attention_resolutions=(8,),
+        num_head_channels=16,
+        text_dim=384,
+        perceiver_depth=1,
+        perceiver_latents=16,
+        perceiver_heads=4,
+        perceiver_dim_head=32,
+        max_text_len=64,
+    ),
+}
+
+_EMA_PREFIX = "ema_model.model."  # AVDC checkpoint: ckpt["ema"] (ema_pytorch) -> GoalGaussianDiffusion.model
+
+
+class AVDCVideoModel(nn.Module, VideoModel):
+    """Imagines ``num_frames`` future frames from a start frame and a task text.
+
+    Args:
+        preset: ``"avdc"`` (AVDC's sizes and parameter names), ``"small"`` (CPU), or a config.
+
+    Keyword Args:
+        image_size: ``H`` or ``(H, W)``; divisible by the UNet's downsampling.
+        num_frames: frames per plan (7).
+        text_encoder: ``texts -> [B, L, text_dim]`` (e.g. :class:`~torchrl_vg.video.text.MiniLMTextEncoder`
+            for ``small``, :class:`~torchrl_vg.video.text.CLIPTextEncoder` for ``avdc``); created
+            on first use for ``small`` if not given.
+        num_inference_steps: DDIM steps of :meth:`generate` (a call option too).
+        guidance_weight: classifier-free guidance ``w`` (0: off); eps = (1 + w) cond - w uncond.
+        cond_drop_prob: probability of training a sample without its text (0.1).
+
+    Examples:
+        >>> import torch
+        >>> from torchrl_vg.video.avdc_unet import AVDCUnetConfig
+        >>> cfg = AVDCUnetConfig(model_channels=32, channel_mult=(1, 2), num_res_blocks=1, attention_resolutions=(2,),
+        ...     text_dim=8, perceiver_depth=1, perceiver_latents=4, perceiver_heads=2, perceiver_dim_head=8)
+        >>> model = AVDCVideoModel(cfg, image_size=16, num_frames=3, text_encoder=lambda texts: torch.ones(len(texts), 1, 8),
+        ...     num_inference_steps=2)
+        >>> start = torch.zeros(2, 3, 16, 16, dtype=torch.uint8)
+        >>> model.generate(start, ["open the door"] * 2).shape
+        torch.Size([2, 3, 3, 16, 16])
+        >>> model.loss(torch.zeros(2, 3, 3, 16, 16, dtype=torch.uint8), start, ["open the door"] * 2).shape
+        torch.Size([])
+    """
+
+    def __init__(
+        self,
+        preset: str | AVDCUnetConfig = "small",
+        *,
+        image_size: int | Sequence[int] = 64,
+        num_frames: int = 7,
+        text_encoder: TextEncoder | None = None,
+        num_train_timesteps: int = 100,
+        num_inference_steps: int = 10,
+        guidance_weight: float = 0.0,
+        cond_drop_prob: float = 0.1,
+    ) -> None:
+        super().__init__()
+        if isinstance(preset, str):
+            if preset not in PRESETS:
+                raise ValueError(f"preset={preset!r} is unknown; use one of {sorted(PRESETS)} or an AVDCUnetConfig")
+            self.preset_name, config = preset, PRESETS[preset]
+        else:
+            self.preset_name, config = "custom", preset
+        self.net = AVDCUnet(config)
+        self.image_size = as_image_size(image_size)
+        factor = self.net.downsampling
+        if any(s % factor for s in self.image_size):
+            raise ValueError(f"image_size={self.image_size} must be divisible by {factor} (the UNet halves it {len(config.channel_mult) - 1} times)")
+        if not (isinstance(num_frames, int) and num_frames >= 1):
+            raise ValueError(f"num_frames={num_frames!r} must be a positive int")
+        self.num_frames = num_frames
+        self.text_encoder = text_encoder
+        self.guidance_weight, self.cond_drop_prob = float(guidance_weight), float(cond_drop_prob)
+        self.noise_scheduler = DDPMScheduler(
+            num_train_timesteps=num_train_timesteps, beta_schedule="squaredcos_cap_v2", prediction_type="v_prediction", clip_sample=True
+        )
+        self._sampler = DDIMScheduler.from_config(self.noise_scheduler.config)
+        self.num_inference_steps = self._check_steps(num_inference_steps)
+        alphas = self.noise_scheduler.alphas_cumprod
+        snr = alphas / (1 - alphas)
+        self.register_buffer("loss_weight", snr.clamp(max=5.0) / (snr + 1), persistent=False)
+
+    # -- pieces -----------------------------------------------------------------------------------
+    def _check_steps(self, steps: int) -> int:
+        total = self.noise_scheduler.config.num_train_timesteps
+        if not (isinstance(steps, int) and 1 <= steps <= total):
+            raise ValueError(f"num_inference_steps={steps!r} must be in [1, {total}]")
+        return steps
+
+    def embed_text(self, tasks: Sequence[str]) -> torch.Tensor:
+        if self.text_encoder is None:
+            if self.net.config.text_dim != 384:
+                raise ValueError(
+                    f"this model needs {self.net.config.text_dim}-d text embeddings: pass text_encoder= "
+                    "(CLIPTextEncoder(path) for the avdc preset)"
+                )
+            from torchrl_vg.video.text import MiniLMTextEncoder
+
+            self.text_encoder = MiniLMTextEncoder()
+        emb = self.text_encoder(list(tasks)).to(self.loss_weight.device)
+        if emb.ndim != 3 or emb.shape[-1] != self.net.config.text_dim:
+            raise ValueError(f"the text encoder gave {tuple(emb.shape)}; the model needs [B, L, {self.net.config.text_dim}]")
+        return emb
+
+    def _check_frames(self, frames: torch.Tensor, name: str) -> None:
+        if frames.dtype != torch.uint8 or frames.shape[-3] != 3 or tuple(frames.shape[-2:]) != self.image_size:
+            raise ValueError(f"{name} must be uint8 [..., 3, {self.image_size[0]}, {self.image_size[1]}], got {frames.dtype} {tuple(frames.shape)}")
+
+    def _denoise(self, noisy: torch.Tensor, start: torch.Tensor, t: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([noisy, start], dim=1), t, text)
+
+    def loss(self, frames: torch.Tensor, start: torch.Tensor, tasks: Sequence[str]) -> torch.Tensor:
+        """The training loss for uint8 clips: ``frames`` ``[B, T, 3, H, W]`` after ``start`` ``[B, 3, H, W]``."""
+        self._check_frames(frames, "frames")
+        self._check_frames(start, "start")
+        b, t = frames.shape[:2]
+        x0 = frames.float().div(127.5).sub(1).reshape(b, 3 * t, *self.image_size)
+        cond = start.float().div(255)
+        text = self.embed_text(tasks)
+        if self.training and self.cond_drop_prob > 0:
+            keep = (torch.rand(b, 1, 1, device=text.device) >= self.cond_drop_prob).float()
+            text = text * keep
+        noise = torch.randn_like(x0)
+        steps = torch.randint(0, self.noise_scheduler.config.num_train_timesteps, (b,), device=x0.device)
+        noisy = self.noise_scheduler.add_noise(x0, noise, steps)
+        target = self.noise_scheduler.get_velocity(x0, noise, steps)
+        error = (self._denoise(noisy, cond, steps, text) - target).pow(2).mean(dim=(1, 2, 3))
+        return (error * self.loss_weight[steps]).mean()
+
+    # -- the VideoModel interface ------------------------------------------------------------------
+    @torch.no_grad()
+    def generate(
+        self,
+        pixels: torch.Tensor,
+        tasks: Sequence[str],
+        *,
+        num_frames: int | None = None,
+        generator: torch.Generator | None = None,
+        num_inference_steps: int | None = None,
+    ) -> torch.Tensor:
+        self.check_inputs(pixels, tasks)
+        self._check_frames(pixels, "pixels")
+        n = num_frames or self.num_frames
+        steps = self.num_inference_steps if num_inference_steps is None else self._check_steps(num_inference_steps)
+        b, device = pixels.shape[0], self.loss_weight.device
+        cond = pixels.to(device).float().div(255)
+        text = self.embed_text(tasks)
+        sample = torch.randn(b, 3 * n, *self.image_size, generator=generator).to(device)
+        self._sampler.set_timesteps(steps, device=device)
+        for t in self._sampler.timesteps:
+            step = t.expand(b).to(device)
+            out = self._denoise(sample, cond, step, text)
+            if self.guidance_weight:
+                uncond = self._denoise(sample, cond, step, text * 0)
+                out = (1 + self.guidance_weight) * out - self.guidance_weight * uncond
+            sample = self._sampler.step(out, t, sample, generator=generator).prev_sample
+        frames = sample.clamp(-1, 1).add(1).mul(127.5).round().to(torch.uint8)
+        return frames.reshape(b, n, 3, *self.image_size).to(pixels.device)
+
+    # -- AVDC's released weights ------------------------------------------------------------------
+    @classmethod
+    def from_avdc_checkpoint(cls, path: str | Path, *, text_encoder: TextEncoder | None = None, **kwargs) -> "AVDCVideoModel":
+        """Loads the EMA weights of an AVDC Meta-World checkpoint (``model-24.pt``) into the ``avdc`` preset.
+
+        AVDC trained on 128x128 centre crops of 320x240 corner-camera renders: feed it frames made
+        the same way (``make_metaworld_env(image_size=(240, 320))`` and a centre crop).
+
+        Raises:
+            FileNotFoundError: no file at ``path``.
+            ValueError: the file is not an AVDC checkpoint (unreadable, no EMA weights, or names or
+                shapes that do not match ``UnetMW``).
+        """
+        file = Path(path)
+        if not file.is_file():
+            raise FileNotFoundError(f"no AVDC checkpoint at {file}")
+        try:
+            ckpt = torch.load(file, map_location="cpu", weights_only=True)
+        except Exception as err:  # noqa: BLE001 - any unreadable file gets the same message
+            raise ValueError(f"{file} is not a readable checkpoint ({type(err).__name__}: {err})") from err
+        if not isinstance(ckpt, dict) or "ema" not in ckpt:
+            raise ValueError(f"{file} has no 'ema' entry: not an AVDC trainer checkpoint (keys: {sorted(ckpt) if isinstance(ckpt, dict) else type(ckpt)})")
+        state = {k[len(_EMA_PREFIX):]: v for k, v in ckpt["ema"].items() if k.startswith(_EMA_PREFIX) and k[len(_EMA_PREFIX):].startswith("unet.")}
+        model = cls("avdc", text_encoder=text_encoder, **{"image_size": 128, **kwargs})
+        expected = model.net.state_dict()
+        missing = sorted(set(expected) - set(state))
+        if missing:
+            raise ValueError(f"{file} lacks {len(missing)} UnetMW weights under '{_EMA_PREFIX}' (first: {missing[:3]})")
+        bad = [k for k in expected if tuple(state[k].shape) != tuple(expected[k].shape)]
+        if bad:
+            raise ValueError(f"{file}: weights with unexpected shapes, e.g. {bad[0]} {tuple(state[bad[0]].shape)} != {tuple(expected[bad[0]].shape)}")
+        model.net.load_state_dict(state)
+        logger.info("loaded AVDC EMA weights from %s (step %s)", file, ckpt.get("step"))
+        return model

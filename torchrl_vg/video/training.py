@@ -1,0 +1,161 @@
+"""Training a video model on action-free demonstrations (frames only).
+
+Each sample is a clip of one demo: a random start frame, then ``num_frames`` frames spaced uniformly
+from it to the episode's end (the success frame), shifted together by a few pixels (light
+augmentation). An EMA of the weights is kept; checkpoints and grids of generated vs real frames are
+written to the run folder as training goes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from tqdm.auto import tqdm
+
+from torchrl_vg.data.demos import ExpertEpisode
+from torchrl_vg.media import save_image_grid
+from torchrl_vg.modules.ema import PolicyEMA
+from torchrl_vg.video.avdc_unet import AVDCUnetConfig
+from torchrl_vg.video.avdc_video_model import AVDCVideoModel
+
+logger = logging.getLogger(__name__)
+
+
+def sample_clips(
+    episodes: Sequence[ExpertEpisode], batch_size: int, num_frames: int, *, shift: int = 4, generator: torch.Generator | None = None
+) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
+    """``(start [B, 3, H, W], frames [B, T, 3, H, W], tasks)`` uint8 clips from random demos.
+
+    Examples:
+        >>> import torch
+        >>> ep = ExpertEpisode(torch.arange(10, dtype=torch.uint8).view(10, 1, 1, 1).expand(10, 3, 8, 8).contiguous(), "t", "task")
+        >>> start, frames, tasks = sample_clips([ep], 2, 3, shift=0, generator=torch.Generator().manual_seed(0))
+        >>> frames.shape, bool((frames[:, -1] == 9).all())
+        (torch.Size([2, 3, 3, 8, 8]), True)
+    """
+    starts, clips, tasks = [], [], []
+    for _ in range(batch_size):
+        ep = episodes[int(torch.randint(len(episodes), (1,), generator=generator))]
+        last = ep.frames.shape[0] - 1
+        s = int(torch.randint(max(last, 1), (1,), generator=generator))
+        idx = torch.linspace(s, last, num_frames + 1).round().long()
+        clip = ep.frames[idx]
+        if shift:
+            h, w = clip.shape[-2:]
+            padded = F.pad(clip.float(), (shift,) * 4, mode="replicate")
+            dy, dx = (int(v) for v in torch.randint(2 * shift + 1, (2,), generator=generator))
+            clip = padded[..., dy : dy + h, dx : dx + w].to(torch.uint8)
+        starts.append(clip[0])
+        clips.append(clip[1:])
+        tasks.append(ep.task_text)
+    return torch.stack(starts), torch.stack(clips), tasks
+
+
+def train_video_model(
+    model: AVDCVideoModel,
+    episodes: Sequence[ExpertEpisode],
+    *,
+    steps: int,
+    out_dir: str | Path,
+    batch_size: int = 8,
+    lr: float = 1e-4,
+    time_budget_s: float | None = None,
+    sample_every: int = 250,
+    ckpt_every: int = 500,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict:
+    """Trains ``model`` on the demos' frames; returns the final stats.
+
+    Stops after ``steps`` steps or ``time_budget_s`` seconds, whichever comes first. Writes
+    ``video_model.pt`` (weights, EMA, optimiser, config) every ``ckpt_every`` steps and at the end,
+    and ``samples/step_XXXXXX.png`` grids (real frames above the EMA model's plan, from the first
+    frame of a demo) every ``sample_every`` steps.
+    """
+    if not episodes:
+        raise ValueError("no demo episodes to train on: record some with record_expert_episodes")
+    out = Path(out_dir)
+    (out / "samples").mkdir(parents=True, exist_ok=True)
+    generator = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)
+    opt = torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.99))
+    ema = PolicyEMA(model, max_decay=0.999)
+    model.train()
+    start_time, losses, step = time.perf_counter(), [], 0
+    bar = tqdm(total=steps, desc="video model", disable=not progress)
+    try:
+        while step < steps and (time_budget_s is None or time.perf_counter() - start_time < time_budget_s):
+            start, frames, tasks = sample_clips(episodes, batch_size, model.num_frames, generator=generator)
+            loss = model.loss(frames, start, tasks)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            ema.step()
+            step += 1
+            losses.append(loss.item())
+            bar.update(1)
+            bar.set_postfix(loss=f"{sum(losses[-50:]) / len(losses[-50:]):.4f}")
+            if step % sample_every == 0:
+                write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png")
+            if step % ckpt_every == 0:
+                save_video_model(model, ema, opt, step, out / "video_model.pt")
+    finally:
+        bar.close()
+    save_video_model(model, ema, opt, step, out / "video_model.pt")
+    grid = write_sample_grid(ema.module, episodes[-1], out / "generated_vs_real.png")
+    stats = {"steps": step, "seconds": time.perf_counter() - start_time, "final_loss": sum(losses[-50:]) / max(len(losses[-50:]), 1)}
+    logger.info("video model: %d steps in %.0f s, loss %.4f; grid %s", step, stats["seconds"], stats["final_loss"], grid)
+    return stats
+
+
+@torch.no_grad()
+def write_sample_grid(model: AVDCVideoModel, episode: ExpertEpisode, path: Path, *, seed: int = 0) -> Path:
+    """Real frames of ``episode`` (top) and the model's plan from its first frame (bottom)."""
+    was_training = model.training
+    model.eval()
+    last = episode.frames.shape[0] - 1
+    real = episode.frames[torch.linspace(0, last, model.num_frames + 1).round().long()]
+    plan = model.generate(real[:1], [episode.task_text], generator=torch.Generator().manual_seed(seed))[0]
+    model.train(was_training)
+    return save_image_grid([real, torch.cat([real[:1], plan])], path, scale=2)
+
+
+def save_video_model(model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, step: int, path: Path) -> None:
+    torch.save(
+        {
+            "config": dataclasses.asdict(model.net.config),
+            "image_size": list(model.image_size),
+            "num_frames": model.num_frames,
+            "step": step,
+            "model": model.state_dict(),
+            "ema": ema.module.state_dict(),
+            "optimizer": opt.state_dict(),
+        },
+        path,
+    )
+
+
+def load_video_model(path: str | Path, *, text_encoder=None, use_ema: bool = True, **kwargs) -> AVDCVideoModel:
+    """Loads a model written by :func:`train_video_model` (EMA weights by default).
+
+    Raises:
+        FileNotFoundError / ValueError: missing or unreadable checkpoint (the message names it).
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(f"no video model checkpoint at {file}; train one with examples/train_video_model.py")
+    try:
+        ckpt = torch.load(file, map_location="cpu", weights_only=True)
+        config = AVDCUnetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ckpt["config"].items()})
+    except Exception as err:  # noqa: BLE001
+        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint ({type(err).__name__}: {err})") from err
+    model = AVDCVideoModel(config, image_size=tuple(ckpt["image_size"]), num_frames=ckpt["num_frames"], text_encoder=text_encoder, **kwargs)
+    model.load_state_dict(ckpt["ema" if use_ema else "model"])
+    return model.eval()
