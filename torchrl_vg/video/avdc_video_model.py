@@ -195,8 +195,14 @@ class AVDCVideoModel(nn.Module, VideoModel):
 
     # -- AVDC's released weights ------------------------------------------------------------------
     @classmethod
-    def from_avdc_checkpoint(cls, path: str | Path, *, text_encoder: TextEncoder | None = None, **kwargs) -> "AVDCVideoModel":
+    def from_avdc_checkpoint(
+        cls, path: str | Path, *, text_encoder: TextEncoder | None = None, preset: str | AVDCUnetConfig = "avdc", **kwargs
+    ) -> "AVDCVideoModel":
         """Loads the EMA weights of an AVDC Meta-World checkpoint (``model-24.pt``) into the ``avdc`` preset.
+
+        The file is AVDC's trainer checkpoint (``step``, ``model``, ``opt``, ``ema``, ...); its
+        ``ema`` entry is an ``ema_pytorch`` state whose ``ema_model.model.unet.*`` weights are those
+        of ``UnetMW`` (``preset`` only changes for tests with smaller networks in the same format).
 
         AVDC trained on 128x128 centre crops of 320x240 corner-camera renders: feed it frames made
         the same way (``make_metaworld_env(image_size=(240, 320))`` and a centre crop).
@@ -216,7 +222,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         if not isinstance(ckpt, dict) or "ema" not in ckpt:
             raise ValueError(f"{file} has no 'ema' entry: not an AVDC trainer checkpoint (keys: {sorted(ckpt) if isinstance(ckpt, dict) else type(ckpt)})")
         state = {k[len(_EMA_PREFIX):]: v for k, v in ckpt["ema"].items() if k.startswith(_EMA_PREFIX) and k[len(_EMA_PREFIX):].startswith("unet.")}
-        model = cls("avdc", text_encoder=text_encoder, **{"image_size": 128, **kwargs})
+        model = cls(preset, text_encoder=text_encoder, **{"image_size": 128, **kwargs})
         expected = model.net.state_dict()
         missing = sorted(set(expected) - set(state))
         if missing:

@@ -1,0 +1,120 @@
+import pytest
+import torch
+
+from torchrl_vg.data.demos import ExpertEpisode
+from torchrl_vg.video import AVDCUnet, AVDCUnetConfig, AVDCVideoModel
+from torchrl_vg.video.avdc_unet import unetmw_keys_and_shapes
+from torchrl_vg.video.training import load_video_model, sample_clips, train_video_model
+
+TINY = AVDCUnetConfig(
+    model_channels=32, channel_mult=(1, 2), num_res_blocks=1, attention_resolutions=(2,), num_head_channels=16,
+    text_dim=8, perceiver_depth=1, perceiver_latents=4, perceiver_heads=2, perceiver_dim_head=8, max_text_len=8,
+)
+
+
+def text8(texts):
+    """A fixed 8-d 'embedding' per task (tests need no language model)."""
+    return torch.stack([torch.full((1, 8), float(len(t) % 7)) for t in texts])
+
+
+def tiny(**kwargs):
+    return AVDCVideoModel(TINY, image_size=16, num_frames=3, text_encoder=text8, **kwargs)
+
+
+def test_avdc_preset_has_unetmw_names_shapes_and_size():
+    net = AVDCUnet()
+    assert sum(p.numel() for p in net.parameters()) == 201_087_649
+    with open(__file__.replace("test_avdc_video_model.py", "avdc_unetmw_keys.txt")) as f:
+        reference = [tuple(line.rstrip("\n").split("\t")) for line in f]
+    assert [(k, str(s)) for k, s in unetmw_keys_and_shapes(net)] == reference
+
+
+def _avdc_format_checkpoint(path, online, ema):
+    """A checkpoint laid out as AVDC's trainer writes it (random weights)."""
+    buffers = {"betas": torch.rand(100), "alphas_cumprod": torch.rand(100)}
+    state = {"initted": torch.tensor([True]), "step": torch.tensor([60000])}
+    for prefix, net in (("online_model.", online), ("ema_model.", ema)):
+        state.update({f"{prefix}model.{k}": v for k, v in net.state_dict().items()})
+        state.update({f"{prefix}{k}": v for k, v in buffers.items()})
+    model = {f"model.{k}": v for k, v in online.state_dict().items()} | buffers
+    torch.save({"step": 24, "model": model, "opt": {"state": {}, "param_groups": []}, "ema": state, "scaler": None, "version": "0.0"}, path)
+
+
+def test_avdc_checkpoint_loader_takes_the_ema_weights(tmp_path):
+    online, ema = AVDCUnet(TINY), AVDCUnet(TINY)
+    _avdc_format_checkpoint(tmp_path / "model-24.pt", online, ema)
+    model = AVDCVideoModel.from_avdc_checkpoint(tmp_path / "model-24.pt", preset=TINY, image_size=16, num_frames=3, text_encoder=text8)
+    for (name, ours), theirs in zip(model.net.state_dict().items(), ema.state_dict().values()):
+        assert torch.equal(ours, theirs), name
+    assert not torch.equal(model.net.unet.out[2].spatial_conv.weight, online.unet.out[2].spatial_conv.weight)
+
+
+def test_avdc_checkpoint_errors_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no AVDC checkpoint"):
+        AVDCVideoModel.from_avdc_checkpoint(tmp_path / "missing.pt")
+    (tmp_path / "bad.pt").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="bad.pt is not a readable checkpoint"):
+        AVDCVideoModel.from_avdc_checkpoint(tmp_path / "bad.pt")
+    torch.save({"model": {}}, tmp_path / "noema.pt")
+    with pytest.raises(ValueError, match="has no 'ema' entry"):
+        AVDCVideoModel.from_avdc_checkpoint(tmp_path / "noema.pt")
+    torch.save({"ema": {"ema_model.model.unet.out.0.weight": torch.zeros(1)}}, tmp_path / "partial.pt")
+    with pytest.raises(ValueError, match="lacks .* UnetMW weights"):
+        AVDCVideoModel.from_avdc_checkpoint(tmp_path / "partial.pt", preset=TINY, image_size=16, text_encoder=text8)
+
+
+def test_generate_interface_and_seeding():
+    model = tiny(num_inference_steps=3).eval()
+    start = torch.randint(0, 256, (2, 3, 16, 16), dtype=torch.uint8)
+    a = model.generate(start, ["open the door", "close it"], generator=torch.Generator().manual_seed(0))
+    b = model.generate(start, ["open the door", "close it"], generator=torch.Generator().manual_seed(0))
+    assert a.shape == (2, 3, 3, 16, 16) and a.dtype == torch.uint8 and torch.equal(a, b)
+    assert model.generate(start, ["a", "b"], num_frames=5).shape == (2, 5, 3, 16, 16)
+    with pytest.raises(ValueError, match=r"pixels must be uint8 \[..., 3, 16, 16\]"):
+        model.generate(torch.zeros(1, 3, 32, 32, dtype=torch.uint8), ["a"])
+    with pytest.raises(ValueError, match="tasks must be a list of 2 strings"):
+        model.generate(start, ["only one"])
+    with pytest.raises(ValueError, match=r"image_size=\(17, 17\) must be divisible by 2"):
+        AVDCVideoModel(TINY, image_size=17, text_encoder=text8)
+    with pytest.raises(ValueError, match="preset='big' is unknown"):
+        AVDCVideoModel("big")
+
+
+def test_tiny_model_overfits_one_clip():
+    torch.manual_seed(0)
+    model = tiny(num_inference_steps=10, cond_drop_prob=0.0)
+    clip = torch.zeros(1, 3, 3, 16, 16, dtype=torch.uint8)
+    for k in range(3):  # a bright square moving right, frame by frame
+        clip[0, k, :, 6:10, 2 + 4 * k : 6 + 4 * k] = 255
+    start = torch.zeros(1, 3, 16, 16, dtype=torch.uint8)
+    opt = torch.optim.Adam(model.parameters(), lr=2e-3)
+    losses = []
+    for _ in range(300):
+        loss = model.loss(clip.expand(8, -1, -1, -1, -1), start.expand(8, -1, -1, -1), ["move right"] * 8)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert sum(losses[-20:]) < 0.3 * sum(losses[:20])
+    model.eval()
+    sample = model.generate(start, ["move right"], generator=torch.Generator().manual_seed(1)).float()
+    error = (sample - clip.float()).abs().mean()
+    blank = clip.float().mean()  # the error of predicting an empty scene
+    assert error < 0.5 * blank, (error, blank)
+
+
+def test_clips_end_at_the_episode_end_and_training_writes_its_outputs(tmp_path):
+    frames = torch.arange(12, dtype=torch.uint8).view(12, 1, 1, 1).expand(12, 3, 16, 16).contiguous()
+    ep = ExpertEpisode(frames * 20, "door-open-v3", "open the door")
+    start, clips, tasks = sample_clips([ep], 16, 3, shift=0, generator=torch.Generator().manual_seed(0))
+    assert (clips[:, -1] == 220).all() and (start <= clips[:, 0]).all() and tasks == ["open the door"] * 16
+    model = tiny(num_inference_steps=2)
+    stats = train_video_model(model, [ep], steps=2, out_dir=tmp_path, batch_size=2, sample_every=1, ckpt_every=2, progress=False)
+    assert stats["steps"] == 2
+    assert (tmp_path / "generated_vs_real.png").stat().st_size > 0 and len(list((tmp_path / "samples").glob("*.png"))) == 2
+    loaded = load_video_model(tmp_path / "video_model.pt", text_encoder=text8, num_inference_steps=2)
+    g = lambda: torch.Generator().manual_seed(0)  # noqa: E731
+    assert torch.equal(loaded.generate(start[:1], ["a"], generator=g()), loaded.generate(start[:1], ["a"], generator=g()))
+    with pytest.raises(ValueError, match="not a torchrl_vg video model checkpoint"):
+        (tmp_path / "junk.pt").write_bytes(b"junk")
+        load_video_model(tmp_path / "junk.pt")
