@@ -10,9 +10,9 @@ sample() time to set beside the train step.)
 
 from __future__ import annotations
 
+from _timing import median_seconds  # bench/ is on sys.path when a bench runs as a script
+
 import argparse
-import statistics
-import time
 
 import torch
 from tensordict import TensorDict
@@ -22,15 +22,6 @@ from torchrl_vg.modules import ChunkedDiffusionActor
 from torchrl_vg.objectives import ChunkedDiffusionLoss
 
 
-def timed(fn, repeats: int, warmup: int = 1) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -65,12 +56,12 @@ def main() -> None:
                 loss.backward()
                 opt.step()
 
-            train = timed(train_step, args.repeats)
+            train = median_seconds(train_step, args.repeats)
             pix, goal = batch["pixels"][:1], batch["goal_pixels"][:1]
-            ddim = timed(lambda: actor.sample_chunk(pix, goal, num_inference_steps=8), args.repeats * 4, warmup=3)
+            ddim = median_seconds(lambda: actor.sample_chunk(pix, goal, num_inference_steps=8), args.repeats * 4, warmup=3)
             ddpm_actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, scheduler="ddpm", num_inference_steps=100)
             ddpm_actor.load_state_dict(actor.state_dict())
-            ddpm = timed(lambda: ddpm_actor.sample_chunk(pix, goal), max(args.repeats // 2, 2))
+            ddpm = median_seconds(lambda: ddpm_actor.sample_chunk(pix, goal), max(args.repeats // 2, 2))
             params = sum(p.numel() for p in actor.parameters()) / 1e6
             print(f"{preset:>6} {size:>5} {params:>7.1f}M {train:>8.3f} {ddim * 1e3:>10.1f} {ddpm * 1e3:>12.1f} {ddpm / ddim:>10.1f}")
 

@@ -11,9 +11,9 @@ by bench/policy_speed.py once the policy exists.
 
 from __future__ import annotations
 
+from _timing import median_seconds  # bench/ is on sys.path when a bench runs as a script
+
 import argparse
-import statistics
-import time
 
 import torch
 from tensordict import TensorDict
@@ -33,14 +33,6 @@ def episode(length: int, size: int, uid: int) -> TensorDict:
     )
 
 
-def timed(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -61,7 +53,7 @@ def main() -> None:
         for uid in range(args.episodes):
             one["pixels"][0, 0, 0, 0] = uid % 256  # distinct episodes, cheap to make
             rb.extend(one)
-        ours = timed(rb.sample, args.repeats)
+        ours = median_seconds(rb.sample, args.repeats)
         stats = rb.stats()["pools"]["all"]
         per_frame = stats["bytes_per_frame"]
         del rb
@@ -80,7 +72,7 @@ def main() -> None:
             batch = plain.sample().view(args.batch, args.horizon + 1)
             return batch["pixels"][:, 0], batch["pixels"][:, -1], batch["action"][:, :-1]
 
-        base = timed(plain_sample, max(args.repeats // 3, 3))
+        base = median_seconds(plain_sample, max(args.repeats // 3, 3))
         del plain
         print(f"{size:>5} {ours * 1e3:>8.2f} {base * 1e3:>15.2f} {base / ours:>11.1f} {per_frame:>12d} {per_frame / (3 * size * size):>7.4f}")
 

@@ -10,9 +10,9 @@ tens of minutes on this CPU, so its figures are extrapolated from timed denoiser
 
 from __future__ import annotations
 
+from _timing import median_seconds  # bench/ is on sys.path when a bench runs as a script
+
 import argparse
-import statistics
-import time
 
 import torch
 
@@ -22,14 +22,6 @@ from torchrl_vg.video.avdc_video_model import PRESETS
 SIZES = {"small": 64, "avdc": 128}
 
 
-def median_time(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -52,12 +44,12 @@ def main() -> None:
             t = torch.full((batch,), 50)
             text = torch.zeros(batch, 1, dim)
             with torch.no_grad():
-                per_pass = median_time(lambda: model.net(x, t, text), 1 if preset == "avdc" else args.repeats)
+                per_pass = median_seconds(lambda: model.net(x, t, text), 1 if preset == "avdc" else args.repeats)
             start = torch.zeros(batch, 3, size, size, dtype=torch.uint8)
             for steps in args.steps:
                 timed = ""
                 if preset != "avdc":
-                    seconds = median_time(lambda: model.generate(start, ["open the door"] * batch, num_inference_steps=steps), 1)
+                    seconds = median_seconds(lambda: model.generate(start, ["open the door"] * batch, num_inference_steps=steps), 1)
                     timed = f"{batch / seconds:.3f}"
                 print(f"{preset:>6} {size:>5} {batch:>5} {steps:>5} {per_pass:>8.3f} {batch / (steps * per_pass):>18.4f} {timed:>16}")
 

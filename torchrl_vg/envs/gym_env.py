@@ -178,7 +178,4 @@ def make_gym_env(
         terminate_on_success=terminate_on_success,
         close_fn=close_fn,
     )
-    env = to_torchrl(wrapped, device=device)
-    if seed is not None:
-        env.set_seed(seed)
-    return env
+    return to_torchrl(wrapped, device=device, seed=seed)

@@ -285,7 +285,4 @@ def make_metaworld_env(
         terminate_on_success=terminate_on_success,
         sim_state=sim_state,
     )
-    env = to_torchrl(gym_env, device=device)
-    if seed is not None:
-        env.set_seed(seed)
-    return env
+    return to_torchrl(gym_env, device=device, seed=seed)

@@ -159,8 +159,9 @@ class PixelTaskWrapper(gym.Wrapper):
         return super().close()
 
 
-def to_torchrl(env: PixelTaskWrapper, *, device: str | torch.device = "cpu") -> GymWrapper:
-    """Wraps a :class:`PixelTaskWrapper` in TorchRL's ``GymWrapper`` with a bool ``"success"`` entry.
+def to_torchrl(env: PixelTaskWrapper, *, device: str | torch.device = "cpu", seed: int | None = None) -> GymWrapper:
+    """Wraps a :class:`PixelTaskWrapper` in TorchRL's ``GymWrapper`` with a bool ``"success"`` entry
+    (seeded with ``env.set_seed(seed)`` when ``seed`` is given).
 
     The returned env forwards unknown attributes to the gymnasium env, so ``env.task_text`` and
     ``env.task_name`` work on it (and, as lists, on ``SerialEnv``/``ParallelEnv`` of it).
@@ -181,4 +182,6 @@ def to_torchrl(env: PixelTaskWrapper, *, device: str | torch.device = "cpu") -> 
         [keys.SUCCESS], spec=[Categorical(2, shape=(1,), dtype=torch.bool, device=device)]
     )
     torchrl_env.set_info_dict_reader(reader)
+    if seed is not None:
+        torchrl_env.set_seed(seed)
     return torchrl_env
