@@ -1,0 +1,77 @@
+import functools
+
+import pytest
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from torchrl_vg.collectors import VideoGuidedCollector
+from torchrl_vg.data import HindsightReplayBuffer
+from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.video import VideoModel
+
+pytestmark = pytest.mark.metaworld
+
+
+class StillModel(VideoModel):
+    num_frames = 2
+
+    def generate(self, pixels, tasks, *, num_frames=None, generator=None):
+        self.check_inputs(pixels, tasks)
+        return pixels.unsqueeze(1).expand(-1, num_frames or self.num_frames, -1, -1, -1).clone()
+
+
+class GoalDifference(nn.Module):
+    """A stand-in goal-conditioned policy: moves by the mean colour difference to the goal."""
+
+    def forward(self, pixels, goal):
+        d = (goal.float() - pixels.float()).mean(dim=(-1, -2, -3), keepdim=False)
+        return torch.stack([d, d, d, d], -1).clamp(-1, 1)
+
+
+def make_collector(tasks, **kwargs):
+    make = {text: functools.partial(make_metaworld_env, name, image_size=16, max_episode_steps=10) for name, text in tasks}
+    buffer = HindsightReplayBuffer({"random": 50, "video": 50}, horizon=4, batch_size=64, random_fraction=0.3, max_episode_steps=10, seed=0)
+    policy = TensorDictModule(GoalDifference(), in_keys=["pixels", "goal_pixels"], out_keys=["action"])
+    collector = VideoGuidedCollector(
+        make, StillModel(), policy, buffer, episode_steps=10, n_random_init=3, n_random_extra=2,
+        random_every=4, video_every=2, steps_per_subgoal=3, random_policy_kwargs={"chunk_len": 4, "gripper_dims": (3,)}, **kwargs,
+    )
+    return collector, buffer
+
+
+def test_schedule_counts_and_source_tags():
+    collector, buffer = make_collector([("door-open-v3", "open the door")])
+    collector.bootstrap()
+    assert buffer.stats()["pools"]["random"]["episodes"] == 3 and buffer.stats()["pools"]["video"]["episodes"] == 0
+    counts = [collector.step(i) for i in range(1, 9)]
+    # video every 2 iterations (2, 4, 6, 8), 2 more random every 4 (4, 8)
+    assert sum(c["video"] for c in counts) == 4 and sum(c["random"] for c in counts) == 4
+    stats = buffer.stats()["pools"]
+    assert stats["random"]["episodes"] == 7 and stats["video"]["episodes"] == 4
+    assert stats["video"]["frames"] == 4 * 11
+    summary = collector.summary()["open the door"]
+    assert summary["video_episodes"] == 4 and summary["random_episodes"] == 7 and summary["video_frames"] == 40
+    batch = buffer.sample()
+    assert batch["from_random_pool"].any() and (~batch["from_random_pool"]).any()
+    assert [i for i, _ in collector.stats["open the door"]["video"].history] == [2, 4, 6, 8]
+    collector.shutdown()
+
+
+def test_multi_task_shares_one_buffer():
+    collector, buffer = make_collector([("door-open-v3", "open the door"), ("handle-press-v3", "press the handle down")])
+    collector.bootstrap()
+    collector.step(2)
+    assert buffer.tasks == ["open the door", "press the handle down"]
+    assert set(buffer.sample(256)["task_id"].tolist()) == {0, 1}
+    state = collector.state_dict()
+    again, _ = make_collector([("door-open-v3", "open the door"), ("handle-press-v3", "press the handle down")])
+    again.load_state_dict(state)
+    assert again.summary() == collector.summary() and again.iteration == 2
+    collector.shutdown()
+    again.shutdown()
+
+
+def test_buffer_without_pools_is_refused():
+    with pytest.raises(ValueError, match="random_fraction=0.3"):
+        VideoGuidedCollector({}, StillModel(), None, HindsightReplayBuffer(5, max_episode_steps=10))

@@ -1,0 +1,185 @@
+"""Collection on the paper's schedule: random-chunk exploration and video-guided rollouts.
+
+Each task gets two TorchRL ``Collector``s over its own env: one runs :class:`ChunkedRandomPolicy`,
+the other the goal-conditioned actor (EMA weights) with :class:`VideoSubgoalTransform` goals from
+the video model. Every batch a collector yields is exactly one whole episode (``frames_per_batch``
+equals the episode length), which goes into the :class:`HindsightReplayBuffer` tagged by source.
+
+Schedule (Algorithm 1, with the paper's names): ``n_random_init`` random episodes per task before
+training (n_r), ``n_random_extra`` more every ``random_every`` iterations (n_r', q_r), and one
+video-guided episode per task every ``video_every`` iterations (q_v).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.collectors import Collector
+from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
+
+from torchrl_vg import keys
+from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
+from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
+from torchrl_vg.exploration.chunked_random_policy import ChunkedRandomPolicy
+from torchrl_vg.video.video_model import VideoModel
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class ModeStats:
+    """Counts of one collection mode for one task."""
+
+    episodes: int = 0
+    frames: int = 0
+    successes: int = 0
+    #: (train iteration, success) of each episode, for the exploration curve
+    history: list[tuple[int, bool]] = field(default_factory=list)
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.episodes if self.episodes else 0.0
+
+
+class VideoGuidedCollector:
+    """Alternates random and video-guided collection into one shared replay buffer.
+
+    Args:
+        make_envs: task text -> a callable building that task's env (``make_metaworld_env`` or
+            ``make_gym_env`` with the episode length as its step limit).
+        video_model: any :class:`~torchrl_vg.video.VideoModel`.
+        policy: the goal-conditioned policy that acts in video-guided episodes: reads
+            ``"pixels"``, ``"goal_pixels"`` (and ``"is_init"``), writes ``"action"`` (e.g.
+            ``ema.module.as_multistep()``). Its weights are read at every rollout (with
+            :class:`~torchrl_vg.modules.PolicyEMA`, read ``ema.module`` before :meth:`step` so that
+            the averaged weights are copied in).
+        buffer: the replay buffer (two pools: ``random_fraction`` set).
+
+    Keyword Args:
+        episode_steps: steps per episode (the envs' step limit; 120 in the paper).
+        n_random_init, n_random_extra, random_every, video_every: the schedule (see module doc).
+        random_policy_kwargs: arguments of :class:`ChunkedRandomPolicy` (chunk_len, sigma, low,
+            high, gripper_dims).
+        steps_per_subgoal: env steps per plan frame in video-guided episodes.
+        seed: seeds the envs, the random policies and the subgoal budgets.
+
+    Examples:
+        See ``tests/collectors/test_video_guided_collector.py`` and ``examples/metaworld_door_open.py``.
+    """
+
+    def __init__(
+        self,
+        make_envs: Mapping[str, Callable[[], EnvBase]],
+        video_model: VideoModel,
+        policy: TensorDictModuleBase,
+        buffer: HindsightReplayBuffer,
+        *,
+        episode_steps: int = 120,
+        n_random_init: int = 200,
+        n_random_extra: int = 10,
+        random_every: int = 500,
+        video_every: int = 200,
+        random_policy_kwargs: Mapping | None = None,
+        steps_per_subgoal: int | tuple[int, int] = (32, 48),
+        seed: int = 0,
+    ) -> None:
+        if buffer.random_fraction is None:
+            raise ValueError("the buffer must keep random and video pools: HindsightReplayBuffer(..., random_fraction=0.3)")
+        for name, value in (("random_every", random_every), ("video_every", video_every), ("episode_steps", episode_steps)):
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name}={value!r} must be a positive int")
+        self.buffer, self.episode_steps = buffer, episode_steps
+        self.n_random_init, self.n_random_extra = n_random_init, n_random_extra
+        self.random_every, self.video_every = random_every, video_every
+        self.tasks = list(make_envs)
+        self.stats = {task: {"random": ModeStats(), "video": ModeStats()} for task in self.tasks}
+        self._collectors: dict[tuple[str, str], Collector] = {}
+        self._iterators: dict[tuple[str, str], object] = {}
+        self.random_policies: dict[str, ChunkedRandomPolicy] = {}
+        self.transforms: dict[str, VideoSubgoalTransform] = {}
+        for i, (task, make_env) in enumerate(make_envs.items()):
+            random_env = TransformedEnv(make_env(), InitTracker())
+            random_env.set_seed(seed + 1000 * i)
+            policy_r = ChunkedRandomPolicy(random_env.action_spec, seed=seed + 1000 * i, **dict(random_policy_kwargs or {}))
+            self.random_policies[task] = policy_r
+            transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task], seed=seed + 1000 * i + 1)
+            self.transforms[task] = transform
+            video_env = TransformedEnv(make_env(), Compose(InitTracker(), transform))
+            video_env.set_seed(seed + 1000 * i + 500)
+            for mode, env, pol in (("random", random_env, policy_r), ("video", video_env, policy)):
+                self._collectors[task, mode] = Collector(
+                    env, pol, frames_per_batch=episode_steps, total_frames=-1, auto_register_policy_transforms=False
+                )
+        self.iteration = 0
+
+    def _collect(self, task: str, mode: str, n_episodes: int) -> None:
+        key = (task, mode)
+        if key not in self._iterators:
+            self._iterators[key] = iter(self._collectors[key])
+        stats = self.stats[task][mode]
+        for _ in range(n_episodes):
+            batch = next(self._iterators[key])
+            done = batch.get(("next", keys.DONE)).reshape(-1)
+            if not done[-1]:
+                raise RuntimeError(
+                    f"a {mode} batch of {task!r} did not end an episode: make its env with max_episode_steps={self.episode_steps}"
+                )
+            self.buffer.extend(batch, source=mode, task=task)
+            success = bool(batch.get(("next", keys.SUCCESS)).any())
+            stats.episodes += 1
+            stats.frames += batch.numel()
+            stats.successes += int(success)
+            stats.history.append((self.iteration, success))
+
+    def bootstrap(self) -> None:
+        """The initial random episodes (``n_random_init`` per task)."""
+        for task in self.tasks:
+            logger.info("collecting %d random episodes of %r", self.n_random_init, task)
+            self._collect(task, "random", self.n_random_init)
+
+    def step(self, iteration: int) -> dict[str, int]:
+        """Collects what the schedule asks for at train ``iteration``; returns episodes per mode."""
+        self.iteration = iteration
+        done = {"random": 0, "video": 0}
+        if iteration % self.video_every == 0:
+            for task in self.tasks:
+                self._collect(task, "video", 1)
+                done["video"] += 1
+        if self.n_random_extra and iteration % self.random_every == 0:
+            for task in self.tasks:
+                self._collect(task, "random", self.n_random_extra)
+                done["random"] += self.n_random_extra
+        return done
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """Per task and mode: episodes, frames, success rate."""
+        return {
+            task: {f"{mode}_{k}": v for mode, s in modes.items() for k, v in (("episodes", s.episodes), ("frames", s.frames), ("success_rate", s.success_rate))}
+            for task, modes in self.stats.items()
+        }
+
+    def state_dict(self) -> dict:
+        return {
+            "iteration": self.iteration,
+            "stats": {t: {m: [s.episodes, s.frames, s.successes, [list(h) for h in s.history]] for m, s in modes.items()} for t, modes in self.stats.items()},
+            "random_generators": {t: p.generator.get_state() for t, p in self.random_policies.items()},
+            "subgoal_generators": {t: tr.generator.get_state() for t, tr in self.transforms.items()},
+        }
+
+    def load_state_dict(self, state: Mapping) -> None:
+        self.iteration = int(state["iteration"])
+        for task, modes in state["stats"].items():
+            for mode, (episodes, frames, successes, history) in modes.items():
+                self.stats[task][mode] = ModeStats(episodes, frames, successes, [(int(i), bool(s)) for i, s in history])
+        for task, g in state["random_generators"].items():
+            self.random_policies[task].generator.set_state(g)
+        for task, g in state["subgoal_generators"].items():
+            self.transforms[task].generator.set_state(g)
+
+    def shutdown(self) -> None:
+        for collector in self._collectors.values():
+            collector.shutdown()
