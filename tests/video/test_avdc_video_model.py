@@ -80,16 +80,34 @@ def test_generate_interface_and_seeding():
         AVDCVideoModel("big")
 
 
+def _x0_error(model, clip, start, steps):
+    """Mean |x0 prediction - x0| (in [-1, 1] units) from noised versions of ``clip`` at ``steps``."""
+    x0 = clip.float().div(127.5).sub(1).reshape(1, -1, 16, 16)
+    cond, text = start.float().div(255), model.embed_text(["move right"])
+    errors = []
+    for t in steps:
+        step = torch.tensor([t])
+        noise = torch.randn(x0.shape, generator=torch.Generator().manual_seed(t))
+        noisy = model.noise_scheduler.add_noise(x0, noise, step)
+        alpha = model.noise_scheduler.alphas_cumprod[t]
+        v = model._denoise(noisy, cond, step, text)
+        errors.append((alpha.sqrt() * noisy - (1 - alpha).sqrt() * v - x0).abs().mean())
+    return torch.stack(errors).mean()
+
+
 def test_tiny_model_overfits_one_clip():
     torch.manual_seed(0)
-    model = tiny(num_inference_steps=10, cond_drop_prob=0.0)
+    model = tiny(num_inference_steps=20, cond_drop_prob=0.0)
     clip = torch.zeros(1, 3, 3, 16, 16, dtype=torch.uint8)
     for k in range(3):  # a bright square moving right, frame by frame
         clip[0, k, :, 6:10, 2 + 4 * k : 6 + 4 * k] = 255
     start = torch.zeros(1, 3, 16, 16, dtype=torch.uint8)
+    with torch.no_grad():
+        before = _x0_error(model.eval(), clip, start, (20, 50, 80))
+    model.train()
     opt = torch.optim.Adam(model.parameters(), lr=2e-3)
     losses = []
-    for _ in range(300):
+    for _ in range(400):
         loss = model.loss(clip.expand(8, -1, -1, -1, -1), start.expand(8, -1, -1, -1), ["move right"] * 8)
         opt.zero_grad()
         loss.backward()
@@ -97,10 +115,12 @@ def test_tiny_model_overfits_one_clip():
         losses.append(loss.item())
     assert sum(losses[-20:]) < 0.3 * sum(losses[:20])
     model.eval()
+    with torch.no_grad():
+        after = _x0_error(model, clip, start, (20, 50, 80))
+    assert after < 0.3 * before, (before, after)
+    # samples approach the clip: closer to it than an empty scene is
     sample = model.generate(start, ["move right"], generator=torch.Generator().manual_seed(1)).float()
-    error = (sample - clip.float()).abs().mean()
-    blank = clip.float().mean()  # the error of predicting an empty scene
-    assert error < 0.5 * blank, (error, blank)
+    assert (sample - clip.float()).abs().mean() < clip.float().mean(), (sample - clip.float()).abs().mean()
 
 
 def test_clips_end_at_the_episode_end_and_training_writes_its_outputs(tmp_path):

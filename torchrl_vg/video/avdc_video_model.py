@@ -110,7 +110,9 @@ class AVDCVideoModel(nn.Module, VideoModel):
         self.noise_scheduler = DDPMScheduler(
             num_train_timesteps=num_train_timesteps, beta_schedule="squaredcos_cap_v2", prediction_type="v_prediction", clip_sample=True
         )
-        self._sampler = DDIMScheduler.from_config(self.noise_scheduler.config)
+        # "trailing" spacing starts sampling at the last training step (t = 99), where the cosine
+        # schedule has no signal left, as AVDC's DDIM does; "leading" would start at t = 90.
+        self._sampler = DDIMScheduler.from_config(self.noise_scheduler.config, timestep_spacing="trailing")
         self.num_inference_steps = self._check_steps(num_inference_steps)
         alphas = self.noise_scheduler.alphas_cumprod
         snr = alphas / (1 - alphas)
