@@ -74,4 +74,4 @@ def test_multi_task_shares_one_buffer():
 
 def test_buffer_without_pools_is_refused():
     with pytest.raises(ValueError, match="random_fraction=0.3"):
-        VideoGuidedCollector({}, StillModel(), None, HindsightReplayBuffer(5, max_episode_steps=10))
+        VideoGuidedCollector({}, StillModel(), None, HindsightReplayBuffer(5, horizon=4, max_episode_steps=10))
