@@ -21,6 +21,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Bounded, TensorSpec
 
 from torchrl_vg import keys
+from torchrl_vg.modules.action_normalizer import action_bounds
 
 
 class ChunkedRandomPolicy(TensorDictModuleBase):
@@ -71,8 +72,7 @@ class ChunkedRandomPolicy(TensorDictModuleBase):
         if sigma < 0:
             raise ValueError(f"sigma={sigma!r} must be >= 0")
         dim = action_spec.shape[-1]
-        spec_low = action_spec.space.low.reshape(-1, dim)[0].float()
-        spec_high = action_spec.space.high.reshape(-1, dim)[0].float()
+        spec_low, spec_high = action_bounds(action_spec)
         self.register_buffer("spec_low", spec_low)
         self.register_buffer("spec_high", spec_high)
         mean_low = spec_low if low is None else torch.as_tensor(low, dtype=torch.float32).expand(dim).clone()

@@ -31,6 +31,7 @@ from torchrl.modules.tensordict_module.actors import MultiStepActorWrapper
 
 from torchrl_vg import keys
 from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.modules.action_normalizer import ActionNormalizer, action_bounds
 from torchrl_vg.modules.conditional_unet1d import ConditionalUnet1D
 from torchrl_vg.modules.image_encoder import ImageEncoder
 
@@ -103,8 +104,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         super().__init__()
         if not isinstance(action_spec, Bounded):
             raise TypeError(f"the action spec must be Bounded (got {type(action_spec).__name__}): actions are normalised by its bounds")
-        low = action_spec.space.low.reshape(-1, action_spec.shape[-1])[0].float()
-        high = action_spec.space.high.reshape(-1, action_spec.shape[-1])[0].float()
+        low, high = action_bounds(action_spec)
         if not (torch.isfinite(low).all() and torch.isfinite(high).all() and (high > low).all()):
             raise ValueError(f"the action spec bounds low={low.tolist()} high={high.tolist()} must be finite with high > low")
         if isinstance(preset, str):
@@ -124,8 +124,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         if scheduler not in ("ddim", "ddpm"):
             raise ValueError(f"scheduler={scheduler!r} must be 'ddim' or 'ddpm'")
         self.horizon, self.n_action_steps, self.action_dim = horizon, n_action_steps, low.numel()
-        self.register_buffer("action_low", low)
-        self.register_buffer("action_high", high)
+        self.action_norm = ActionNormalizer(low, high)
 
         encoders = [
             ImageEncoder(preset.encoder, num_keypoints=preset.num_keypoints, feature_dim=preset.feature_dim, small_channels=preset.small_channels)
@@ -170,11 +169,11 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
 
     def normalize(self, action: torch.Tensor) -> torch.Tensor:
         """Env units -> [-1, 1] by the action spec's bounds."""
-        return (action - self.action_low) / (self.action_high - self.action_low) * 2 - 1
+        return self.action_norm.normalize(action)
 
     def denormalize(self, action: torch.Tensor) -> torch.Tensor:
         """[-1, 1] -> env units (clamped to the bounds, so actions always lie in the spec)."""
-        return (action.clamp(-1, 1) + 1) / 2 * (self.action_high - self.action_low) + self.action_low
+        return self.action_norm.denormalize(action)
 
     def _check_images(self, pixels: torch.Tensor, name: str) -> None:
         if pixels.dtype != torch.uint8 or pixels.ndim < 3 or pixels.shape[-3] != 3:

@@ -18,6 +18,7 @@ from torchrl.data import Bounded, Categorical, OneHot, TensorSpec
 
 from torchrl_vg import keys
 from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.modules.action_normalizer import ActionNormalizer, action_bounds
 from torchrl_vg.modules.image_encoder import ENCODERS, ImageEncoder
 
 
@@ -73,10 +74,8 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         else:
             if not isinstance(action_spec, Bounded):
                 raise TypeError(f"continuous actions need a Bounded spec, got {type(action_spec).__name__}")
-            dim = action_spec.shape[-1]
-            self.register_buffer("action_low", action_spec.space.low.reshape(-1, dim)[0].float())
-            self.register_buffer("action_high", action_spec.space.high.reshape(-1, dim)[0].float())
-            out_dim = dim
+            self.action_norm = ActionNormalizer(*action_bounds(action_spec))
+            out_dim = action_spec.shape[-1]
         self.encoder = ImageEncoder(encoder, feature_dim=feature_dim, in_channels=6)
         if min(self.image_size) < self.encoder.min_size:
             raise ValueError(f"image_size={self.image_size} is too small for the {encoder!r} encoder (>= {self.encoder.min_size})")
@@ -96,10 +95,10 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         return self.mlp(self.encoder(torch.cat([pixels, goal_pixels], dim=-3)))
 
     def normalize(self, action: torch.Tensor) -> torch.Tensor:
-        return (action - self.action_low) / (self.action_high - self.action_low) * 2 - 1
+        return self.action_norm.normalize(action)
 
     def denormalize(self, action: torch.Tensor) -> torch.Tensor:
-        return (action.clamp(-1, 1) + 1) / 2 * (self.action_high - self.action_low) + self.action_low
+        return self.action_norm.denormalize(action)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         pixels, goal = tensordict.get(keys.PIXELS), tensordict.get(keys.GOAL_PIXELS)
