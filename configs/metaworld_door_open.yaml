@@ -1,9 +1,16 @@
-# python examples/metaworld_door_open.py [section.key=value ...]
-# Sections mirror the torchrl_vg helpers they feed.
+# python examples/metaworld_door_open.py [word=value ...] [section.key=value ...]
+#   words: preset=paper|small|smoke  video=trained|oracle|<checkpoint.pt>|avdc:<model-24.pt>
+#          task=<meta-world task>  out_dir=<folder>  resume=true  ablation=<name>  device=cpu|cuda
+# Order: this file, then the preset, then the ablation, then the command line.
+# Sections mirror the torchrl_vg components they feed.
 
 run:
-  out_dir: runs/metaworld_door_open   # results, videos and demos go here
+  out_dir: runs/metaworld_door_open   # results, videos, checkpoints, logs
   seed: 0
+  preset: auto            # paper where CUDA is available, small otherwise
+  ablation: none          # see `ablations` below
+  resume: false           # continue the run in out_dir from its last checkpoint
+  device: auto            # policy training device: cuda if available
 
 env:                      # torchrl_vg.envs.make_metaworld_env
   task: door-open-v3
@@ -14,3 +21,108 @@ env:                      # torchrl_vg.envs.make_metaworld_env
 demos:                    # torchrl_vg.data.record_expert_episodes (action-free, for the video model)
   n_episodes: 20          # the paper uses 15-20 per task
   max_episode_steps: 200
+
+video:                    # the video model that plans subgoals
+  model: trained          # trained (train one from the demos, cached) | oracle | path to our checkpoint | avdc:<path to AVDC's model-24.pt>
+  preset: avdc            # AVDCVideoModel preset when training one: avdc | small
+  minutes: 600            # training budget when training one
+  batch_size: 8
+  lr: 0.0001
+  num_inference_steps: 10 # DDIM steps per plan
+  cache_dir: runs/video_models   # trained video models are kept here and reused by later runs
+
+policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalConditionedMLPActor)
+  kind: diffusion         # diffusion | mlp (the single-action ablation)
+  preset: paper           # paper (87M, ResNet18) | small (CPU)
+  horizon: 16             # h: actions predicted per call
+  n_action_steps: 8       # executed per call
+  num_inference_steps: 8  # DDIM steps
+
+explore:                  # torchrl_vg.collectors.VideoGuidedCollector
+  n_random_init: 200      # n_r: random episodes per task before training
+  n_random_extra: 10      # n_r': more every random_every iterations
+  random_every: 500       # q_r
+  video_every: 200        # q_v: one video-guided episode per task (0: never)
+  chunk_len: 24           # l_c of the random-chunk policy
+  sigma: 0.003
+  steps_per_subgoal: [32, 48]   # env steps per plan frame (4-6 policy calls of 8 actions)
+
+buffer:                   # torchrl_vg.data.HindsightReplayBuffer
+  capacity: 500           # episodes per pool (FIFO)
+  random_fraction: 0.3    # batch share of the random pool
+  storage: memory         # memory | memmap
+
+train:                    # torchrl_vg.trainers.VideoGuidedTrainer
+  warm_start_steps: 10000 # N_r: updates on random data only
+  iterations: 200000      # N
+  batch_size: 64
+  lr: 0.0001
+  grad_clip: 1.0
+  eval_every: 10000       # iterations between evaluations
+  ckpt_every: 5000        # updates between checkpoints
+  log_every: 100
+  minutes: null           # wall-time budget (bootstrap included); null: all the iterations
+
+eval:                     # torchrl_vg.evaluation.evaluate
+  n_episodes: 25
+  n_videos: 3             # side-by-side videos (plan | rollout) per evaluation
+  seed: 1000              # fixed layouts, disjoint from the training seeds
+
+log:
+  backends: [csv, wandb]  # TorchRL loggers; csv needs nothing, wandb runs offline by default
+  wandb_mode: offline     # offline | online
+  wandb_project: torchrl_vg
+
+presets:
+  paper: {}               # the paper's hyperparameters (a GPU: ~1 day)
+  small:                  # CPU, 2 cores: about 1 h for the video model + 2 h for the policy
+    env.image_size: 64
+    policy.preset: small
+    video.preset: small
+    video.minutes: 60
+    video.lr: 0.0003
+    explore.n_random_init: 100
+    explore.n_random_extra: 5
+    explore.random_every: 250
+    explore.video_every: 100
+    buffer.capacity: 300
+    train.warm_start_steps: 3000
+    train.iterations: 30000
+    train.eval_every: 2500
+    train.ckpt_every: 2500
+  smoke:                  # the test suite: everything once, in well under a minute
+    env.image_size: 32
+    env.max_episode_steps: 24
+    demos.n_episodes: 2
+    video.model: oracle
+    video.preset: small
+    video.minutes: 0.05
+    policy.preset: small
+    explore.n_random_init: 2
+    explore.n_random_extra: 1
+    explore.random_every: 4
+    explore.video_every: 3
+    explore.chunk_len: 8
+    explore.steps_per_subgoal: 6
+    buffer.capacity: 10
+    train.warm_start_steps: 4
+    train.iterations: 8
+    train.batch_size: 8
+    train.eval_every: 4
+    train.ckpt_every: 6
+    train.log_every: 2
+    eval.n_episodes: 2
+    eval.n_videos: 1
+    log.backends: [csv]
+
+ablations:                # the paper's ablations (Section 5)
+  none: {}
+  no_bootstrap:           # no random exploration before training (and no warm start)
+    explore.n_random_init: 0
+    train.warm_start_steps: 0
+  no_extra_random:        # only the initial random episodes
+    explore.n_random_extra: 0
+  no_video:               # random exploration only; goals at test time still come from the video model
+    explore.video_every: 0
+  single_action:          # a single-action MLP policy instead of the chunked diffusion policy
+    policy.kind: mlp

@@ -1,71 +1,202 @@
-"""Video-guided exploration on Meta-World door-open, end to end.
+"""Video-guided exploration on Meta-World door-open, end to end (Algorithm 1 of Luo & Du, 2025).
 
-    python examples/metaworld_door_open.py [section.key=value ...]   # e.g. env.image_size=64
+    python examples/metaworld_door_open.py                       # the whole method, default preset
+    python examples/metaworld_door_open.py preset=small video=oracle task=handle-press-v3 out_dir=runs/x
+    python examples/metaworld_door_open.py out_dir=runs/x resume=true      # continue a killed run
 
-What runs today, top to bottom (each step a torchrl_vg component):
-  1. the pixel env (make_metaworld_env) and a random rollout through TorchRL, written as a video;
-  2. action-free expert demonstrations (record_expert_episodes), saved for the video model, with a
-     video and a frame grid of one of them.
-The video model, the exploration collector and the policy training of Algorithm 1 are the next
-components to land (see CONTRIBUTING.md); this script grows with them.
+Top to bottom, every part a torchrl_vg component:
+  1. the pixel env (make_metaworld_env), one per task text;
+  2. the video model: trained here from action-free demos (cached for the next run), loaded from a
+     checkpoint, AVDC's released one, or the oracle (the scripted expert in a copy of the simulator);
+  3. the goal-conditioned chunked diffusion policy, its EMA and its denoising loss;
+  4. the replay buffer of whole episodes with hindsight relabelling, and the collector that
+     alternates random-chunk exploration and video-guided rollouts on the paper's schedule;
+  5. the trainer: bootstrap, warm start, Algorithm 1, evaluations, checkpoints;
+  6. the final evaluation: success rate, videos (plan | rollout), the success curve.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import logging
 import sys
 import time
 from pathlib import Path
 
-import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
-from torchrl.envs.utils import RandomPolicy
+import torch
 
-from torchrl_vg.config import load_config
-from torchrl_vg.data import record_expert_episodes
-from torchrl_vg.envs import make_metaworld_env
-from torchrl_vg.media import save_image_grid, write_video
+import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
+from torchrl_vg.collectors import VideoGuidedCollector
+from torchrl_vg.config import load_experiment_config
+from torchrl_vg.data import HindsightReplayBuffer, load_expert_episodes, record_expert_episodes
+from torchrl_vg.envs import TASK_TEXTS, make_metaworld_env
+from torchrl_vg.evaluation import evaluate_tasks
+from torchrl_vg.modules import ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
+from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
+from torchrl_vg.trainers import VideoGuidedTrainer
+from torchrl_vg.video import AVDCVideoModel, OracleVideoModel
+from torchrl_vg.video.training import load_video_model, train_video_model
 
 log = logging.getLogger("metaworld_door_open")
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "metaworld_door_open.yaml"
+SHORTHANDS = {
+    "preset": "run.preset",
+    "ablation": "run.ablation",
+    "video": "video.model",
+    "task": "env.task",
+    "out_dir": "run.out_dir",
+    "resume": "run.resume",
+    "device": "run.device",
+    "seed": "run.seed",
+}
 
 
-def main(argv: list[str]) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    cfg = load_config(CONFIG, argv)
-    out = Path(cfg["run"]["out_dir"])
-    out.mkdir(parents=True, exist_ok=True)
-    env_cfg, seed = cfg["env"], cfg["run"]["seed"]
-
-    # 1. The environment: uint8 "pixels", "success", the task text for the video model.
-    env = make_metaworld_env(**env_cfg, seed=seed)
-    log.info("env %s (%r): pixels %s", env.task_name, env.task_text, tuple(env.observation_spec["pixels"].shape))
-    start = time.perf_counter()
-    rollout = env.rollout(env_cfg["max_episode_steps"], RandomPolicy(env.action_spec))
-    log.info("random rollout: %d steps at %.0f fps", rollout.shape[0], rollout.shape[0] / (time.perf_counter() - start))
-    write_video(rollout["next", "pixels"], out / "random_rollout.mp4")
-    env.close()
-
-    # 2. Action-free demonstrations: the only supervision the video model gets.
-    n = cfg["demos"]["n_episodes"]
-    log.info("recording %d expert episodes (about %.0f s on 2 cores)", n, 1.5 * n)
-    demos = record_expert_episodes(
-        env_cfg["task"],
-        n,
-        image_size=env_cfg["image_size"],
-        camera=env_cfg["camera"],
-        seed=seed,
-        max_episode_steps=cfg["demos"]["max_episode_steps"],
-        out_dir=out / "demos",
+def make_video_model(cfg: dict, out: Path):
+    """The video model the config asks for (see ``video.model`` in the config)."""
+    v, env = cfg["video"], cfg["env"]
+    choice = str(v["model"])
+    if choice == "oracle":
+        return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
+    if choice.startswith("avdc:"):
+        return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"])
+    if choice != "trained":
+        return load_video_model(choice, num_inference_steps=v["num_inference_steps"])
+    cached = Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}_{env['image_size']}px_{v['minutes']}min"
+    if (cached / "video_model.pt").exists():
+        log.info("video model: reusing %s", cached / "video_model.pt")
+        return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"])
+    d = cfg["demos"]
+    demo_dir = cached / "demos"
+    if any(demo_dir.glob("*.npz")):
+        demos = load_expert_episodes(demo_dir, task=env["task"])
+    else:
+        log.info("recording %d action-free expert demos (about %.0f s)", d["n_episodes"], 1.5 * d["n_episodes"])
+        demos = record_expert_episodes(
+            env["task"], d["n_episodes"], image_size=env["image_size"], camera=env["camera"],
+            seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"], out_dir=demo_dir,
+        )
+    model = AVDCVideoModel(v["preset"], image_size=env["image_size"], num_inference_steps=v["num_inference_steps"])
+    log.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
+    train_video_model(
+        model, demos.episodes, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"],
+        time_budget_s=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"],
     )
-    log.info("kept %d successful episodes, dropped %d failures", len(demos), demos.n_failed)
-    if len(demos):
-        first = demos[0].frames
-        write_video(first, out / "expert_demo.mp4")
-        picks = first[[round(i * (len(first) - 1) / 7) for i in range(8)]]
-        save_image_grid([picks], out / "expert_demo_frames.png")
+    return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"])
 
-    log.warning("video model training and video-guided exploration are not implemented yet")
-    log.info("results: %s (random_rollout.mp4, expert_demo.mp4, expert_demo_frames.png, demos/)", out.resolve())
+
+def make_loggers(cfg: dict, out: Path) -> list:
+    """TorchRL loggers: CSV (no setup) and wandb (offline unless ``log.wandb_mode=online``)."""
+    from torchrl.record.loggers import CSVLogger
+
+    loggers, name = [], "train"
+    for backend in cfg["log"]["backends"]:
+        if backend == "csv":
+            loggers.append(CSVLogger(name, log_dir=str(out / "logs")))
+        elif backend == "wandb":
+            try:
+                from torchrl.record.loggers import WandbLogger
+
+                loggers.append(WandbLogger(name, offline=cfg["log"]["wandb_mode"] != "online", save_dir=str(out / "logs"),
+                                           project=cfg["log"]["wandb_project"], config=cfg))
+            except Exception as err:  # noqa: BLE001 - wandb missing or unusable: CSV still logs everything
+                log.warning("wandb logging is off (%s: %s); the CSV logger keeps the scalars", type(err).__name__, err)
+        else:
+            raise ValueError(f"log.backends has {backend!r}; use csv and/or wandb")
+    return loggers
+
+
+def main(argv: list[str]) -> dict:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=lambda: "paper" if torch.cuda.is_available() else "small")
+    run, env_cfg, ex, tr = cfg["run"], cfg["env"], cfg["explore"], cfg["train"]
+    out, seed = Path(run["out_dir"]), run["seed"]
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(cfg, indent=2))
+    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if run["device"] == "auto" else run["device"])
+    log.info("preset %s, ablation %s, video %s, task %s, device %s -> %s", run["preset"], run["ablation"], cfg["video"]["model"], env_cfg["task"], device, out.resolve())
+    torch.manual_seed(seed)
+
+    # 1. The env of each task (a dict: the collector is multi-task), keyed by the text the video model reads.
+    if env_cfg["task"] not in TASK_TEXTS and f"{env_cfg['task']}-v3" not in TASK_TEXTS:
+        raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3")
+    oracle = cfg["video"]["model"] == "oracle"
+    make_env = functools.partial(make_metaworld_env, env_cfg["task"], image_size=env_cfg["image_size"], camera=env_cfg["camera"],
+                                 max_episode_steps=env_cfg["max_episode_steps"], sim_state=oracle, state="full" if oracle else None)
+    probe = make_env()
+    task_text, action_spec = probe.task_text, probe.action_spec
+    probe.close()
+    make_envs = {task_text: make_env}
+
+    # 2. The video model (frozen from here on).
+    tic = time.perf_counter()
+    video_model = make_video_model(cfg, out)
+    log.info("video model ready (%.0f s): %s", time.perf_counter() - tic, type(video_model).__name__)
+
+    # 3. The policy, its EMA (acts in envs) and its loss.
+    p = cfg["policy"]
+    if p["kind"] == "diffusion":
+        actor = ChunkedDiffusionActor(action_spec, image_size=env_cfg["image_size"], horizon=p["horizon"], n_action_steps=p["n_action_steps"],
+                                      preset=p["preset"], num_inference_steps=p["num_inference_steps"]).to(device)
+        loss_module = ChunkedDiffusionLoss(actor)
+        ema = PolicyEMA(actor)
+        env_policy = ema.module.as_multistep()
+    elif p["kind"] == "mlp":
+        actor = GoalConditionedMLPActor(action_spec, image_size=env_cfg["image_size"], encoder="small" if p["preset"] == "small" else "resnet18").to(device)
+        loss_module = GoalConditionedBCLoss(actor)
+        ema = PolicyEMA(actor)
+        env_policy = ema.module
+    else:
+        raise ValueError(f"policy.kind={p['kind']!r} must be 'diffusion' or 'mlp'")
+    log.info("policy: %s, %.1fM parameters", p["kind"], sum(q.numel() for q in actor.parameters()) / 1e6)
+
+    # 4. Replay (whole episodes, relabelled slices) and the collector on the paper's schedule.
+    b = cfg["buffer"]
+    buffer = HindsightReplayBuffer(
+        {"random": b["capacity"], "video": b["capacity"]}, horizon=p["horizon"], batch_size=tr["batch_size"], storage=b["storage"],
+        path=out / "replay_memmap", random_fraction=b["random_fraction"], max_episode_steps=env_cfg["max_episode_steps"], seed=seed,
+    )
+    collector = VideoGuidedCollector(
+        make_envs, video_model, env_policy, buffer, episode_steps=env_cfg["max_episode_steps"],
+        n_random_init=ex["n_random_init"], n_random_extra=ex["n_random_extra"], random_every=ex["random_every"], video_every=ex["video_every"],
+        random_policy_kwargs={"chunk_len": ex["chunk_len"], "sigma": ex["sigma"]},
+        steps_per_subgoal=tuple(ex["steps_per_subgoal"]) if isinstance(ex["steps_per_subgoal"], list) else ex["steps_per_subgoal"], seed=seed,
+    )
+
+    # 5. Algorithm 1.
+    e = cfg["eval"]
+    evaluate_fn = functools.partial(
+        lambda policy, iteration: evaluate_tasks(
+            policy, make_envs, video_model, n_episodes=e["n_episodes"], max_steps=env_cfg["max_episode_steps"], seed=e["seed"],
+            steps_per_subgoal=collector.transforms[task_text].budget_range, n_videos=e["n_videos"], out_dir=out / "eval" / f"iter_{iteration:06d}",
+        )
+    )
+    trainer = VideoGuidedTrainer(
+        loss_module, collector, buffer, ema, env_policy=env_policy, warm_start_steps=tr["warm_start_steps"], iterations=tr["iterations"],
+        lr=tr["lr"], grad_clip=tr["grad_clip"], evaluate_fn=evaluate_fn, eval_every=tr["eval_every"], ckpt_every=tr["ckpt_every"],
+        out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"],
+        time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"],
+    )
+    if run["resume"]:
+        trainer.load_checkpoint()
+    n_frames = ex["n_random_init"] * env_cfg["max_episode_steps"]
+    log.info(
+        "phases: %d random episodes (%d frames), %d warm-start updates, %d iterations with a video-guided episode every %s and "
+        "%d random ones every %s; evaluation every %d iterations (%d episodes)",
+        ex["n_random_init"], n_frames, tr["warm_start_steps"], tr["iterations"], ex["video_every"] or "never",
+        ex["n_random_extra"], ex["random_every"], tr["eval_every"], e["n_episodes"],
+    )
+    history = trainer.train()
+    collector.shutdown()
+
+    # 6. Results.
+    final = history[-1] if history else {}
+    summary = {"final": final, "exploration": collector.summary(), "buffer": buffer.stats(), "history": history}
+    (out / "results.json").write_text(json.dumps(summary, indent=2, default=str))
+    log.info("final success rate %s", f"{100 * final['success_rate']:.0f}%" if final else "n/a (no evaluation)")
+    log.info("results: %s; curve: %s; videos: %s; checkpoints: %s", (out / "results.json").resolve(), (out / "success_curve.png").resolve(),
+             (out / "eval").resolve(), trainer.checkpoint_dir.resolve())
+    return summary
 
 
 if __name__ == "__main__":

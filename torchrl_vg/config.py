@@ -34,6 +34,59 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict[str, An
     return apply_overrides(config, overrides)
 
 
+def load_experiment_config(
+    path: str | Path,
+    argv: Sequence[str] = (),
+    *,
+    shorthands: Mapping[str, str],
+    choose_preset: Any = None,
+) -> dict[str, Any]:
+    """Loads an experiment config with presets, ablations and short command-line words.
+
+    The YAML holds sections plus two special ones: ``presets`` (name -> ``{"section.key": value}``)
+    and ``ablations`` (the same). Words of ``argv`` are ``section.key=value`` overrides or
+    ``word=value`` shorthands (``shorthands`` maps ``word`` to ``section.key``, e.g. ``preset`` to
+    ``run.preset``). Order: the YAML, then the chosen preset, then the ablation, then the words.
+    The preset ``auto`` is replaced by ``choose_preset()``.
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> text = "run:\n  preset: small\n  ablation: none\nenv:\n  image_size: 128\n" \
+        ...        "presets:\n  small: {env.image_size: 64}\nablations:\n  none: {}\n"
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     p = pathlib.Path(d) / "c.yaml"
+        ...     _ = p.write_text(text)
+        ...     cfg = load_experiment_config(p, ["preset=small"], shorthands={"preset": "run.preset", "ablation": "run.ablation"})
+        >>> cfg["env"]["image_size"], "presets" in cfg
+        (64, False)
+    """
+    with open(path) as f:
+        config = yaml.safe_load(f) or {}
+    presets, ablations = config.pop("presets", {}) or {}, config.pop("ablations", {}) or {}
+    words = []
+    for word in argv:
+        name = word.split("=", 1)[0]
+        if "." not in name:
+            if name not in shorthands:
+                raise ValueError(f"argument {word!r}: unknown word {name!r}; use section.key=value or one of {sorted(shorthands)}")
+            word = f"{shorthands[name]}={word.split('=', 1)[1] if '=' in word else ''}"
+        words.append(word)
+    plain = apply_overrides(config, words)  # validates every word once, and tells the preset
+    preset = plain["run"]["preset"]
+    if preset == "auto" and choose_preset is not None:
+        preset = choose_preset()
+    if preset not in presets:
+        raise ValueError(f"preset={preset!r} is unknown; presets: {sorted(presets)}")
+    ablation = plain["run"].get("ablation", "none")
+    if ablation not in ablations:
+        raise ValueError(f"ablation={ablation!r} is unknown; ablations: {sorted(ablations)}")
+    staged = [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}" for k, v in presets[preset].items()]
+    staged += [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}" for k, v in ablations[ablation].items()]
+    out = apply_overrides(config, staged + words)
+    out["run"]["preset"] = preset
+    return out
+
+
 def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """Returns a copy of ``config`` with ``section.key=value`` words applied.
 

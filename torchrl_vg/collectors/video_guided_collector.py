@@ -8,6 +8,12 @@ equals the episode length), which goes into the :class:`HindsightReplayBuffer` t
 Schedule (Algorithm 1, with the paper's names): ``n_random_init`` random episodes per task before
 training (n_r), ``n_random_extra`` more every ``random_every`` iterations (n_r', q_r), and one
 video-guided episode per task every ``video_every`` iterations (q_v).
+
+Reproducibility: every episode starts from a reset whose layout seed is a function of
+``(seed, task, mode, episode index)`` alone (envs built on :class:`~torchrl_vg.envs.PixelTaskWrapper`,
+i.e. ``make_metaworld_env`` / ``make_gym_env``), and the random policies' and subgoal budgets'
+generators are part of :meth:`VideoGuidedCollector.state_dict`; so a run resumed from a checkpoint
+collects the same episodes as one that was never interrupted.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
@@ -23,11 +30,32 @@ from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
 
 from torchrl_vg import keys
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
+from torchrl_vg.envs.pixel_env import PixelTaskWrapper
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
 from torchrl_vg.exploration.chunked_random_policy import ChunkedRandomPolicy
 from torchrl_vg.video.video_model import VideoModel
 
 logger = logging.getLogger(__name__)
+
+_MODES = ("random", "video")
+
+
+def _pixel_wrapper(env: EnvBase) -> PixelTaskWrapper | None:
+    """The :class:`PixelTaskWrapper` under a TorchRL env built by ``to_torchrl``, if there is one."""
+    inner = getattr(getattr(env, "base_env", env), "_env", None)
+    while inner is not None and not isinstance(inner, PixelTaskWrapper):
+        inner = getattr(inner, "env", None)
+    return inner
+
+
+def episode_seed(seed: int, task_index: int, mode: str, episode: int) -> int:
+    """The layout seed of one collected episode: a hash of its coordinates (no shared stream).
+
+    Examples:
+        >>> episode_seed(0, 0, "random", 3) == episode_seed(0, 0, "random", 3) != episode_seed(0, 0, "video", 3)
+        True
+    """
+    return int(np.random.SeedSequence([seed, task_index, _MODES.index(mode), episode]).generate_state(1)[0])
 
 
 @dataclass
@@ -61,7 +89,9 @@ class VideoGuidedCollector:
 
     Keyword Args:
         episode_steps: steps per episode (the envs' step limit; 120 in the paper).
-        n_random_init, n_random_extra, random_every, video_every: the schedule (see module doc).
+        n_random_init, n_random_extra, random_every, video_every: the schedule (see module doc);
+            ``video_every=0`` never collects video-guided episodes (the no-video ablation),
+            ``n_random_extra=0`` no extra random ones.
         random_policy_kwargs: arguments of :class:`ChunkedRandomPolicy` (chunk_len, sigma, low,
             high, gripper_dims).
         steps_per_subgoal: env steps per plan frame in video-guided episodes.
@@ -89,13 +119,17 @@ class VideoGuidedCollector:
     ) -> None:
         if buffer.random_fraction is None:
             raise ValueError("the buffer must keep random and video pools: HindsightReplayBuffer(..., random_fraction=0.3)")
-        for name, value in (("random_every", random_every), ("video_every", video_every), ("episode_steps", episode_steps)):
-            if not (isinstance(value, int) and value >= 1):
-                raise ValueError(f"{name}={value!r} must be a positive int")
+        if not (isinstance(episode_steps, int) and episode_steps >= 1):
+            raise ValueError(f"episode_steps={episode_steps!r} must be a positive int")
+        for name, value in (("random_every", random_every), ("video_every", video_every)):
+            if not (isinstance(value, int) and value >= 0):
+                raise ValueError(f"{name}={value!r} must be an int >= 0 (0: never)")
         self.buffer, self.episode_steps = buffer, episode_steps
         self.n_random_init, self.n_random_extra = n_random_init, n_random_extra
         self.random_every, self.video_every = random_every, video_every
         self.tasks = list(make_envs)
+        self.seed = seed
+        self._seeders: dict[tuple[str, str], PixelTaskWrapper | None] = {}
         self.stats = {task: {"random": ModeStats(), "video": ModeStats()} for task in self.tasks}
         self._collectors: dict[tuple[str, str], Collector] = {}
         self._iterators: dict[tuple[str, str], object] = {}
@@ -111,8 +145,12 @@ class VideoGuidedCollector:
             video_env = TransformedEnv(make_env(), Compose(InitTracker(), transform))
             video_env.set_seed(seed + 1000 * i + 500)
             for mode, env, pol in (("random", random_env, policy_r), ("video", video_env, policy)):
+                self._seeders[task, mode] = _pixel_wrapper(env)
+                # reset_at_each_iter: each batch (= one episode) starts from a reset seeded just
+                # before it (see _collect); the collector's own reset after `done` is discarded.
                 self._collectors[task, mode] = Collector(
-                    env, pol, frames_per_batch=episode_steps, total_frames=-1, auto_register_policy_transforms=False
+                    env, pol, frames_per_batch=episode_steps, total_frames=-1, reset_at_each_iter=True,
+                    auto_register_policy_transforms=False,
                 )
         self.iteration = 0
 
@@ -121,7 +159,10 @@ class VideoGuidedCollector:
         if key not in self._iterators:
             self._iterators[key] = iter(self._collectors[key])
         stats = self.stats[task][mode]
+        seeder = self._seeders[key]
         for _ in range(n_episodes):
+            if seeder is not None:
+                seeder.seed_next_reset(episode_seed(self.seed, self.tasks.index(task), mode, stats.episodes))
             batch = next(self._iterators[key])
             done = batch.get(("next", keys.DONE)).reshape(-1)
             if not done[-1]:
@@ -141,15 +182,22 @@ class VideoGuidedCollector:
             logger.info("collecting %d random episodes of %r", self.n_random_init, task)
             self._collect(task, "random", self.n_random_init)
 
+    def collect(self, mode: str, n_episodes: int = 1) -> None:
+        """Collects ``n_episodes`` episodes of ``mode`` (``"random"`` or ``"video"``) per task, off schedule."""
+        if mode not in _MODES:
+            raise ValueError(f"mode={mode!r} must be 'random' or 'video'")
+        for task in self.tasks:
+            self._collect(task, mode, n_episodes)
+
     def step(self, iteration: int) -> dict[str, int]:
         """Collects what the schedule asks for at train ``iteration``; returns episodes per mode."""
         self.iteration = iteration
         done = {"random": 0, "video": 0}
-        if iteration % self.video_every == 0:
+        if self.video_every and iteration % self.video_every == 0:
             for task in self.tasks:
                 self._collect(task, "video", 1)
                 done["video"] += 1
-        if self.n_random_extra and iteration % self.random_every == 0:
+        if self.n_random_extra and self.random_every and iteration % self.random_every == 0:
             for task in self.tasks:
                 self._collect(task, "random", self.n_random_extra)
                 done["random"] += self.n_random_extra

@@ -407,6 +407,11 @@ class HindsightReplayBuffer:
         batch.set(keys.FROM_RANDOM_POOL, torch.cat(from_random))
         return batch
 
+    @property
+    def n_sampleable(self) -> int:
+        """Stored episodes long enough (``horizon + 1`` frames) to sample from, over all pools."""
+        return sum(p.n_sampleable for p in self.pools.values())
+
     def __len__(self) -> int:
         """Stored episodes over all pools."""
         return sum(len(p.episodes) for p in self.pools.values())

@@ -130,7 +130,18 @@ class PixelTaskWrapper(gym.Wrapper):
             )
         return bool(np.asarray(value).item())
 
+    def seed_next_reset(self, seed: int) -> None:
+        """Seeds the next seedless ``reset()``: its layout is then a function of ``seed`` alone.
+
+        Collectors reset envs themselves; this is how :class:`~torchrl_vg.collectors.VideoGuidedCollector`
+        gives every episode a layout that depends only on its index, so a resumed run sees the same
+        layouts as an uninterrupted one.
+        """
+        self._pending_seed = int(seed)
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is None:
+            seed, self._pending_seed = getattr(self, "_pending_seed", None), None
         obs, info = self.env.reset(seed=seed, options=options)
         info = dict(info)
         info[keys.SUCCESS] = np.array([False])  # no step taken yet

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import logging
 import statistics
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import torch
@@ -61,6 +61,17 @@ def evaluate(
 
     Returns:
         ``{"task", "success_rate", "successes", "episode_steps", "n_episodes", "seed"}``.
+
+    Examples:
+        >>> import functools
+        >>> from torchrl_vg.data import ScriptedExpertPolicy
+        >>> from torchrl_vg.envs import make_metaworld_env
+        >>> from torchrl_vg.video import OracleVideoModel
+        >>> make = functools.partial(make_metaworld_env, "handle-press", image_size=32, state="full", sim_state=True)
+        >>> result = evaluate(ScriptedExpertPolicy("handle-press"), make, OracleVideoModel(image_size=32),
+        ...     task_text="press the handle down", n_episodes=2, progress=False)
+        >>> result["success_rate"]
+        1.0
     """
     env = TransformedEnv(
         make_env(), Compose(InitTracker(), VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task_text], seed=seed))
@@ -101,6 +112,27 @@ def evaluate(
         (out / "eval.json").write_text(json.dumps(result, indent=2))
     logger.info("eval %r: %d/%d successes", task_text, sum(successes), n_episodes)
     return result
+
+
+def evaluate_tasks(
+    policy: TensorDictModuleBase,
+    make_envs: Mapping[str, Callable[[], EnvBase]],
+    video_model: VideoModel,
+    *,
+    out_dir: str | Path | None = None,
+    **kwargs,
+) -> dict:
+    """:func:`evaluate` on every task of ``make_envs`` (task text -> env factory, as the collector's).
+
+    Returns:
+        ``{"success_rate": overall, "<task text>": its rate, ...}``; each task's full result goes
+        to ``out_dir/<task>/eval.json`` with its videos.
+    """
+    rates = {}
+    for i, (task, make_env) in enumerate(make_envs.items()):
+        sub = None if out_dir is None else Path(out_dir) / f"task_{i:02d}"
+        rates[task] = evaluate(policy, make_env, video_model, task_text=task, out_dir=sub, **kwargs)["success_rate"]
+    return {"success_rate": sum(rates.values()) / len(rates), **rates}
 
 
 def mean_std(rates: Sequence[float]) -> tuple[float, float]:

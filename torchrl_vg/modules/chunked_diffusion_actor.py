@@ -59,6 +59,22 @@ PRESETS: dict[str, PolicyPreset] = {
 }
 
 
+class ChunkExecutor(MultiStepActorWrapper):
+    """TorchRL's ``MultiStepActorWrapper`` that also takes unbatched tensordicts (a single env).
+
+    The wrapper selects the envs to replan with a boolean mask over the batch; on a 0-dim
+    tensordict that mask adds a batch dim to the new chunk, which the wrapper then rejects. Here an
+    unbatched input is given a batch of one for the call and the results are written back.
+    """
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if tensordict.ndim > 0:
+            return super().forward(tensordict)
+        out = super().forward(tensordict.unsqueeze(0).contiguous())
+        tensordict.update(out.squeeze(0))
+        return tensordict
+
+
 class ChunkedDiffusionActor(TensorDictModuleBase):
     """Goal-conditioned diffusion actor: ``"pixels"`` and ``"goal_pixels"`` in, ``"action_chunk"`` out.
 
@@ -217,16 +233,16 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         pixels, goal = tensordict.get(keys.PIXELS), tensordict.get(keys.GOAL_PIXELS)
-        batch = pixels.shape[:-3]
-        chunk = self.sample_chunk(pixels.reshape(-1, *pixels.shape[-3:]), goal.reshape(-1, *goal.shape[-3:]))
-        tensordict.set(keys.ACTION_CHUNK, chunk.reshape(*batch, self.horizon, self.action_dim))
+        batch, device = pixels.shape[:-3], next(self.parameters()).device  # envs on CPU, actor anywhere
+        chunk = self.sample_chunk(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal.reshape(-1, *goal.shape[-3:]).to(device))
+        tensordict.set(keys.ACTION_CHUNK, chunk.reshape(*batch, self.horizon, self.action_dim).to(pixels.device))
         return tensordict
 
-    def as_multistep(self) -> MultiStepActorWrapper:
+    def as_multistep(self) -> ChunkExecutor:
         """This actor under TorchRL's ``MultiStepActorWrapper``: each env executes ``n_action_steps``
         actions of a chunk, then the actor replans; the chunk cache lives in the tensordict and an
         env's ``is_init`` (``InitTracker``) restarts its chunk without touching the others."""
-        return MultiStepActorWrapper(
+        return ChunkExecutor(
             self,
             n_steps=self.horizon,
             action_keys=[keys.ACTION],

@@ -102,8 +102,8 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         pixels, goal = tensordict.get(keys.PIXELS), tensordict.get(keys.GOAL_PIXELS)
-        batch = pixels.shape[:-3]
-        out = self.head(pixels.reshape(-1, *pixels.shape[-3:]), goal.reshape(-1, *goal.shape[-3:]))
+        batch, device = pixels.shape[:-3], next(self.parameters()).device  # envs on CPU, actor anywhere
+        out = self.head(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal.reshape(-1, *goal.shape[-3:]).to(device)).to(pixels.device)
         if self.discrete:
             index = out.argmax(-1)
             action = nn.functional.one_hot(index, self.n_actions) if self.one_hot else index

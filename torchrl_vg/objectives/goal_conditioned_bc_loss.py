@@ -66,7 +66,9 @@ class GoalConditionedBCLoss(LossModule):
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         k = self.tensor_keys
         out = self.actor.head(tensordict.get(k.pixels), tensordict.get(k.goal_pixels))
-        target = tensordict.get(k.action)
+        target = tensordict.get(k.action, None)
+        if target is None:  # a relabelled replay batch: the first action of the slice's chunk
+            target = tensordict.get(keys.ACTION_CHUNK)[:, 0]
         if self.actor.discrete:
             index = target.argmax(-1) if self.actor.one_hot else target.reshape(-1).long()
             loss = torch.nn.functional.cross_entropy(out, index)

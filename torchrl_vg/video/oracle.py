@@ -86,23 +86,43 @@ class OracleVideoModel(VideoModel):
             env, expert = self._sim(self._task(task))
             obs = set_sim_state(env.unwrapped, sim_state[i].detach().cpu().double().numpy())
             env.unwrapped.curr_path_length = 0
-            frames, success = [env._render_pixels()], False
-            if frames[0].shape[1:] != tuple(pixels.shape[-2:]):
-                raise ValueError(f"the oracle renders {frames[0].shape[1:]} frames but the env gives {tuple(pixels.shape[-2:])}: set image_size to match")
+            first = env._render_pixels()
+            if first.shape[1:] != tuple(pixels.shape[-2:]):
+                raise ValueError(f"the oracle renders {first.shape[1:]} frames but the env gives {tuple(pixels.shape[-2:])}: set image_size to match")
+            # Physics only while the expert acts; then render just the picked steps from their
+            # saved states (rendering every step was ~10x the cost of the physics).
+            raw = env.unwrapped
+            states, success = [self._snapshot(raw)], False
             for _ in range(self.max_steps):
                 # the expert sees float32 states, as ScriptedExpertPolicy does in the TorchRL env
-                obs, _, _, _, info = env.unwrapped.step(expert.get_action(obs.astype(np.float32).astype(np.float64)))
-                frames.append(env._render_pixels())
+                obs, _, _, _, info = raw.step(expert.get_action(obs.astype(np.float32).astype(np.float64)))
+                states.append(self._snapshot(raw))
                 if info["success"]:
                     success = True
                     break
             if not success:
                 logger.warning("oracle: the expert did not succeed at %r within %d steps", task, self.max_steps)
-            last = len(frames) - 1
+            last = len(states) - 1
             picks = [round((k + 1) * last / n) for k in range(n)]
+            frames = {}
+            for j in picks:
+                if j not in frames:
+                    self._restore(raw, states[j])
+                    frames[j] = env._render_pixels()
             plans.append(torch.from_numpy(np.stack([frames[j] for j in picks])))
             self.last_success.append(success)
         return torch.stack(plans).to(pixels.device)
+
+    @staticmethod
+    def _snapshot(raw) -> tuple[np.ndarray, ...]:
+        d = raw.data
+        return d.qpos.copy(), d.qvel.copy(), d.mocap_pos.copy(), d.mocap_quat.copy()
+
+    @staticmethod
+    def _restore(raw, state: tuple[np.ndarray, ...]) -> None:
+        qpos, qvel, mocap_pos, mocap_quat = state
+        raw.data.mocap_pos[:], raw.data.mocap_quat[:] = mocap_pos, mocap_quat
+        raw.set_state(qpos, qvel)  # also runs mj_forward, so the render sees the restored scene
 
     def close(self) -> None:
         for env in self._envs.values():

@@ -1,0 +1,316 @@
+"""The training loop of Algorithm 1: bootstrap, warm start, then collect-and-update.
+
+::
+
+    collector.bootstrap()                       # n_r random episodes per task
+    for step in 1 .. warm_start_steps:          # N_r updates on random data only
+        update(buffer.sample())
+    for i in 1 .. iterations:                   # Algorithm 1
+        collector.step(i)                       # video-guided every q_v, n_r' random every q_r
+        update(buffer.sample())                 # diffusion loss on (x_t, a_{t:t+h}, x_{t+h})
+        every eval_every: evaluate the EMA policy; every ckpt_every: checkpoint
+
+An update is AdamW (lr 1e-4), gradient-norm clipping (1.0) and an EMA step. A checkpoint holds
+everything a killed run needs to continue as if it never stopped: the network, the optimiser, the
+EMA, the replay buffer, the collector's schedule and generators, the global RNG states and the
+evaluation history. TorchRL's own ``Trainer`` is built around a collector that yields every
+iteration; Algorithm 1 collects only every q_v / q_r updates and trains from a replay of relabelled
+slices, so this loop is written out here (it stays short and readable).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import random
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torchrl.objectives.common import LossModule
+from tqdm.auto import tqdm
+
+from torchrl_vg.collectors.video_guided_collector import VideoGuidedCollector
+from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
+from torchrl_vg.modules.ema import PolicyEMA
+
+logger = logging.getLogger(__name__)
+
+CHECKPOINT_FILE = "trainer.pt"
+
+
+def _rng_state() -> dict:
+    np_state = np.random.get_state()
+    return {
+        "torch": torch.get_rng_state(),
+        "python": [list(random.getstate()[1]), random.getstate()[0], random.getstate()[2]],
+        "numpy": [np_state[0], torch.from_numpy(np_state[1].astype(np.int64)), *map(float, np_state[2:])],
+    }
+
+
+def _set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    ints, version, gauss = state["python"]
+    random.setstate((version, tuple(ints), gauss))
+    name, keys_, pos, has_gauss, cached = state["numpy"]
+    np.random.set_state((name, keys_.numpy().astype(np.uint32), int(pos), int(has_gauss), cached))
+
+
+class VideoGuidedTrainer:
+    """Runs Algorithm 1 on a :class:`~torchrl_vg.collectors.VideoGuidedCollector` and its buffer.
+
+    Args:
+        loss_module: the policy's loss (:class:`~torchrl_vg.objectives.ChunkedDiffusionLoss`, or
+            :class:`~torchrl_vg.objectives.GoalConditionedBCLoss` for the single-action ablation);
+            its ``actor`` is the network trained.
+        collector: the collector, built with ``policy`` = the env policy of ``ema.module``.
+        buffer: the replay buffer the collector fills.
+        ema: the :class:`~torchrl_vg.modules.PolicyEMA` of ``loss_module.actor``; its module acts
+            in video-guided rollouts and evaluations.
+
+    Keyword Args:
+        env_policy: the policy acting in envs, built on ``ema.module`` (``ema.module.as_multistep()``
+            for the chunked actor, the collector's ``policy``); default ``ema.module`` itself (the
+            single-action actor).
+        warm_start_steps: updates on the random bootstrap data before Algorithm 1 (N_r).
+        iterations: Algorithm 1 iterations (N).
+        lr, weight_decay, grad_clip: AdamW and clipping (the paper: 1e-4, -, 1.0).
+        evaluate_fn: ``(policy, iteration) -> {"success_rate": float, ...}`` (see
+            :func:`~torchrl_vg.evaluation.evaluate_tasks`); ``None`` disables evaluation.
+        eval_every: iterations between evaluations (also one after the warm start and one at the
+            end); 0 disables.
+        ckpt_every: updates between checkpoints (also one at the end); 0 disables.
+        out_dir: where ``checkpoints/``, ``history.json`` and ``success_curve.png`` go.
+        loggers: TorchRL loggers (``CSVLogger``, ``WandbLogger``) receiving the scalars.
+        log_every: updates between logged losses.
+        time_budget_s: stop after this much wall time (bootstrap included, over resumes), with a
+            last evaluation and checkpoint; ``None``: run all the iterations.
+        progress: show a tqdm bar.
+
+    Examples:
+        See ``examples/metaworld_door_open.py`` (the whole method) and
+        ``tests/trainers/test_video_guided_trainer.py`` (a mock env, resume after a kill).
+    """
+
+    def __init__(
+        self,
+        loss_module: LossModule,
+        collector: VideoGuidedCollector,
+        buffer: HindsightReplayBuffer,
+        ema: PolicyEMA,
+        *,
+        env_policy: TensorDictModuleBase | None = None,
+        warm_start_steps: int = 10_000,
+        iterations: int = 200_000,
+        lr: float = 1e-4,
+        weight_decay: float = 1e-6,
+        grad_clip: float | None = 1.0,
+        evaluate_fn: Callable[[TensorDictModuleBase, int], dict] | None = None,
+        eval_every: int = 0,
+        ckpt_every: int = 0,
+        out_dir: str | Path = "runs/train",
+        loggers: Sequence = (),
+        log_every: int = 50,
+        time_budget_s: float | None = None,
+        progress: bool = True,
+    ) -> None:
+        for name, value in (("warm_start_steps", warm_start_steps), ("iterations", iterations), ("eval_every", eval_every), ("ckpt_every", ckpt_every)):
+            if not (isinstance(value, int) and value >= 0):
+                raise ValueError(f"{name}={value!r} must be an int >= 0")
+        self.loss_module, self.collector, self.buffer, self.ema = loss_module, collector, buffer, ema
+        self.actor = loss_module.actor
+        self.device = next(self.actor.parameters()).device
+        self.optimizer = torch.optim.AdamW(self.actor.parameters(), lr=lr, weight_decay=weight_decay)
+        self.grad_clip = grad_clip
+        self.warm_start_steps, self.iterations = warm_start_steps, iterations
+        self.evaluate_fn, self.eval_every, self.ckpt_every = evaluate_fn, eval_every, ckpt_every
+        self.out_dir = Path(out_dir)
+        self.loggers, self.log_every, self.progress = list(loggers), log_every, progress
+        self.time_budget_s = time_budget_s
+        self._env_policy = env_policy
+        #: updates done (warm start and Algorithm 1 together)
+        self.step = 0
+        self.bootstrapped = False
+        #: one dict per evaluation: iteration, step, frames, wall_time, success_rate (+ per task)
+        self.history: list[dict] = []
+        self.wall_time = 0.0  # seconds of training so far, over resumes
+
+    # -- pieces -----------------------------------------------------------------------------------
+    @property
+    def iteration(self) -> int:
+        """Algorithm 1 iterations done (0 during the warm start)."""
+        return max(0, self.step - self.warm_start_steps)
+
+    @property
+    def total_steps(self) -> int:
+        return self.warm_start_steps + self.iterations
+
+    def env_policy(self) -> TensorDictModuleBase:
+        """The EMA policy as it acts in envs, with the latest averaged weights copied in."""
+        module = self.ema.module  # syncs the average into the acting copy
+        return module if self._env_policy is None else self._env_policy
+
+    def frames(self) -> int:
+        """Environment frames collected so far (all tasks and modes)."""
+        return sum(s.frames for modes in self.collector.stats.values() for s in modes.values())
+
+    def update(self) -> dict[str, float]:
+        """One gradient step on a replay batch; returns the losses and the gradient norm."""
+        self.actor.train()
+        losses = self.loss_module(self.buffer.sample().to(self.device))
+        loss = sum(v for k, v in losses.items() if k.startswith("loss"))
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.grad_clip if self.grad_clip else float("inf"))
+        self.optimizer.step()
+        self.ema.step()
+        return {"loss": float(loss), "grad_norm": float(grad_norm)}
+
+    def _log(self, metrics: dict[str, float], step: int) -> None:
+        for lg in self.loggers:
+            for name, value in metrics.items():
+                lg.log_scalar(name, value, step=step)
+
+    def run_evaluation(self) -> dict:
+        """Evaluates the EMA policy now and appends the result to :attr:`history`."""
+        policy = self.env_policy()
+        self.actor.eval()
+        result = dict(self.evaluate_fn(policy, self.iteration))
+        entry = {"iteration": self.iteration, "step": self.step, "frames": self.frames(), "wall_time": round(self.wall_time, 1), **result}
+        self.history.append(entry)
+        self._log({f"eval/{k}": v for k, v in result.items() if isinstance(v, (int, float))}, self.step)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        (self.out_dir / "history.json").write_text(json.dumps(self.history, indent=2))
+        if len(self.history) >= 1:
+            from torchrl_vg.evaluation import plot_success_curves
+
+            plot_success_curves(self.history, self.out_dir / "success_curve.png")
+        logger.info("eval at iteration %d (%d frames): success %.0f%%", self.iteration, entry["frames"], 100 * result["success_rate"])
+        return entry
+
+    # -- the loop ---------------------------------------------------------------------------------
+    def train(self, *, max_steps: int | None = None) -> list[dict]:
+        """Runs (or continues) training to the end, or until ``max_steps`` updates in total.
+
+        Returns:
+            the evaluation history.
+        """
+        stop = self.total_steps if max_steps is None else min(max_steps, self.total_steps)
+        start_time = time.perf_counter() - self.wall_time
+        if not self.bootstrapped:
+            logger.info("bootstrapping: %d random episodes per task", self.collector.n_random_init)
+            self.collector.bootstrap()
+            self.bootstrapped = True
+        bar = tqdm(total=self.total_steps, initial=self.step, desc="train", disable=not self.progress, dynamic_ncols=True)
+        last_rate = self.history[-1]["success_rate"] if self.history else float("nan")
+        try:
+            while self.step < stop:
+                self.step += 1
+                metrics: dict[str, float] = {}
+                if self.buffer.n_sampleable == 0:
+                    # no random bootstrapping (an ablation): the first data are video-guided
+                    # rollouts of the untrained policy
+                    self.env_policy()
+                    self.collector.collect("video")
+                if self.step > self.warm_start_steps:
+                    tic = time.perf_counter()
+                    self.env_policy()  # video-guided rollouts act with the latest EMA weights
+                    done = self.collector.step(self.iteration)
+                    if done["video"] or done["random"]:
+                        metrics["time/collect_s"] = time.perf_counter() - tic
+                        for task, s in self.collector.summary().items():
+                            metrics[f"explore/{task}/video_success_rate"] = s["video_success_rate"]
+                        metrics["frames"] = self.frames()
+                metrics.update(self.update())
+                self.wall_time = time.perf_counter() - start_time
+                if self.step % self.log_every == 0 or metrics.keys() - {"loss", "grad_norm"}:
+                    metrics["iteration"] = self.iteration
+                    self._log(metrics, self.step)
+                out_of_time = self.time_budget_s is not None and self.wall_time >= self.time_budget_s
+                last = self.step == self.total_steps or out_of_time
+                evaluate_now = self.evaluate_fn is not None and self.eval_every and self.step >= self.warm_start_steps and (
+                    self.iteration % self.eval_every == 0 or last
+                )
+                if evaluate_now:
+                    last_rate = self.run_evaluation()["success_rate"]
+                if self.ckpt_every and (self.step % self.ckpt_every == 0 or last):
+                    self.save_checkpoint()
+                bar.update(1)
+                phase = "warm" if self.step <= self.warm_start_steps else f"it {self.iteration}"
+                bar.set_postfix_str(f"{phase} loss {metrics['loss']:.4f} success {100 * last_rate:.0f}%", refresh=False)
+                if out_of_time:
+                    logger.info("time budget of %.0f s reached at step %d (iteration %d)", self.time_budget_s, self.step, self.iteration)
+                    break
+        finally:
+            bar.close()
+        return self.history
+
+    # -- checkpoints ------------------------------------------------------------------------------
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.out_dir / "checkpoints"
+
+    def state_dict(self) -> dict:
+        """The trainer's state without the replay buffer (saved next to it, see :meth:`save_checkpoint`)."""
+        return {
+            "actor": self.actor.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "ema": self.ema.state_dict(),
+            "collector": self.collector.state_dict(),
+            "step": self.step,
+            "bootstrapped": self.bootstrapped,
+            "history": json.dumps(self.history),
+            "wall_time": self.wall_time,
+            "rng": _rng_state(),
+            "loggers": [lg.state_dict() if hasattr(lg, "state_dict") else {} for lg in self.loggers],
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.ema.load_state_dict(state["ema"])
+        self.collector.load_state_dict(state["collector"])
+        self.step, self.bootstrapped = int(state["step"]), bool(state["bootstrapped"])
+        self.history = json.loads(state["history"])
+        self.wall_time = float(state["wall_time"])
+        _set_rng_state(state["rng"])
+
+    def save_checkpoint(self) -> Path:
+        """Writes ``checkpoints/`` (trainer state + replay buffer) atomically: a kill during the
+        write leaves the previous checkpoint intact."""
+        final, tmp = self.checkpoint_dir, self.out_dir / "checkpoints.tmp"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        torch.save(self.state_dict(), tmp / CHECKPOINT_FILE)
+        self.buffer.dumps(tmp / "replay")
+        old = self.out_dir / "checkpoints.old"
+        shutil.rmtree(old, ignore_errors=True)
+        if final.exists():
+            final.rename(old)
+        tmp.rename(final)
+        shutil.rmtree(old, ignore_errors=True)
+        logger.info("checkpoint at step %d written to %s", self.step, final)
+        return final
+
+    def load_checkpoint(self, path: str | Path | None = None) -> None:
+        """Restores a folder written by :meth:`save_checkpoint` (default: this run's).
+
+        Raises:
+            FileNotFoundError: no checkpoint there.
+            ValueError: the file is not a readable checkpoint.
+        """
+        folder = Path(path) if path is not None else self.checkpoint_dir
+        file = folder / CHECKPOINT_FILE
+        if not file.exists():
+            raise FileNotFoundError(f"no checkpoint at {file}: nothing to resume (drop --resume / resume=true to start fresh)")
+        try:
+            state = torch.load(file, weights_only=True)
+        except Exception as err:  # noqa: BLE001 - a damaged file of any kind gets one message
+            raise ValueError(f"{file} is not a readable checkpoint ({type(err).__name__}: {err}); delete it to start fresh") from err
+        self.buffer.loads(folder / "replay")
+        self.load_state_dict(state)
+        logger.info("resumed from %s at step %d (iteration %d)", folder, self.step, self.iteration)
