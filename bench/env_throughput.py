@@ -5,7 +5,9 @@ Prints frames per second of
   (a) a bare loop: the raw Meta-World env stepped with random actions and rendered by our tuned
       renderer, and
   (b) make_metaworld_env inside torchrl's Collector with a RandomPolicy,
-at each image size, measured alternately (a, b, a, b, ...) in one run; and the ratio b/a.
+  (c) VideoGuidedCollector's random exploration (ChunkedRandomPolicy, whole episodes written to the
+      HindsightReplayBuffer, a seeded reset per episode),
+at each image size, measured alternately (a, b, c, a, b, c, ...) in one run; and the ratios b/a, c/a.
 
     python bench/env_throughput.py                  # pinned to one core, 64 and 128
     python bench/env_throughput.py --cores 2 --frames 2000
@@ -88,6 +90,31 @@ def collector_fps(task: str, size: int, frames: int, frames_per_batch: int = 120
     return fps
 
 
+def video_guided_random_fps(task: str, size: int, frames: int, episode_steps: int = 120) -> float:
+    from torchrl_vg.collectors import VideoGuidedCollector
+    from torchrl_vg.data import HindsightReplayBuffer
+    from torchrl_vg.envs import make_metaworld_env
+    from torchrl_vg.video import VideoModel
+
+    class StartFrame(VideoModel):  # the video-guided side is not measured here
+        num_frames = 1
+
+        def generate(self, pixels, tasks, *, num_frames=None, generator=None):
+            return pixels.unsqueeze(1).clone()
+
+    n = max(frames // episode_steps, 1)
+    buffer = HindsightReplayBuffer({"random": n + 1, "video": 1}, horizon=16, random_fraction=0.3, max_episode_steps=episode_steps, seed=0)
+    make = {task: lambda: make_metaworld_env(task, image_size=size, max_episode_steps=episode_steps)}
+    collector = VideoGuidedCollector(make, StartFrame(), None, buffer, episode_steps=episode_steps, n_random_init=1, seed=0)
+    collector.bootstrap()  # warm-up episode
+    collector.n_random_init = n
+    start = time.perf_counter()
+    collector.bootstrap()
+    fps = n * episode_steps / (time.perf_counter() - start)
+    collector.shutdown()
+    return fps
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="door-open-v3")
@@ -102,15 +129,16 @@ def main() -> None:
 
     torch.set_num_threads(max(args.cores, 1))
     print(f"task={args.task} frames={args.frames} rounds={args.rounds} cores={sorted(os.sched_getaffinity(0))}")
-    print(f"{'size':>5} {'default fps':>12} {'(a) bare fps':>13} {'(b) collector fps':>18} {'b/a':>6} {'a/default':>10}")
+    print(f"{'size':>5} {'default fps':>12} {'(a) bare fps':>13} {'(b) collector fps':>18} {'(c) video-guided random fps':>28} {'b/a':>6} {'c/a':>6} {'a/default':>10}")
     for size in args.sizes:
         default = default_render_fps(args.task, size, max(args.frames // 10, 50))
-        bare, coll = [], []
+        bare, coll, guided = [], [], []
         for _ in range(args.rounds):
             bare.append(bare_loop_fps(args.task, size, args.frames))
             coll.append(collector_fps(args.task, size, args.frames))
-        a, b = statistics.median(bare), statistics.median(coll)
-        print(f"{size:>5} {default:>12.1f} {a:>13.1f} {b:>18.1f} {b / a:>6.3f} {a / default:>10.1f}")
+            guided.append(video_guided_random_fps(args.task, size, args.frames))
+        a, b, c = statistics.median(bare), statistics.median(coll), statistics.median(guided)
+        print(f"{size:>5} {default:>12.1f} {a:>13.1f} {b:>18.1f} {c:>28.1f} {b / a:>6.3f} {c / a:>6.3f} {a / default:>10.1f}")
 
 
 if __name__ == "__main__":

@@ -23,3 +23,30 @@ def test_overrides_parse_yaml_values():
 def test_bad_overrides_are_named(word, match):
     with pytest.raises(ValueError, match=match):
         apply_overrides(BASE, [word])
+
+
+def _experiment_yaml(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text(
+        "run:\n  preset: auto\n  ablation: none\n  out_dir: runs/x\nenv:\n  image_size: 128\n  task: door-open-v3\n"
+        "explore:\n  video_every: 200\n"
+        "presets:\n  paper: {}\n  small: {env.image_size: 64}\n"
+        "ablations:\n  none: {}\n  no_video: {explore.video_every: 0}\n"
+    )
+    return path
+
+
+def test_experiment_config_order_preset_ablation_words(tmp_path):
+    from torchrl_vg.config import load_experiment_config
+
+    short = {"preset": "run.preset", "ablation": "run.ablation", "task": "env.task"}
+    path = _experiment_yaml(tmp_path)
+    cfg = load_experiment_config(path, ["preset=small", "ablation=no_video", "task=handle-press-v3"], shorthands=short)
+    assert cfg["env"] == {"image_size": 64, "task": "handle-press-v3"} and cfg["explore"]["video_every"] == 0
+    # the command line wins over the preset; auto asks choose_preset
+    cfg = load_experiment_config(path, ["env.image_size=96"], shorthands=short, choose_preset=lambda: "small")
+    assert cfg["env"]["image_size"] == 96 and cfg["run"]["preset"] == "small"
+    with pytest.raises(ValueError, match="preset='big' is unknown"):
+        load_experiment_config(path, ["preset=big"], shorthands=short)
+    with pytest.raises(ValueError, match="unknown word 'presett'"):
+        load_experiment_config(path, ["presett=small"], shorthands=short)

@@ -1,3 +1,5 @@
+import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -8,20 +10,50 @@ ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.metaworld
 
 
-def test_example_runs_with_tiny_overrides(tmp_path):
+def run_example(*words, timeout=300):
+    cmd = [sys.executable, str(ROOT / "examples" / "metaworld_door_open.py"), *words]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env={"OMP_NUM_THREADS": "1", **__import__("os").environ})
+
+
+def test_smoke_preset_runs_end_to_end_and_resumes(tmp_path):
     out = tmp_path / "run"
-    cmd = [
-        sys.executable, str(ROOT / "examples" / "metaworld_door_open.py"),
-        f"run.out_dir={out}", "env.image_size=32", "env.max_episode_steps=20", "demos.n_episodes=1",
-    ]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr[-2000:]
-    for name in ("random_rollout.mp4", "expert_demo.mp4", "expert_demo_frames.png"):
-        assert (out / name).stat().st_size > 0
-    assert len(list((out / "demos").glob("*.npz"))) == 1
+    result = run_example("preset=smoke", f"out_dir={out}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((out / "results.json").read_text())
+    assert [h["iteration"] for h in summary["history"]] == [0, 4, 8]
+    assert summary["exploration"]["open the door"]["video_episodes"] == 2  # iterations 3 and 6
+    assert summary["exploration"]["open the door"]["random_episodes"] == 2 + 2  # + 1 at 4 and 8
+    assert (out / "success_curve.png").stat().st_size > 1000
+    assert list((out / "eval" / "iter_000008" / "task_00").glob("episode_00_*.mp4"))
+    assert (out / "checkpoints" / "trainer.pt").exists() and (out / "checkpoints" / "replay" / "replay_buffer.pt").exists()
+    with open(next((out / "logs").rglob("loss.csv"))) as f:
+        assert len(list(csv.reader(f))) >= 6  # a loss every 2 updates
+    assert "results:" in result.stderr and "final success rate" in result.stderr
+
+    # resume=true continues from the last checkpoint (step 12) to the new end
+    again = run_example("preset=smoke", f"out_dir={out}", "resume=true", "train.iterations=10", "train.eval_every=5")
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "resumed from" in again.stderr and "at step 12" in again.stderr
+    history = json.loads((out / "results.json").read_text())["history"]
+    assert [h["iteration"] for h in history] == [0, 4, 8, 10]
 
 
-def test_example_rejects_unknown_override(tmp_path):
-    cmd = [sys.executable, str(ROOT / "examples" / "metaworld_door_open.py"), "env.imagesize=32"]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+def test_trained_video_model_is_trained_once_and_cached(tmp_path):
+    words = ["preset=smoke", "video=trained", f"video.cache_dir={tmp_path / 'cache'}", "train.iterations=2", "eval.n_episodes=1"]
+    first = run_example(*words, f"out_dir={tmp_path / 'a'}")
+    assert first.returncode == 0, first.stderr[-3000:]
+    assert "training the small video model" in first.stderr
+    cached = list((tmp_path / "cache").rglob("video_model.pt"))
+    assert len(cached) == 1 and list((tmp_path / "cache").rglob("generated_vs_real.png"))
+    second = run_example(*words, f"out_dir={tmp_path / 'b'}")
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert "video model: reusing" in second.stderr
+
+
+def test_example_rejects_bad_words(tmp_path):
+    result = run_example("env.imagesize=32", timeout=120)
     assert result.returncode != 0 and "unknown key 'imagesize'" in result.stderr
+    result = run_example("preset=huge", timeout=120)
+    assert result.returncode != 0 and "preset='huge' is unknown" in result.stderr
+    result = run_example("preset=smoke", "task=door-opening", f"out_dir={tmp_path}", timeout=120)
+    assert result.returncode != 0 and "'door-opening' is not a Meta-World v3 task" in result.stderr

@@ -230,3 +230,22 @@ def test_real_metaworld_frames_through_the_multistep_wrapper():
     # replans: both at 0 and 4; env 0 resets at 7 (and replans at 11), env 1 replans at 8 and resets at 10
     assert calls == [2, 2, 1, 1, 1, 1]
     env.close()
+
+
+@pytest.mark.metaworld
+def test_unbatched_env_through_the_multistep_wrapper():
+    """A single (unbatched) env: TorchRL's wrapper alone rejects the chunk's extra batch dim."""
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+    from torchrl.envs import InitTracker, TransformedEnv
+
+    from torchrl_vg.envs import make_metaworld_env
+
+    env = TransformedEnv(make_metaworld_env("door-open", image_size=16, max_episode_steps=12, seed=0), InitTracker())
+    actor = ChunkedDiffusionActor(env.action_spec, **{**TINY, "n_action_steps": 4}, num_inference_steps=2, seed=0)
+    calls = []
+    actor.register_forward_hook(lambda mod, args, out: calls.append(tuple(args[0].shape)))
+    goal = TensorDictModule(_GoalIsPixels(), ["pixels"], ["goal_pixels"])
+    td = env.rollout(10, TensorDictSequential(goal, actor.as_multistep()))
+    assert td["action"].shape == (10, 4) and td["action_chunk"].shape[-2:] == (actor.horizon, 4)
+    assert calls == [(1,), (1,), (1,)]  # replans at steps 0, 4 and 8
+    env.close()

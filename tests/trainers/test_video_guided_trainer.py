@@ -1,0 +1,106 @@
+import functools
+
+import pytest
+import torch
+
+from torchrl_vg.collectors import VideoGuidedCollector
+from torchrl_vg.data import HindsightReplayBuffer
+from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.modules import ChunkedDiffusionActor, PolicyEMA, PolicyPreset
+from torchrl_vg.objectives import ChunkedDiffusionLoss
+from torchrl_vg.trainers import VideoGuidedTrainer
+from torchrl_vg.video import VideoModel
+
+pytestmark = pytest.mark.metaworld
+
+TINY = PolicyPreset("small", 16, 4, (32, 64), 3, 16, 8, (8, 8, 8, 8))
+STEPS = 12  # episode length
+
+
+class StillModel(VideoModel):
+    """Plans that repeat the start frame (cheap and deterministic)."""
+
+    num_frames = 2
+
+    def generate(self, pixels, tasks, *, num_frames=None, generator=None):
+        self.check_inputs(pixels, tasks)
+        return pixels.unsqueeze(1).expand(-1, num_frames or self.num_frames, -1, -1, -1).clone()
+
+
+def build(out_dir, evaluate_fn=None, **trainer_kwargs):
+    torch.manual_seed(0)
+    make = {"open the door": functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=STEPS)}
+    spec = make_metaworld_env("door-open-v3", image_size=16).action_spec
+    actor = ChunkedDiffusionActor(spec, image_size=16, horizon=4, n_action_steps=2, preset=TINY, num_inference_steps=2)
+    ema = PolicyEMA(actor)
+    policy = ema.module.as_multistep()
+    buffer = HindsightReplayBuffer({"random": 6, "video": 6}, horizon=4, batch_size=8, random_fraction=0.3, max_episode_steps=STEPS, seed=0)
+    collector = VideoGuidedCollector(
+        make, StillModel(), policy, buffer, episode_steps=STEPS, n_random_init=2, n_random_extra=1, random_every=3, video_every=2,
+        steps_per_subgoal=(3, 5), random_policy_kwargs={"chunk_len": 4}, seed=0,
+    )
+    kwargs = dict(warm_start_steps=3, iterations=6, out_dir=out_dir, progress=False, log_every=1)
+    kwargs.update(trainer_kwargs)
+    trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, env_policy=policy, evaluate_fn=evaluate_fn, **kwargs)
+    return trainer
+
+
+def test_schedule_losses_and_evaluations(tmp_path):
+    calls = []
+
+    def evaluate_fn(policy, iteration):
+        calls.append(iteration)
+        return {"success_rate": 0.5}
+
+    trainer = build(tmp_path, evaluate_fn, eval_every=3)
+    before = {k: v.clone() for k, v in trainer.actor.state_dict().items()}
+    history = trainer.train()
+    assert trainer.step == 9 and trainer.iteration == 6
+    assert calls == [0, 3, 6] and [h["iteration"] for h in history] == [0, 3, 6]
+    assert history[-1]["frames"] == trainer.frames() > 0
+    summary = trainer.collector.summary()["open the door"]
+    # 2 initial random + 1 at iterations 3 and 6; video at 2, 4, 6
+    assert summary["random_episodes"] == 4 and summary["video_episodes"] == 3
+    assert any(not torch.equal(before[k], v) for k, v in trainer.actor.state_dict().items())
+    assert (tmp_path / "history.json").exists() and (tmp_path / "success_curve.png").stat().st_size > 1000
+    trainer.collector.shutdown()
+
+
+def test_resume_after_a_kill_matches_an_uninterrupted_run(tmp_path):
+    full = build(tmp_path / "full")
+    full.train()
+    rng_full = torch.get_rng_state()
+    full.collector.shutdown()
+
+    killed = build(tmp_path / "resumed", ckpt_every=5)
+    killed.train(max_steps=7)  # checkpoint at 5, then "killed" at 7 (two updates are lost)
+    killed.collector.shutdown()
+    resumed = build(tmp_path / "resumed", ckpt_every=5)
+    resumed.load_checkpoint()
+    assert resumed.step == 5 and resumed.bootstrapped
+    resumed.train()
+    rng_resumed = torch.get_rng_state()
+    resumed.collector.shutdown()
+
+    assert resumed.step == full.step == 9
+    for name, value in full.actor.state_dict().items():
+        assert torch.equal(value, resumed.actor.state_dict()[name]), name
+    assert full.collector.summary() == resumed.collector.summary()
+    for name in ("random", "video"):
+        pa, pb = full.buffer.pools[name], resumed.buffer.pools[name]
+        assert list(pa.episodes) == list(pb.episodes) and len(pa.episodes) > 0
+        assert torch.equal(pa.frames[:]["pixels"], pb.frames[:]["pixels"])  # same layouts, same rollouts
+        assert torch.equal(pa.index[:]["action"], pb.index[:]["action"])
+    assert torch.equal(full.buffer.generator.get_state(), resumed.buffer.generator.get_state())
+    assert torch.equal(rng_full, rng_resumed)  # the same random draws, in the same order
+
+
+def test_checkpoint_errors(tmp_path):
+    trainer = build(tmp_path)
+    with pytest.raises(FileNotFoundError, match="nothing to resume"):
+        trainer.load_checkpoint()
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "trainer.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable checkpoint"):
+        trainer.load_checkpoint()
+    trainer.collector.shutdown()
