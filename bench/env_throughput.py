@@ -106,10 +106,10 @@ def video_guided_random_fps(task: str, size: int, frames: int, episode_steps: in
     buffer = HindsightReplayBuffer({"random": n + 1, "video": 1}, horizon=16, random_fraction=0.3, max_episode_steps=episode_steps, seed=0)
     make = {task: lambda: make_metaworld_env(task, image_size=size, max_episode_steps=episode_steps)}
     collector = VideoGuidedCollector(make, StartFrame(), None, buffer, episode_steps=episode_steps, n_random_init=1, seed=0)
-    collector.bootstrap()  # warm-up episode
+    collector.bootstrap(progress=False)  # warm-up episode
     collector.n_random_init = n
     start = time.perf_counter()
-    collector.bootstrap()
+    collector.bootstrap(progress=False)
     fps = n * episode_steps / (time.perf_counter() - start)
     collector.shutdown()
     return fps

@@ -51,8 +51,8 @@ def load_experiment_config(
 
     Examples:
         >>> import tempfile, pathlib
-        >>> text = "run:\n  preset: small\n  ablation: none\nenv:\n  image_size: 128\n" \
-        ...        "presets:\n  small: {env.image_size: 64}\nablations:\n  none: {}\n"
+        >>> text = "run: {preset: small, ablation: none}\\nenv: {image_size: 128}\\n" + (
+        ...     "presets: {small: {env.image_size: 64}}\\nablations: {none: {}}\\n")
         >>> with tempfile.TemporaryDirectory() as d:
         ...     p = pathlib.Path(d) / "c.yaml"
         ...     _ = p.write_text(text)

@@ -27,6 +27,7 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
+from tqdm.auto import tqdm
 
 from torchrl_vg import keys
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
@@ -98,7 +99,22 @@ class VideoGuidedCollector:
         seed: seeds the envs, the random policies and the subgoal budgets.
 
     Examples:
-        See ``tests/collectors/test_video_guided_collector.py`` and ``examples/metaworld_door_open.py``.
+        >>> import functools
+        >>> from torchrl_vg.data import HindsightReplayBuffer
+        >>> from torchrl_vg.envs import make_metaworld_env
+        >>> from torchrl_vg.modules import ChunkedDiffusionActor
+        >>> from torchrl_vg.video import OracleVideoModel
+        >>> make = functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=10, sim_state=True, state="full")
+        >>> actor = ChunkedDiffusionActor(make().action_spec, image_size=16, horizon=4, n_action_steps=2, preset="small")
+        >>> buffer = HindsightReplayBuffer({"random": 20, "video": 20}, horizon=4, random_fraction=0.3, max_episode_steps=10)
+        >>> collector = VideoGuidedCollector({"open the door": make}, OracleVideoModel(image_size=16), actor.as_multistep(), buffer,
+        ...     episode_steps=10, n_random_init=2, n_random_extra=1, random_every=2, video_every=1, steps_per_subgoal=3)
+        >>> collector.bootstrap(progress=False)
+        >>> collector.step(1), collector.step(2)
+        ({'random': 0, 'video': 1}, {'random': 1, 'video': 1})
+        >>> buffer.stats()["pools"]["random"]["episodes"], buffer.stats()["pools"]["video"]["episodes"]
+        (3, 2)
+        >>> collector.shutdown()
     """
 
     def __init__(
@@ -154,13 +170,13 @@ class VideoGuidedCollector:
                 )
         self.iteration = 0
 
-    def _collect(self, task: str, mode: str, n_episodes: int) -> None:
+    def _collect(self, task: str, mode: str, n_episodes: int, progress: bool = False) -> None:
         key = (task, mode)
         if key not in self._iterators:
             self._iterators[key] = iter(self._collectors[key])
         stats = self.stats[task][mode]
         seeder = self._seeders[key]
-        for _ in range(n_episodes):
+        for _ in tqdm(range(n_episodes), desc=f"{mode} episodes of {task!r}", disable=not progress, leave=False):
             if seeder is not None:
                 seeder.seed_next_reset(episode_seed(self.seed, self.tasks.index(task), mode, stats.episodes))
             batch = next(self._iterators[key])
@@ -176,11 +192,11 @@ class VideoGuidedCollector:
             stats.successes += int(success)
             stats.history.append((self.iteration, success))
 
-    def bootstrap(self) -> None:
-        """The initial random episodes (``n_random_init`` per task)."""
+    def bootstrap(self, progress: bool = True) -> None:
+        """The initial random episodes (``n_random_init`` per task), with a progress bar."""
         for task in self.tasks:
             logger.info("collecting %d random episodes of %r", self.n_random_init, task)
-            self._collect(task, "random", self.n_random_init)
+            self._collect(task, "random", self.n_random_init, progress=progress)
 
     def collect(self, mode: str, n_episodes: int = 1) -> None:
         """Collects ``n_episodes`` episodes of ``mode`` (``"random"`` or ``"video"``) per task, off schedule."""

@@ -92,8 +92,29 @@ class VideoGuidedTrainer:
         progress: show a tqdm bar.
 
     Examples:
-        See ``examples/metaworld_door_open.py`` (the whole method) and
-        ``tests/trainers/test_video_guided_trainer.py`` (a mock env, resume after a kill).
+        >>> import functools, tempfile
+        >>> from torchrl_vg.collectors import VideoGuidedCollector
+        >>> from torchrl_vg.data import HindsightReplayBuffer
+        >>> from torchrl_vg.envs import make_metaworld_env
+        >>> from torchrl_vg.modules import ChunkedDiffusionActor, PolicyEMA
+        >>> from torchrl_vg.objectives import ChunkedDiffusionLoss
+        >>> from torchrl_vg.video import OracleVideoModel
+        >>> make = functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=10, sim_state=True, state="full")
+        >>> actor = ChunkedDiffusionActor(make().action_spec, image_size=16, horizon=4, n_action_steps=2, preset="small")
+        >>> ema = PolicyEMA(actor)
+        >>> policy = ema.module.as_multistep()
+        >>> buffer = HindsightReplayBuffer({"random": 20, "video": 20}, horizon=4, batch_size=8, random_fraction=0.3, max_episode_steps=10)
+        >>> collector = VideoGuidedCollector({"open the door": make}, OracleVideoModel(image_size=16), policy, buffer,
+        ...     episode_steps=10, n_random_init=2, random_every=3, video_every=2, steps_per_subgoal=3)
+        >>> with tempfile.TemporaryDirectory() as out:
+        ...     trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, env_policy=policy,
+        ...         warm_start_steps=2, iterations=4, ckpt_every=3, out_dir=out, progress=False)
+        ...     _ = trainer.train()
+        ...     (trainer.step, trainer.iteration, collector.summary()["open the door"]["video_episodes"])
+        (6, 4, 2)
+        >>> collector.shutdown()
+
+        ``examples/metaworld_door_open.py`` runs the whole method with evaluations and loggers.
     """
 
     def __init__(
@@ -203,7 +224,7 @@ class VideoGuidedTrainer:
         start_time = time.perf_counter() - self.wall_time
         if not self.bootstrapped:
             logger.info("bootstrapping: %d random episodes per task", self.collector.n_random_init)
-            self.collector.bootstrap()
+            self.collector.bootstrap(progress=self.progress)
             self.bootstrapped = True
         bar = tqdm(total=self.total_steps, initial=self.step, desc="train", disable=not self.progress, dynamic_ncols=True)
         last_rate = self.history[-1]["success_rate"] if self.history else float("nan")
