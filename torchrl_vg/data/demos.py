@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tqdm.auto import tqdm
 
@@ -85,6 +85,26 @@ class ExpertEpisode:
 
     def __len__(self) -> int:
         return self.frames.shape[0]
+
+    def as_steps(self) -> TensorDict:
+        """The episode as collected steps ``[T]`` (``pixels``, ``action``, ``("next", "pixels")``,
+        ``("next", "done")``), ready for :meth:`HindsightReplayBuffer.extend`; needs the actions.
+
+        Examples:
+            >>> import torch
+            >>> ep = ExpertEpisode(torch.zeros(5, 3, 8, 8, dtype=torch.uint8), "t", "task", torch.zeros(4, 2))
+            >>> steps = ep.as_steps()
+            >>> steps.shape, steps["next", "done"].flatten().tolist()
+            (torch.Size([4]), [False, False, False, True])
+        """
+        if self.actions is None:
+            raise ValueError(f"this {self.task} episode has no actions: record it with keep_actions=True")
+        t = self.actions.shape[0]
+        done = torch.zeros(t, 1, dtype=torch.bool)
+        done[-1] = True
+        return TensorDict(
+            {keys.PIXELS: self.frames[:-1], keys.ACTION: self.actions, "next": {keys.PIXELS: self.frames[1:], keys.DONE: done}}, [t]
+        )
 
 
 @dataclass

@@ -91,6 +91,8 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         num_inference_steps: denoising steps when sampling (8 with DDIM in the release); also a
             :meth:`sample_chunk` option.
         scheduler: ``"ddim"`` or ``"ddpm"`` for sampling.
+        goal_conditioned: ``False`` drops the goal encoder: the policy sees the observation only
+            (the DP BC baseline; ``"goal_pixels"`` is then neither read nor needed).
         seed: seeds the sampling noise of :meth:`forward` (``None``: torch's global generator).
 
     Examples:
@@ -115,6 +117,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         num_train_timesteps: int = 100,
         num_inference_steps: int = 8,
         scheduler: str = "ddim",
+        goal_conditioned: bool = True,
         seed: int | None = None,
     ) -> None:
         super().__init__()
@@ -144,15 +147,17 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
 
         encoders = [
             ImageEncoder(preset.encoder, num_keypoints=preset.num_keypoints, feature_dim=preset.feature_dim, small_channels=preset.small_channels)
-            for _ in range(2)
+            for _ in range(2 if goal_conditioned else 1)
         ]
-        self.obs_encoder, self.goal_encoder = encoders
+        self.goal_conditioned = goal_conditioned
+        self.obs_encoder = encoders[0]
+        self.goal_encoder = encoders[1] if goal_conditioned else None
         min_size = self.obs_encoder.min_size
         if min(self.image_size) < min_size:
             raise ValueError(f"image_size={self.image_size} is too small for the {preset.encoder!r} encoder: each side must be >= {min_size}")
         self.unet = ConditionalUnet1D(
             self.action_dim,
-            2 * preset.feature_dim,
+            len(encoders) * preset.feature_dim,
             down_dims=preset.down_dims,
             kernel_size=preset.kernel_size,
             step_embed_dim=preset.step_embed_dim,
@@ -170,7 +175,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         self.generator = None
         if seed is not None:
             self.generator = torch.Generator().manual_seed(seed)
-        self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS]
+        self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS] if goal_conditioned else [keys.PIXELS]
         self.out_keys = [keys.ACTION_CHUNK]
 
     # -- pieces the loss uses -------------------------------------------------------------------
@@ -200,9 +205,14 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
                 "render the env at that size"
             )
 
-    def condition(self, pixels: torch.Tensor, goal_pixels: torch.Tensor) -> torch.Tensor:
-        """The FiLM condition ``[B, 2 * feature_dim]`` from uint8 observation and goal images."""
+    def condition(self, pixels: torch.Tensor, goal_pixels: torch.Tensor | None = None) -> torch.Tensor:
+        """The FiLM condition ``[B, 2 * feature_dim]`` from uint8 observation and goal images
+        (``[B, feature_dim]`` from the observation alone when not ``goal_conditioned``)."""
         self._check_images(pixels, keys.PIXELS)
+        if not self.goal_conditioned:
+            return self.obs_encoder(pixels)
+        if goal_pixels is None:
+            raise ValueError("this actor is goal-conditioned: it needs goal_pixels (or build it with goal_conditioned=False)")
         self._check_images(goal_pixels, keys.GOAL_PIXELS)
         return torch.cat([self.obs_encoder(pixels), self.goal_encoder(goal_pixels)], dim=-1)
 
@@ -215,7 +225,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
     def sample_chunk(
         self,
         pixels: torch.Tensor,
-        goal_pixels: torch.Tensor,
+        goal_pixels: torch.Tensor | None = None,
         *,
         num_inference_steps: int | None = None,
         generator: torch.Generator | None = None,
@@ -232,9 +242,11 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         return self.denormalize(sample)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        pixels, goal = tensordict.get(keys.PIXELS), tensordict.get(keys.GOAL_PIXELS)
+        pixels = tensordict.get(keys.PIXELS)
         batch, device = pixels.shape[:-3], next(self.parameters()).device  # envs on CPU, actor anywhere
-        chunk = self.sample_chunk(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal.reshape(-1, *goal.shape[-3:]).to(device))
+        goal = tensordict.get(keys.GOAL_PIXELS) if self.goal_conditioned else None
+        goal = None if goal is None else goal.reshape(-1, *goal.shape[-3:]).to(device)
+        chunk = self.sample_chunk(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal)
         tensordict.set(keys.ACTION_CHUNK, chunk.reshape(*batch, self.horizon, self.action_dim).to(pixels.device))
         return tensordict
 

@@ -34,6 +34,8 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         encoder: ``"resnet18"`` (the paper) or ``"small"`` (CPU).
         hidden_dim: width of the MLP's two hidden layers.
         feature_dim: image feature size.
+        goal_conditioned: ``False`` sees the observation only (the BC baseline); ``True`` stacks the
+            observation and the goal channel-wise (GCBC, and the paper's single-action ablation).
 
     Examples:
         >>> import torch
@@ -56,6 +58,7 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         encoder: str = "resnet18",
         hidden_dim: int = 256,
         feature_dim: int = 256,
+        goal_conditioned: bool = True,
     ) -> None:
         super().__init__()
         is_discrete_spec = isinstance(action_spec, (Categorical, OneHot))
@@ -76,7 +79,8 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
                 raise TypeError(f"continuous actions need a Bounded spec, got {type(action_spec).__name__}")
             self.action_norm = ActionNormalizer(*action_bounds(action_spec))
             out_dim = action_spec.shape[-1]
-        self.encoder = ImageEncoder(encoder, feature_dim=feature_dim, in_channels=6)
+        self.goal_conditioned = goal_conditioned
+        self.encoder = ImageEncoder(encoder, feature_dim=feature_dim, in_channels=6 if goal_conditioned else 3)
         if min(self.image_size) < self.encoder.min_size:
             raise ValueError(f"image_size={self.image_size} is too small for the {encoder!r} encoder (>= {self.encoder.min_size})")
         self.mlp = nn.Sequential(
@@ -84,15 +88,22 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
             nn.Linear(hidden_dim, hidden_dim), nn.ReLU(),
             nn.Linear(hidden_dim, out_dim),
         )
-        self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS]
+        self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS] if goal_conditioned else [keys.PIXELS]
         self.out_keys = [keys.ACTION, keys.ACTION_LOGITS] if discrete else [keys.ACTION]
 
-    def head(self, pixels: torch.Tensor, goal_pixels: torch.Tensor) -> torch.Tensor:
+    def head(self, pixels: torch.Tensor, goal_pixels: torch.Tensor | None = None) -> torch.Tensor:
         """Raw outputs ``[B, out]``: logits (discrete) or the normalised action before clamping."""
+        if not self.goal_conditioned:
+            goal_pixels = None
+        elif goal_pixels is None:
+            raise ValueError("this actor is goal-conditioned: it needs goal_pixels (or build it with goal_conditioned=False)")
         for name, x in ((keys.PIXELS, pixels), (keys.GOAL_PIXELS, goal_pixels)):
+            if x is None:
+                continue
             if x.dtype != torch.uint8 or tuple(x.shape[-3:]) != (3, *self.image_size):
                 raise ValueError(f"{name} must be uint8 [..., 3, {self.image_size[0]}, {self.image_size[1]}], got {x.dtype} {tuple(x.shape)}")
-        return self.mlp(self.encoder(torch.cat([pixels, goal_pixels], dim=-3)))
+        images = pixels if goal_pixels is None else torch.cat([pixels, goal_pixels], dim=-3)
+        return self.mlp(self.encoder(images))
 
     def normalize(self, action: torch.Tensor) -> torch.Tensor:
         return self.action_norm.normalize(action)
@@ -101,9 +112,11 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         return self.action_norm.denormalize(action)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        pixels, goal = tensordict.get(keys.PIXELS), tensordict.get(keys.GOAL_PIXELS)
+        pixels = tensordict.get(keys.PIXELS)
+        goal = tensordict.get(keys.GOAL_PIXELS) if self.goal_conditioned else None
         batch, device = pixels.shape[:-3], next(self.parameters()).device  # envs on CPU, actor anywhere
-        out = self.head(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal.reshape(-1, *goal.shape[-3:]).to(device)).to(pixels.device)
+        goal = None if goal is None else goal.reshape(-1, *goal.shape[-3:]).to(device)
+        out = self.head(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal).to(pixels.device)
         if self.discrete:
             index = out.argmax(-1)
             action = nn.functional.one_hot(index, self.n_actions) if self.one_hot else index

@@ -65,7 +65,7 @@ class ChunkedDiffusionLoss(LossModule):
     @property
     def in_keys(self) -> list[NestedKey]:
         k = self.tensor_keys
-        return [k.pixels, k.goal_pixels, k.action_chunk]
+        return [k.pixels, k.goal_pixels, k.action_chunk] if self.actor.goal_conditioned else [k.pixels, k.action_chunk]
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass
@@ -83,7 +83,8 @@ class ChunkedDiffusionLoss(LossModule):
         noise = torch.randn_like(clean)
         steps = torch.randint(0, actor.num_train_timesteps, (clean.shape[0],), device=clean.device)
         noisy = actor.noise_scheduler.add_noise(clean, noise, steps)
-        cond = actor.condition(tensordict.get(k.pixels), tensordict.get(k.goal_pixels))
+        goal = tensordict.get(k.goal_pixels) if actor.goal_conditioned else None
+        cond = actor.condition(tensordict.get(k.pixels), goal)
         error = (actor.predict_noise(noisy, steps, cond) - noise).pow(2)
         pad = tensordict.get(k.action_is_pad, None)
         if pad is None:

@@ -65,7 +65,8 @@ class GoalConditionedBCLoss(LossModule):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         k = self.tensor_keys
-        out = self.actor.head(tensordict.get(k.pixels), tensordict.get(k.goal_pixels))
+        goal = tensordict.get(k.goal_pixels) if self.actor.goal_conditioned else None
+        out = self.actor.head(tensordict.get(k.pixels), goal)
         target = tensordict.get(k.action, None)
         if target is None:  # a relabelled replay batch: the first action of the slice's chunk
             target = tensordict.get(keys.ACTION_CHUNK)[:, 0]

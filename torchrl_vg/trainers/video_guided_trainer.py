@@ -67,7 +67,8 @@ class VideoGuidedTrainer:
         loss_module: the policy's loss (:class:`~torchrl_vg.objectives.ChunkedDiffusionLoss`, or
             :class:`~torchrl_vg.objectives.GoalConditionedBCLoss` for the single-action ablation);
             its ``actor`` is the network trained.
-        collector: the collector, built with ``policy`` = the env policy of ``ema.module``.
+        collector: the collector, built with ``policy`` = the env policy of ``ema.module``; ``None``
+            trains offline on what ``buffer`` holds (the behaviour-cloning baselines on demos).
         buffer: the replay buffer the collector fills.
         ema: the :class:`~torchrl_vg.modules.PolicyEMA` of ``loss_module.actor``; its module acts
             in video-guided rollouts and evaluations.
@@ -120,7 +121,7 @@ class VideoGuidedTrainer:
     def __init__(
         self,
         loss_module: LossModule,
-        collector: VideoGuidedCollector,
+        collector: VideoGuidedCollector | None,
         buffer: HindsightReplayBuffer,
         ema: PolicyEMA,
         *,
@@ -177,6 +178,8 @@ class VideoGuidedTrainer:
 
     def frames(self) -> int:
         """Environment frames collected so far (all tasks and modes)."""
+        if self.collector is None:
+            return 0
         return sum(s.frames for modes in self.collector.stats.values() for s in modes.values())
 
     def update(self) -> dict[str, float]:
@@ -222,7 +225,7 @@ class VideoGuidedTrainer:
         """
         stop = self.total_steps if max_steps is None else min(max_steps, self.total_steps)
         start_time = time.perf_counter() - self.wall_time
-        if not self.bootstrapped:
+        if not self.bootstrapped and self.collector is not None:
             logger.info("bootstrapping: %d random episodes per task", self.collector.n_random_init)
             self.collector.bootstrap(progress=self.progress)
             self.bootstrapped = True
@@ -232,12 +235,12 @@ class VideoGuidedTrainer:
             while self.step < stop:
                 self.step += 1
                 metrics: dict[str, float] = {}
-                if self.buffer.n_sampleable == 0:
+                if self.buffer.n_sampleable == 0 and self.collector is not None:
                     # no random bootstrapping (an ablation): the first data are video-guided
                     # rollouts of the untrained policy
                     self.env_policy()
                     self.collector.collect("video")
-                if self.step > self.warm_start_steps:
+                if self.step > self.warm_start_steps and self.collector is not None:
                     tic = time.perf_counter()
                     self.env_policy()  # video-guided rollouts act with the latest EMA weights
                     done = self.collector.step(self.iteration)
@@ -281,7 +284,7 @@ class VideoGuidedTrainer:
             "actor": self.actor.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "ema": self.ema.state_dict(),
-            "collector": self.collector.state_dict(),
+            "collector": self.collector.state_dict() if self.collector is not None else {},
             "step": self.step,
             "bootstrapped": self.bootstrapped,
             "history": json.dumps(self.history),
@@ -294,7 +297,8 @@ class VideoGuidedTrainer:
         self.actor.load_state_dict(state["actor"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.ema.load_state_dict(state["ema"])
-        self.collector.load_state_dict(state["collector"])
+        if self.collector is not None:
+            self.collector.load_state_dict(state["collector"])
         self.step, self.bootstrapped = int(state["step"]), bool(state["bootstrapped"])
         self.history = json.loads(state["history"])
         self.wall_time = float(state["wall_time"])

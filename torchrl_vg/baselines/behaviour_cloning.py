@@ -1,0 +1,151 @@
+"""The paper's baselines with action labels: BC, GCBC, DP BC and DP GCBC, trained on expert demos.
+
+Each baseline is one of our policies plus a data source: the same networks, losses and trainer as
+the method, but the replay holds expert demonstrations (with their actions) instead of exploration,
+and nothing is collected while training.
+
+=========  ==============================================  ==========================
+baseline   network                                          conditioning
+=========  ==============================================  ==========================
+bc         :class:`GoalConditionedMLPActor` (ResNet18+MLP)  observation (next action)
+gcbc       :class:`GoalConditionedMLPActor`                 observation + goal (stacked)
+dp_bc      :class:`ChunkedDiffusionActor`                   observation (action chunk)
+dp_gcbc    :class:`ChunkedDiffusionActor` (= ours)          observation + goal
+=========  ==============================================  ==========================
+
+Goals in training are the demo frame ``horizon`` steps later (hindsight, as for our method); at
+evaluation they are the video model's frames, exactly as our policy gets them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+from torchrl.data import TensorSpec
+from torchrl.objectives.common import LossModule
+
+from torchrl_vg.data.demos import ExpertEpisode
+from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
+from torchrl_vg.modules.chunked_diffusion_actor import ChunkedDiffusionActor
+from torchrl_vg.modules.ema import PolicyEMA
+from torchrl_vg.modules.goal_conditioned_mlp_actor import GoalConditionedMLPActor
+from torchrl_vg.objectives.chunked_diffusion_loss import ChunkedDiffusionLoss
+from torchrl_vg.objectives.goal_conditioned_bc_loss import GoalConditionedBCLoss
+from torchrl_vg.trainers.video_guided_trainer import VideoGuidedTrainer
+
+#: the baselines, in the paper's table order
+BASELINES = ("bc", "gcbc", "dp_bc", "dp_gcbc")
+
+
+@dataclass
+class Baseline:
+    """A baseline's pieces: the network trained, its loss, its EMA and the policy acting in envs."""
+
+    name: str
+    actor: nn.Module
+    loss: LossModule
+    ema: PolicyEMA
+    env_policy: TensorDictModuleBase
+
+
+def make_baseline(
+    name: str,
+    action_spec: TensorSpec,
+    *,
+    image_size: int | Sequence[int],
+    preset: str = "small",
+    horizon: int = 16,
+    n_action_steps: int = 8,
+) -> Baseline:
+    """Builds one baseline's network, loss, EMA and env policy.
+
+    Args:
+        name: one of :data:`BASELINES`.
+        action_spec: the env's action spec.
+
+    Keyword Args:
+        image_size: the env's image size.
+        preset: ``"paper"`` (ResNet18 encoders, the paper's sizes) or ``"small"`` (CPU).
+        horizon, n_action_steps: the diffusion baselines' chunk (16 predicted, 8 executed).
+
+    Examples:
+        >>> from torchrl.data import Bounded
+        >>> b = make_baseline("gcbc", Bounded(-1.0, 1.0, shape=(4,)), image_size=32)
+        >>> type(b.actor).__name__, b.actor.goal_conditioned
+        ('GoalConditionedMLPActor', True)
+    """
+    if name not in BASELINES:
+        raise ValueError(f"baseline {name!r} is unknown; use one of {BASELINES}")
+    goal = name.endswith("gcbc")
+    if name.startswith("dp_"):
+        actor = ChunkedDiffusionActor(action_spec, image_size=image_size, horizon=horizon, n_action_steps=n_action_steps, preset=preset, goal_conditioned=goal)
+        loss = ChunkedDiffusionLoss(actor)
+        ema = PolicyEMA(actor)
+        policy = ema.module.as_multistep()
+    else:
+        actor = GoalConditionedMLPActor(action_spec, image_size=image_size, encoder="resnet18" if preset == "paper" else "small", goal_conditioned=goal)
+        loss = GoalConditionedBCLoss(actor)
+        ema = PolicyEMA(actor)
+        policy = ema.module
+    return Baseline(name, actor, loss, ema, policy)
+
+
+def demo_replay_buffer(
+    demos: Sequence[ExpertEpisode], *, horizon: int = 16, batch_size: int = 64, seed: int | None = 0
+) -> HindsightReplayBuffer:
+    """A replay buffer holding the demos (with actions): the baselines' only data.
+
+    Examples:
+        >>> import torch
+        >>> ep = ExpertEpisode(torch.zeros(21, 3, 8, 8, dtype=torch.uint8), "t", "task", torch.zeros(20, 4))
+        >>> demo_replay_buffer([ep, ep], horizon=4, batch_size=5).sample()["action_chunk"].shape
+        torch.Size([5, 4, 4])
+    """
+    if not demos:
+        raise ValueError("no demos: record them with record_expert_episodes(..., keep_actions=True)")
+    longest = max(ep.actions.shape[0] if ep.actions is not None else 0 for ep in demos)
+    buffer = HindsightReplayBuffer(len(demos), horizon=horizon, batch_size=batch_size, max_episode_steps=max(longest, horizon), seed=seed)
+    for ep in demos:
+        buffer.extend(ep.as_steps(), task=ep.task_text)
+    return buffer
+
+
+def train_baseline(
+    baseline: Baseline,
+    demos: Sequence[ExpertEpisode],
+    *,
+    steps: int,
+    batch_size: int = 64,
+    lr: float = 1e-4,
+    time_budget_s: float | None = None,
+    out_dir: str | Path,
+    progress: bool = True,
+    seed: int | None = 0,
+) -> VideoGuidedTrainer:
+    """Trains a baseline on the demos with the method's trainer (AdamW, clipping, EMA), offline.
+
+    Returns:
+        the trainer (``trainer.step`` updates done; ``baseline.env_policy`` acts with the EMA).
+
+    Examples:
+        >>> import tempfile, torch
+        >>> from torchrl.data import Bounded
+        >>> ep = ExpertEpisode(torch.randint(0, 255, (21, 3, 16, 16), dtype=torch.uint8), "t", "task", torch.rand(20, 4) * 2 - 1)
+        >>> b = make_baseline("dp_bc", Bounded(-1.0, 1.0, shape=(4,)), image_size=16, horizon=4, n_action_steps=2)
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     train_baseline(b, [ep], steps=3, batch_size=4, out_dir=d, progress=False).step
+        3
+    """
+    horizon = getattr(baseline.actor, "horizon", 16)
+    buffer = demo_replay_buffer(demos, horizon=horizon, batch_size=batch_size, seed=seed)
+    trainer = VideoGuidedTrainer(
+        baseline.loss, None, buffer, baseline.ema, env_policy=baseline.env_policy, warm_start_steps=0, iterations=steps, lr=lr,
+        out_dir=out_dir, time_budget_s=time_budget_s, progress=progress,
+    )
+    trainer.train()
+    baseline.ema.module  # noqa: B018 - copy the final average into the acting policy
+    return trainer
