@@ -2,7 +2,8 @@
 
 The denoiser (:class:`~torchrl_vg.video.avdc_unet.AVDCUnet`) sees the noisy future frames beside the
 start frame; the text embedding joins the step embedding. Diffusion follows AVDC: 100 steps, cosine
-schedule (diffusers' ``squaredcos_cap_v2``), v-prediction, min-SNR(5) loss weights, targets in
+schedule (diffusers' ``squaredcos_cap_v2``), v-prediction, min-SNR(5) loss weights (floored at 1,
+see ``loss_weighting``), targets in
 [-1, 1] and the start frame in [0, 1] (as AVDC feeds it, so that its checkpoint works unchanged),
 10 % text dropout for classifier-free guidance; DDIM sampling from diffusers.
 """
@@ -63,6 +64,11 @@ class AVDCVideoModel(nn.Module, VideoModel):
         num_inference_steps: DDIM steps of :meth:`generate` (a call option too).
         guidance_weight: classifier-free guidance ``w`` (0: off); eps = (1 + w) cond - w uncond.
         cond_drop_prob: probability of training a sample without its text (0.1).
+        loss_weighting: weights of the v-loss per step, as weights on the x0 error times
+            ``1 / (snr + 1)``: ``"min_snr"`` is ``min(snr, 5)`` (AVDC / diffusers), which leaves the
+            noisiest steps with weights ~1e-7, so that the first DDIM steps of sampling (t = 99, 89)
+            are barely trained; ``"truncated_min_snr"`` (default) is ``max(min(snr, 5), 1)``: the
+            same at low noise, weight ~1 on the x0 error at high noise. Only training uses it.
 
     Examples:
         >>> import torch
@@ -89,6 +95,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         num_inference_steps: int = 10,
         guidance_weight: float = 0.0,
         cond_drop_prob: float = 0.1,
+        loss_weighting: str = "truncated_min_snr",
     ) -> None:
         super().__init__()
         if isinstance(preset, str):
@@ -116,7 +123,11 @@ class AVDCVideoModel(nn.Module, VideoModel):
         self.num_inference_steps = self._check_steps(num_inference_steps)
         alphas = self.noise_scheduler.alphas_cumprod
         snr = alphas / (1 - alphas)
-        self.register_buffer("loss_weight", snr.clamp(max=5.0) / (snr + 1), persistent=False)
+        if loss_weighting not in ("min_snr", "truncated_min_snr"):
+            raise ValueError(f"loss_weighting={loss_weighting!r} must be 'min_snr' or 'truncated_min_snr'")
+        x0_weight = snr.clamp(max=5.0) if loss_weighting == "min_snr" else snr.clamp(min=1.0, max=5.0)
+        self.loss_weighting = loss_weighting
+        self.register_buffer("loss_weight", x0_weight / (snr + 1), persistent=False)
 
     # -- pieces -----------------------------------------------------------------------------------
     def _check_steps(self, steps: int) -> int:

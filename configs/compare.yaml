@@ -1,0 +1,60 @@
+# python examples/compare.py [word=value ...] [section.key=value ...]
+#   words: preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3]
+#          methods=[bc,gcbc,dp_bc,dp_gcbc,ours]  minutes=<budget per method and task>  out_dir=<folder>
+# Ours runs examples/metaworld_door_open.py with the same preset, video model and wall-time budget
+# (or reuses finished runs: ours.results); the baselines train on expert demos with actions.
+
+run:
+  out_dir: runs/compare
+  preset: small
+  ablation: none           # (unused here; keeps the config format of the main example)
+  tasks: [door-open-v3, handle-press-v3]
+  methods: [bc, gcbc, dp_bc, dp_gcbc, ours]
+  seeds: [0]               # one training run per seed; mean ± std over them
+  minutes: 20              # wall-time budget per method, task and seed
+  video: oracle            # the goals at evaluation (and ours' exploration): oracle | path to a video model
+
+env:
+  image_size: 64
+  camera: corner
+  max_episode_steps: 120
+
+demos:                     # record_expert_episodes(..., keep_actions=True): the baselines' data
+  n_episodes: 20           # 15-20 per task in the paper
+  max_episode_steps: 200
+
+policy:
+  preset: small            # small | paper (network sizes of every method)
+  horizon: 16
+  n_action_steps: 8
+
+train:                     # the baselines (ours: the main example's config at the same preset)
+  steps: 1000000           # the budget in minutes ends training first
+  batch_size: 64
+  lr: 0.0001
+
+eval:
+  n_episodes: 25
+  n_videos: 2
+  seed: 1000
+
+ours:
+  results: {}              # task -> a finished run's results.json to reuse instead of training
+  words: []                # more words for the main example, e.g. [train.eval_every=1000]
+
+presets:
+  small: {}
+  smoke:
+    env.image_size: 32
+    env.max_episode_steps: 24
+    demos.n_episodes: 2
+    run.tasks: [handle-press-v3]
+    run.minutes: 0.05
+    train.steps: 3
+    train.batch_size: 8
+    eval.n_episodes: 2
+    eval.n_videos: 0
+    ours.words: [preset=smoke]
+
+ablations:
+  none: {}

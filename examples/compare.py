@@ -1,0 +1,107 @@
+"""Ours vs the baselines that use action labels, scored by the same evaluation (the paper's table).
+
+    python examples/compare.py                                   # small preset, door-open + handle-press
+    python examples/compare.py tasks=[door-open-v3] minutes=30 seeds=[0,1] out_dir=runs/cmp
+    python examples/compare.py ours.results={door-open-v3: runs/learning/door_open_oracle/results.json}
+
+For every task: expert demos with actions (the same the video model sees, 20 per task) feed BC,
+GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; ours explores without any
+action label (examples/metaworld_door_open.py). Every method is evaluated by
+torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
+comparison.md / .csv / .png and results.json under out_dir.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import json
+import logging
+import sys
+from pathlib import Path
+
+import torch
+
+import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
+from torchrl_vg.baselines import BASELINES, make_baseline, train_baseline
+from torchrl_vg.config import load_experiment_config
+from torchrl_vg.data import load_expert_episodes, record_expert_episodes
+from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.evaluation import evaluate, write_comparison_table
+from torchrl_vg.video import OracleVideoModel
+from torchrl_vg.video.training import load_video_model
+
+log = logging.getLogger("compare")
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / "configs" / "compare.yaml"
+SHORTHANDS = {k: f"run.{k}" for k in ("preset", "tasks", "methods", "seeds", "minutes", "video", "out_dir")}
+
+
+def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
+    """Our method through the main example at the same budget; returns its final success rate."""
+    reuse = cfg["ours"]["results"].get(task)
+    if reuse:
+        final = json.loads(Path(reuse).read_text())["final"]
+        log.info("ours on %s: reusing %s (iteration %s)", task, reuse, final.get("iteration"))
+        return float(final["success_rate"])
+    spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    r, e = cfg["run"], cfg["eval"]
+    words = [f"preset={r['preset']}", f"task={task}", f"video={r['video']}", f"seed={seed}", f"out_dir={out}",
+             f"train.minutes={r['minutes']}", f"env.image_size={cfg['env']['image_size']}", f"eval.n_episodes={e['n_episodes']}",
+             f"eval.seed={e['seed']}", *cfg["ours"]["words"]]
+    summary = example.main(words)
+    return float(summary["final"]["success_rate"])
+
+
+def main(argv: list[str]) -> dict:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS)
+    r, env_cfg, p, t, e = cfg["run"], cfg["env"], cfg["policy"], cfg["train"], cfg["eval"]
+    out = Path(r["out_dir"])
+    unknown = [m for m in r["methods"] if m not in (*BASELINES, "ours")]
+    if unknown:
+        raise ValueError(f"methods {unknown} are unknown; use any of {[*BASELINES, 'ours']}")
+    oracle = r["video"] == "oracle"
+    video_model = OracleVideoModel(image_size=env_cfg["image_size"], camera=env_cfg["camera"]) if oracle else load_video_model(r["video"])
+    results: dict[str, dict[str, list[float]]] = {m: {} for m in r["methods"]}
+    for task in r["tasks"]:
+        make_env = functools.partial(make_metaworld_env, task, image_size=env_cfg["image_size"], camera=env_cfg["camera"],
+                                     max_episode_steps=env_cfg["max_episode_steps"], sim_state=oracle, state="full" if oracle else None)
+        probe = make_env()
+        task_text, action_spec = probe.task_text, probe.action_spec
+        probe.close()
+        demo_dir = out / "demos" / task
+        if any(demo_dir.glob("*.npz")):
+            demos = load_expert_episodes(demo_dir, task=task)
+        else:
+            demos = record_expert_episodes(task, cfg["demos"]["n_episodes"], image_size=env_cfg["image_size"], camera=env_cfg["camera"],
+                                           seed=r["seeds"][0], keep_actions=True, max_episode_steps=cfg["demos"]["max_episode_steps"], out_dir=demo_dir)
+        for seed in r["seeds"]:
+            for method in r["methods"]:
+                run_dir = out / task / method / f"seed_{seed}"
+                log.info("%s on %s (seed %d): %s min", method, task, seed, r["minutes"])
+                if method == "ours":
+                    rate = run_ours(cfg, task, seed, run_dir)
+                else:
+                    torch.manual_seed(seed)
+                    baseline = make_baseline(method, action_spec, image_size=env_cfg["image_size"], preset=p["preset"],
+                                             horizon=p["horizon"], n_action_steps=p["n_action_steps"])
+                    trainer = train_baseline(baseline, demos.episodes, steps=t["steps"], batch_size=t["batch_size"], lr=t["lr"],
+                                             time_budget_s=60 * r["minutes"], out_dir=run_dir, seed=seed)
+                    result = evaluate(baseline.env_policy, make_env, video_model, task_text=task_text, n_episodes=e["n_episodes"],
+                                      max_steps=env_cfg["max_episode_steps"], seed=e["seed"], n_videos=e["n_videos"], out_dir=run_dir / "eval")
+                    rate = result["success_rate"]
+                    log.info("%s on %s: %d updates, success %.0f%%", method, task, trainer.step, 100 * rate)
+                results[method].setdefault(task, []).append(rate)
+                (out / "results.json").write_text(json.dumps({"config": cfg, "results": results}, indent=2))
+    note = f"Budget: {r['minutes']} min of training per method, task and seed on this machine; video goals: {r['video']}; preset {r['preset']}."
+    paths = write_comparison_table(results, out, note=note)
+    log.info("table: %s (csv %s, plot %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve())
+    print(paths["md"].read_text())
+    return results
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

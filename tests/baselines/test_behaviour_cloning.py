@@ -1,0 +1,59 @@
+import functools
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchrl_vg.baselines import BASELINES, make_baseline, train_baseline
+from torchrl_vg.data import record_expert_episodes
+from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.evaluation import evaluate
+from torchrl_vg.video import OracleVideoModel
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.metaworld
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return record_expert_episodes("handle-press-v3", 2, image_size=32, seed=0, keep_actions=True, progress=False)
+
+
+@pytest.mark.parametrize("name", BASELINES)
+def test_each_baseline_trains_on_demos_and_evaluates_through_the_shared_path(name, demos, tmp_path):
+    torch.manual_seed(0)
+    spec = make_metaworld_env("handle-press-v3", image_size=32).action_spec
+    baseline = make_baseline(name, spec, image_size=32, horizon=8, n_action_steps=4)
+    assert baseline.actor.goal_conditioned == name.endswith("gcbc")
+    before = {k: v.clone() for k, v in baseline.actor.state_dict().items()}
+    trainer = train_baseline(baseline, demos.episodes, steps=4, batch_size=8, out_dir=tmp_path, progress=False)
+    assert trainer.step == 4 and trainer.frames() == 0  # offline: nothing collected
+    assert any(not torch.equal(before[k], v) for k, v in baseline.actor.state_dict().items())
+    make = functools.partial(make_metaworld_env, "handle-press-v3", image_size=32, max_episode_steps=16, sim_state=True, state="full")
+    result = evaluate(baseline.env_policy, make, OracleVideoModel(image_size=32), task_text="press the handle down",
+                      n_episodes=1, max_steps=16, seed=0, progress=False)
+    assert result["n_episodes"] == 1 and 0.0 <= result["success_rate"] <= 1.0 and result["episode_steps"][0] <= 16
+
+
+def test_demos_without_actions_are_refused(tmp_path):
+    demos = record_expert_episodes("handle-press-v3", 1, image_size=32, seed=0, progress=False)
+    baseline = make_baseline("bc", make_metaworld_env("handle-press-v3", image_size=32).action_spec, image_size=32)
+    with pytest.raises(ValueError, match="keep_actions=True"):
+        train_baseline(baseline, demos.episodes, steps=1, out_dir=tmp_path, progress=False)
+    with pytest.raises(ValueError, match="baseline 'dp' is unknown"):
+        make_baseline("dp", None, image_size=32)
+
+
+def test_compare_smoke_writes_the_table(tmp_path):
+    spec = importlib.util.spec_from_file_location("compare", ROOT / "examples" / "compare.py")
+    compare = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(compare)
+    results = compare.main(["preset=smoke", "methods=[bc,dp_gcbc,ours]", f"out_dir={tmp_path}"])
+    assert set(results) == {"bc", "dp_gcbc", "ours"} and all(len(r["handle-press-v3"]) == 1 for r in results.values())
+    table = (tmp_path / "comparison.md").read_text().splitlines()
+    assert table[0] == "| method | handle-press-v3 | overall |"
+    assert table[2].startswith("| BC* |") and table[4].startswith("| Ours |")
+    assert (tmp_path / "comparison.png").stat().st_size > 1000
+    assert json.loads((tmp_path / "results.json").read_text())["results"]["ours"]["handle-press-v3"][0] >= 0.0

@@ -1,0 +1,113 @@
+"""A Franka kitchen under the torchrl_vg env contract: one env task per kitchen subtask.
+
+This stands in for the paper's Calvin tasks (Calvin cannot be installed from the registries here):
+gymnasium-robotics' ``FrankaKitchen-v1`` has the same kinds of tasks (a light switch, sliding and
+hinged cabinet doors, a microwave door, a kettle). Each env asks for one subtask; success is the
+kitchen's own check (``info["step_task_completions"]``: the subtask's joints within 0.3 of their
+goal), the subtask stays in the goal set once done (no removal, no termination) so hindsight
+relabelling sees the whole episode, and frames come from our fast renderer through a fixed free
+camera that shows every object (the model's own cameras are close-ups).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import torch
+
+from torchrl_vg.envs.gym_env import make_gym_env
+
+#: the kitchen's subtasks and the text given to video models
+KITCHEN_TASK_TEXTS: dict[str, str] = {
+    "microwave": "open the microwave door",
+    "kettle": "move the kettle to the top left burner",
+    "light switch": "turn on the light switch",
+    "slide cabinet": "slide the cabinet door open",
+    "hinge cabinet": "open the hinged cabinet door",
+    "bottom burner": "turn on the bottom burner",
+    "top burner": "turn on the top burner",
+}
+
+#: the tasks of the Calvin-like benchmark (the kinds the paper's Calvin tasks have)
+KITCHEN_TASKS = ("microwave", "kettle", "light switch", "slide cabinet", "hinge cabinet")
+
+#: a free camera showing the robot and all the objects (measured: see FACTS.md)
+KITCHEN_CAMERA = {"distance": 2.2, "azimuth": 70.0, "elevation": -35.0, "lookat": (-0.2, 0.5, 2.0)}
+
+
+def make_kitchen_gym_env(task: str, *, max_episode_steps: int = 280) -> gym.Env:
+    """The raw gymnasium ``FrankaKitchen-v1`` asking for one subtask, which stays in the goal set."""
+    if task not in KITCHEN_TASK_TEXTS:
+        raise ValueError(f"unknown kitchen task {task!r}; use one of {sorted(KITCHEN_TASK_TEXTS)}")
+    import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+    return gym.make(
+        "FrankaKitchen-v1",
+        tasks_to_complete=[task],
+        remove_task_when_completed=False,
+        terminate_on_tasks_completed=False,
+        max_episode_steps=max_episode_steps,
+        render_mode="rgb_array",
+        disable_env_checker=True,
+    )
+
+
+def make_kitchen_env(
+    task: str,
+    *,
+    image_size: int | Sequence[int] = 128,
+    max_episode_steps: int = 280,
+    camera=None,
+    state: bool = False,
+    terminate_on_success: bool = False,
+    seed: int | None = None,
+    device: str | torch.device = "cpu",
+):
+    """A kitchen subtask as a TorchRL env: uint8 ``"pixels"``, bool ``"success"``, the task text.
+
+    Args:
+        task: one of :data:`KITCHEN_TASK_TEXTS` (e.g. ``"microwave"``).
+
+    Keyword Args:
+        image_size: ``H`` or ``(H, W)``.
+        max_episode_steps: the step limit (280, the kitchen's default).
+        camera: a free-camera dict or a model camera name (default :data:`KITCHEN_CAMERA`).
+        state: also return the 59-D robot + object state as ``"observation"``.
+        terminate_on_success: end the episode at the first success.
+        seed: seeds the initial-state noise of every reset.
+
+    Examples:
+        >>> env = make_kitchen_env("microwave", image_size=32, seed=0)
+        >>> td = env.rollout(3)
+        >>> td["pixels"].shape, td["next", "success"].dtype, env.task_text, env.action_spec.shape
+        (torch.Size([3, 3, 32, 32]), torch.bool, 'open the microwave door', torch.Size([9]))
+        >>> env.close()
+    """
+    base = make_kitchen_gym_env(task, max_episode_steps=max_episode_steps)
+    return make_gym_env(
+        base,
+        image_size=image_size,
+        task_text=KITCHEN_TASK_TEXTS[task],
+        task_name=task,
+        success_fn=lambda info: task in info.get("step_task_completions", ()),
+        camera=KITCHEN_CAMERA if camera is None else camera,
+        renderer="mujoco",
+        state=state,
+        terminate_on_success=terminate_on_success,
+        seed=seed,
+        device=device,
+    )
+
+
+def make_kitchen_envs(tasks: Sequence[str] = KITCHEN_TASKS, **kwargs) -> dict:
+    """Task text -> env factory for several subtasks (the multi-task collector's ``make_envs``).
+
+    Examples:
+        >>> sorted(make_kitchen_envs(("microwave", "kettle"), image_size=32))
+        ['move the kettle to the top left burner', 'open the microwave door']
+    """
+    import functools
+
+    return {KITCHEN_TASK_TEXTS[t]: functools.partial(make_kitchen_env, t, **kwargs) for t in tasks}
