@@ -10,10 +10,31 @@ from torchrl_vg.envs.metaworld import (
     resolve_task,
     task_text,
 )
+from torchrl_vg.envs.kitchen import KITCHEN_TASK_TEXTS, KITCHEN_TASKS, make_kitchen_env, make_kitchen_envs
+from torchrl_vg.envs.objectnav import (
+    SCENES,
+    ObjectNavExpert,
+    ObjectNavOracle,
+    make_objectnav_env,
+    make_objectnav_envs,
+    objectnav_tasks,
+    record_objectnav_demos,
+)
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
 from torchrl_vg.envs.rendering import MujocoPixelRenderer, as_image_size
 
 __all__ = [
+    "KITCHEN_TASKS",
+    "KITCHEN_TASK_TEXTS",
+    "SCENES",
+    "ObjectNavExpert",
+    "ObjectNavOracle",
+    "record_objectnav_demos",
+    "make_kitchen_env",
+    "make_kitchen_envs",
+    "make_objectnav_env",
+    "make_objectnav_envs",
+    "objectnav_tasks",
     "PAPER_TASKS",
     "TASK_TEXTS",
     "MujocoPixelRenderer",

@@ -170,9 +170,12 @@ class PixelTaskWrapper(gym.Wrapper):
         return super().close()
 
 
-def to_torchrl(env: PixelTaskWrapper, *, device: str | torch.device = "cpu", seed: int | None = None) -> GymWrapper:
+def to_torchrl(
+    env: PixelTaskWrapper, *, device: str | torch.device = "cpu", seed: int | None = None, categorical_actions: bool = False
+) -> GymWrapper:
     """Wraps a :class:`PixelTaskWrapper` in TorchRL's ``GymWrapper`` with a bool ``"success"`` entry
-    (seeded with ``env.set_seed(seed)`` when ``seed`` is given).
+    (seeded with ``env.set_seed(seed)`` when ``seed`` is given). Discrete action spaces become
+    ``Categorical`` int actions with ``categorical_actions=True``, else TorchRL's one-hot default.
 
     The returned env forwards unknown attributes to the gymnasium env, so ``env.task_text`` and
     ``env.task_name`` work on it (and, as lists, on ``SerialEnv``/``ParallelEnv`` of it).
@@ -188,7 +191,7 @@ def to_torchrl(env: PixelTaskWrapper, *, device: str | torch.device = "cpu", see
         >>> td["pixels"].dtype, td["next", "success"].shape
         (torch.uint8, torch.Size([3, 1]))
     """
-    torchrl_env = GymWrapper(env, device=device)
+    torchrl_env = GymWrapper(env, device=device, categorical_action_encoding=categorical_actions)
     reader = default_info_dict_reader(
         [keys.SUCCESS], spec=[Categorical(2, shape=(1,), dtype=torch.bool, device=device)]
     )

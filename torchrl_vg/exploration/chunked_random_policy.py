@@ -126,3 +126,79 @@ class ChunkedRandomPolicy(TensorDictModuleBase):
         tensordict.set(keys.RANDOM_CHUNK_MEAN, mean)
         tensordict.set(keys.RANDOM_CHUNK_STEP, torch.where(new, torch.ones_like(step), step + 1))
         return tensordict
+
+
+class DiscreteChunkedRandomPolicy(TensorDictModuleBase):
+    """Random discrete actions, each held for ``chunk_len`` steps (the discrete sibling of
+    :class:`ChunkedRandomPolicy`, for envs such as object navigation).
+
+    Args:
+        action_spec: a ``Categorical`` (int actions) or ``OneHot`` spec.
+
+    Keyword Args:
+        chunk_len: steps each drawn action is repeated (1: a fresh draw every step).
+        probs: the probability of each action (default uniform); e.g. a small weight on a "done"
+            action keeps random episodes from ending at once.
+        seed: seeds the policy's own generator.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Categorical
+        >>> policy = DiscreteChunkedRandomPolicy(Categorical(4), chunk_len=2, probs=[0.4, 0.3, 0.3, 0.0], seed=0)
+        >>> td = TensorDict({"is_init": torch.ones(1, dtype=torch.bool)}, [])
+        >>> actions = []
+        >>> for _ in range(4):
+        ...     td = policy(td)
+        ...     actions.append(int(td["action"]))
+        ...     td["is_init"] = torch.zeros(1, dtype=torch.bool)
+        >>> actions[0] == actions[1] and actions[2] == actions[3] and 3 not in actions
+        True
+    """
+
+    def __init__(
+        self, action_spec: TensorSpec, *, chunk_len: int = 1, probs: Sequence[float] | None = None, seed: int | None = None
+    ) -> None:
+        super().__init__()
+        from torchrl.data import Categorical, OneHot
+
+        if not isinstance(action_spec, (Categorical, OneHot)):
+            raise TypeError(f"DiscreteChunkedRandomPolicy needs a Categorical or OneHot spec, got {type(action_spec).__name__}")
+        if not (isinstance(chunk_len, int) and chunk_len >= 1):
+            raise ValueError(f"chunk_len={chunk_len!r} must be a positive int")
+        self.n_actions = int(action_spec.space.n)
+        self.one_hot = isinstance(action_spec, OneHot)
+        weights = torch.ones(self.n_actions) if probs is None else torch.as_tensor(probs, dtype=torch.float32)
+        if weights.shape != (self.n_actions,) or (weights < 0).any() or weights.sum() <= 0:
+            raise ValueError(f"probs={probs!r} must give {self.n_actions} non-negative weights with a positive sum")
+        self.register_buffer("probs", weights / weights.sum())
+        self.chunk_len = chunk_len
+        self.generator = torch.Generator()
+        if seed is None:
+            self.generator.seed()
+        else:
+            self.generator.manual_seed(seed)
+        self.in_keys = [keys.IS_INIT]
+        self.out_keys = [keys.ACTION, keys.RANDOM_CHUNK_MEAN, keys.RANDOM_CHUNK_STEP]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        batch = tensordict.batch_size
+        is_init = tensordict.get(keys.IS_INIT, None)
+        if is_init is None:
+            raise KeyError("DiscreteChunkedRandomPolicy needs 'is_init' (wrap the env with torchrl.envs.InitTracker())")
+        is_init = is_init.reshape(*batch, 1)
+        step = tensordict.get(keys.RANDOM_CHUNK_STEP, None)
+        held = tensordict.get(keys.RANDOM_CHUNK_MEAN, None)  # the action held in this chunk
+        if step is None or held is None:
+            new, step, held = torch.ones(*batch, 1, dtype=torch.bool), torch.zeros(*batch, 1, dtype=torch.int64), torch.zeros(*batch, 1)
+        else:
+            new = is_init | (step >= self.chunk_len)
+        n = max(1, batch.numel())
+        draw = torch.multinomial(self.probs, n, replacement=True, generator=self.generator).reshape(batch + (1,)).float()
+        held = torch.where(new, draw, held.float())
+        index = held.long().reshape(batch)
+        action = torch.nn.functional.one_hot(index, self.n_actions) if self.one_hot else index
+        tensordict.set(keys.ACTION, action)
+        tensordict.set(keys.RANDOM_CHUNK_MEAN, held)
+        tensordict.set(keys.RANDOM_CHUNK_STEP, torch.where(new, torch.ones_like(step), step + 1))
+        return tensordict

@@ -121,7 +121,7 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
             index = out.argmax(-1)
             action = nn.functional.one_hot(index, self.n_actions) if self.one_hot else index
             tensordict.set(keys.ACTION_LOGITS, out.reshape(*batch, -1))
-            tensordict.set(keys.ACTION, action.reshape(*batch, *action.shape[1:]))
+            tensordict.set(keys.ACTION, action.reshape(batch + action.shape[1:]))
         else:
             tensordict.set(keys.ACTION, self.denormalize(out).reshape(*batch, -1))
         return tensordict

@@ -256,8 +256,8 @@ class VideoGuidedTrainer:
                     self._log(metrics, self.step)
                 out_of_time = self.time_budget_s is not None and self.wall_time >= self.time_budget_s
                 last = self.step == self.total_steps or out_of_time
-                evaluate_now = self.evaluate_fn is not None and self.eval_every and self.step >= self.warm_start_steps and (
-                    self.iteration % self.eval_every == 0 or last
+                evaluate_now = self.evaluate_fn is not None and self.eval_every and (
+                    (self.step >= self.warm_start_steps and self.iteration % self.eval_every == 0) or last
                 )
                 if evaluate_now:
                     last_rate = self.run_evaluation()["success_rate"]

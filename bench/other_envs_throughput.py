@@ -1,0 +1,134 @@
+"""Throughput of the kitchen and object-navigation envs: a bare loop vs ours inside a TorchRL Collector.
+
+Prints frames per second of
+  (default) the kitchen's own ``render()`` (gymnasium-robotics defaults), for reference,
+  (a) a bare loop: the raw env stepped with random actions and rendered (kitchen: our tuned MuJoCo
+      renderer; navigation: MiniWorld's own observation render), resetting when an episode ends,
+  (b) ``make_kitchen_env`` / ``make_objectnav_env`` in torchrl's ``Collector`` with a RandomPolicy,
+measured alternately (a, b, a, b, ...) in one run; and the ratio b/a.
+
+    python bench/other_envs_throughput.py                 # pinned to one core, 128x128
+    python bench/other_envs_throughput.py --cores 0 --sizes 64 128
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import torchrl_vg  # noqa: F401  (MUJOCO_GL before mujoco, triton before GL)
+
+
+def kitchen_default_fps(size: int, frames: int) -> float:
+    from torchrl_vg.envs.kitchen import make_kitchen_gym_env
+
+    env = make_kitchen_gym_env("microwave")
+    env.unwrapped.robot_env.mujoco_renderer.width = env.unwrapped.robot_env.mujoco_renderer.height = size
+    env.reset(seed=0)
+    env.render()
+    start = time.perf_counter()
+    for _ in range(frames):
+        env.step(env.action_space.sample())
+        env.render()
+    fps = frames / (time.perf_counter() - start)
+    env.close()
+    return fps
+
+
+def kitchen_bare_fps(size: int, frames: int) -> float:
+    from torchrl_vg.envs.kitchen import KITCHEN_CAMERA, make_kitchen_gym_env
+    from torchrl_vg.envs.rendering import MujocoPixelRenderer
+
+    env = make_kitchen_gym_env("microwave")
+    env.reset(seed=0)
+    raw = env.unwrapped
+    renderer = MujocoPixelRenderer(raw.model, size, camera=KITCHEN_CAMERA)
+    renderer.render_pixels(raw.data)
+    start = time.perf_counter()
+    for _ in range(frames):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        renderer.render_pixels(raw.data)
+        if terminated or truncated:
+            env.reset()
+            renderer.render_pixels(raw.data)
+    fps = frames / (time.perf_counter() - start)
+    renderer.close()
+    env.close()
+    return fps
+
+
+def objectnav_bare_fps(size: int, frames: int) -> float:
+    from torchrl_vg.envs.objectnav import make_objectnav_gym_env
+
+    env = make_objectnav_gym_env("house", "duck", image_size=size)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(frames):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    fps = frames / (time.perf_counter() - start)
+    env.close()
+    return fps
+
+
+def collector_fps(make_env, frames: int, frames_per_batch: int = 100) -> float:
+    from torchrl.collectors import Collector
+    from torchrl.envs.utils import RandomPolicy
+
+    env = make_env()
+    collector = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=frames_per_batch, total_frames=frames + frames_per_batch,
+                          auto_register_policy_transforms=False)
+    it = iter(collector)
+    next(it)  # warm-up batch
+    start, collected = time.perf_counter(), 0
+    for batch in it:
+        collected += batch.numel()
+    fps = collected / (time.perf_counter() - start)
+    collector.shutdown()
+    env.close()
+    return fps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=["kitchen", "objectnav"], choices=["kitchen", "objectnav"])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[128])
+    parser.add_argument("--frames", type=int, default=600)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--cores", type=int, default=1, help="pin the process to this many cores (0: no pinning)")
+    args = parser.parse_args()
+    if args.cores:
+        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[: args.cores]))
+    import functools
+
+    import torch
+
+    from torchrl_vg.envs.kitchen import make_kitchen_env
+    from torchrl_vg.envs.objectnav import make_objectnav_env
+
+    torch.set_num_threads(max(args.cores, 1))
+    print(f"frames={args.frames} rounds={args.rounds} cores={sorted(os.sched_getaffinity(0))}")
+    print(f"{'env':>10} {'size':>5} {'default fps':>12} {'(a) bare fps':>13} {'(b) collector fps':>18} {'b/a':>6}")
+    for name in args.envs:
+        for size in args.sizes:
+            if name == "kitchen":
+                default = kitchen_default_fps(size, max(args.frames // 20, 10))
+                bare_fn = functools.partial(kitchen_bare_fps, size, args.frames)
+                make = functools.partial(make_kitchen_env, "microwave", image_size=size, seed=0)
+            else:
+                default = float("nan")
+                bare_fn = functools.partial(objectnav_bare_fps, size, args.frames * 4)
+                make = functools.partial(make_objectnav_env, "house", "duck", image_size=size, seed=0)
+            bare, coll = [], []
+            for _ in range(args.rounds):
+                bare.append(bare_fn())
+                coll.append(collector_fps(make, args.frames * (4 if name == "objectnav" else 1)))
+            a, b = statistics.median(bare), statistics.median(coll)
+            print(f"{name:>10} {size:>5} {default:>12.1f} {a:>13.1f} {b:>18.1f} {b / a:>6.3f}")
+
+
+if __name__ == "__main__":
+    main()
