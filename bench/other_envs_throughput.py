@@ -1,10 +1,12 @@
-"""Throughput of the kitchen and object-navigation envs: a bare loop vs ours inside a TorchRL Collector.
+"""Throughput of the LIBERO, kitchen and object-navigation envs: a bare loop vs ours inside a TorchRL Collector.
 
 Prints frames per second of
   (default) the kitchen's own ``render()`` (gymnasium-robotics defaults), for reference,
-  (a) a bare loop: the raw env stepped with random actions and rendered (kitchen: our tuned MuJoCo
-      renderer; navigation: MiniWorld's own observation render), resetting when an episode ends,
-  (b) ``make_kitchen_env`` / ``make_objectnav_env`` in torchrl's ``Collector`` with a RandomPolicy,
+  (a) a bare loop: the raw env stepped with random actions and rendered (LIBERO and kitchen: our
+      tuned MuJoCo renderer; navigation: MiniWorld's own observation render), resetting when an
+      episode ends,
+  (b) ``make_libero_env`` / ``make_kitchen_env`` / ``make_objectnav_env`` in torchrl's ``Collector``
+      with a RandomPolicy,
 measured alternately (a, b, a, b, ...) in one run; and the ratio b/a.
 
     python bench/other_envs_throughput.py                 # pinned to one core, 128x128
@@ -59,6 +61,27 @@ def kitchen_bare_fps(size: int, frames: int) -> float:
     return fps
 
 
+def libero_bare_fps(size: int, frames: int) -> float:
+    import numpy as np
+
+    from torchrl_vg.envs.libero import PAPER_TASKS, LiberoGymEnv
+
+    env = LiberoGymEnv(PAPER_TASKS[0], image_size=size, max_episode_steps=120)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    env.render_pixels()
+    start = time.perf_counter()
+    for k in range(frames):
+        env.env.step(rng.uniform(-1, 1, 7))  # the robosuite task itself, no wrapper
+        env.render_pixels()
+        if (k + 1) % 120 == 0:  # episodes of 120 steps, as the collector's
+            env.reset()
+            env.render_pixels()
+    fps = frames / (time.perf_counter() - start)
+    env.close()
+    return fps
+
+
 def objectnav_bare_fps(size: int, frames: int) -> float:
     from torchrl_vg.envs.objectnav import make_objectnav_gym_env
 
@@ -94,7 +117,7 @@ def collector_fps(make_env, frames: int, frames_per_batch: int = 100) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--envs", nargs="+", default=["kitchen", "objectnav"], choices=["kitchen", "objectnav"])
+    parser.add_argument("--envs", nargs="+", default=["libero", "kitchen", "objectnav"], choices=["libero", "kitchen", "objectnav"])
     parser.add_argument("--sizes", type=int, nargs="+", default=[128])
     parser.add_argument("--frames", type=int, default=600)
     parser.add_argument("--rounds", type=int, default=3)
@@ -107,6 +130,7 @@ def main() -> None:
     import torch
 
     from torchrl_vg.envs.kitchen import make_kitchen_env
+    from torchrl_vg.envs.libero import PAPER_TASKS, make_libero_env
     from torchrl_vg.envs.objectnav import make_objectnav_env
 
     torch.set_num_threads(max(args.cores, 1))
@@ -114,7 +138,11 @@ def main() -> None:
     print(f"{'env':>10} {'size':>5} {'default fps':>12} {'(a) bare fps':>13} {'(b) collector fps':>18} {'b/a':>6}")
     for name in args.envs:
         for size in args.sizes:
-            if name == "kitchen":
+            if name == "libero":
+                default = float("nan")
+                bare_fn = functools.partial(libero_bare_fps, size, args.frames)
+                make = functools.partial(make_libero_env, PAPER_TASKS[0], image_size=size, max_episode_steps=120, seed=0)
+            elif name == "kitchen":
                 default = kitchen_default_fps(size, max(args.frames // 20, 10))
                 bare_fn = functools.partial(kitchen_bare_fps, size, args.frames)
                 make = functools.partial(make_kitchen_env, "microwave", image_size=size, seed=0)

@@ -1,6 +1,8 @@
 """Pixel environments with the torchrl_vg contract (uint8 ``"pixels"``, ``"success"``, task text)."""
 
 from torchrl_vg.envs.gym_env import make_gym_env
+from torchrl_vg.envs.libero import PAPER_TASKS as LIBERO_PAPER_TASKS
+from torchrl_vg.envs.libero import make_libero_env, make_libero_envs, read_libero_demos
 from torchrl_vg.envs.metaworld import (
     PAPER_TASKS,
     TASK_TEXTS,
@@ -25,6 +27,10 @@ from torchrl_vg.envs.rendering import MujocoPixelRenderer, as_image_size
 
 __all__ = [
     "KITCHEN_TASKS",
+    "LIBERO_PAPER_TASKS",
+    "make_libero_env",
+    "make_libero_envs",
+    "read_libero_demos",
     "KITCHEN_TASK_TEXTS",
     "SCENES",
     "ObjectNavExpert",
