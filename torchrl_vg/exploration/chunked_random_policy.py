@@ -24,6 +24,16 @@ from torchrl_vg import keys
 from torchrl_vg.modules.action_normalizer import action_bounds
 
 
+def _seeded_generator(seed: int | None) -> torch.Generator:
+    """The policies' own generator: seeded, or from fresh entropy when ``seed`` is ``None``."""
+    generator = torch.Generator()
+    if seed is None:
+        generator.seed()
+    else:
+        generator.manual_seed(seed)
+    return generator
+
+
 class ChunkedRandomPolicy(TensorDictModuleBase):
     """Random actions in chunks of ``chunk_len`` steps around a per-chunk uniform mean.
 
@@ -88,11 +98,7 @@ class ChunkedRandomPolicy(TensorDictModuleBase):
         mask[list(gripper_dims)] = True
         self.register_buffer("gripper_mask", mask)
         self.chunk_len, self.sigma, self.action_dim = chunk_len, float(sigma), dim
-        self.generator = torch.Generator()
-        if seed is None:
-            self.generator.seed()
-        else:
-            self.generator.manual_seed(seed)
+        self.generator = _seeded_generator(seed)
         self.in_keys = [keys.IS_INIT]
         self.out_keys = [keys.ACTION, keys.RANDOM_CHUNK_MEAN, keys.RANDOM_CHUNK_STEP]
 
@@ -173,11 +179,7 @@ class DiscreteChunkedRandomPolicy(TensorDictModuleBase):
             raise ValueError(f"probs={probs!r} must give {self.n_actions} non-negative weights with a positive sum")
         self.register_buffer("probs", weights / weights.sum())
         self.chunk_len = chunk_len
-        self.generator = torch.Generator()
-        if seed is None:
-            self.generator.seed()
-        else:
-            self.generator.manual_seed(seed)
+        self.generator = _seeded_generator(seed)
         self.in_keys = [keys.IS_INIT]
         self.out_keys = [keys.ACTION, keys.RANDOM_CHUNK_MEAN, keys.RANDOM_CHUNK_STEP]
 
