@@ -34,6 +34,24 @@ def _seeded_generator(seed: int | None) -> torch.Generator:
     return generator
 
 
+def _chunk_state(tensordict: TensorDictBase, chunk_len: int, value_dim: int, owner: str):
+    """``(new, step, value)`` of each env's chunk: ``new`` where a chunk starts (a reset, the
+    first call, or ``chunk_len`` steps done); ``value`` is the chunk's drawn mean / held action."""
+    batch = tensordict.batch_size
+    is_init = tensordict.get(keys.IS_INIT, None)
+    if is_init is None:
+        raise KeyError(
+            f"{owner} needs 'is_init' to restart chunks at resets: wrap the env with "
+            "torchrl.envs.InitTracker() (TransformedEnv(env, InitTracker()))"
+        )
+    is_init = is_init.reshape(*batch, 1)
+    step = tensordict.get(keys.RANDOM_CHUNK_STEP, None)
+    value = tensordict.get(keys.RANDOM_CHUNK_MEAN, None)
+    if step is None or value is None:
+        return torch.ones(*batch, 1, dtype=torch.bool), torch.zeros(*batch, 1, dtype=torch.int64), torch.zeros(*batch, value_dim)
+    return is_init | (step >= chunk_len), step, value
+
+
 class ChunkedRandomPolicy(TensorDictModuleBase):
     """Random actions in chunks of ``chunk_len`` steps around a per-chunk uniform mean.
 
@@ -104,21 +122,7 @@ class ChunkedRandomPolicy(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         batch = tensordict.batch_size
-        is_init = tensordict.get(keys.IS_INIT, None)
-        if is_init is None:
-            raise KeyError(
-                "ChunkedRandomPolicy needs 'is_init' to restart chunks at resets: wrap the env with "
-                "torchrl.envs.InitTracker() (TransformedEnv(env, InitTracker()))"
-            )
-        is_init = is_init.reshape(*batch, 1)
-        step = tensordict.get(keys.RANDOM_CHUNK_STEP, None)
-        mean = tensordict.get(keys.RANDOM_CHUNK_MEAN, None)
-        if step is None or mean is None:
-            new = torch.ones(*batch, 1, dtype=torch.bool)
-            step = torch.zeros(*batch, 1, dtype=torch.int64)
-            mean = torch.zeros(*batch, self.action_dim)
-        else:
-            new = is_init | (step >= self.chunk_len)
+        new, step, mean = _chunk_state(tensordict, self.chunk_len, self.action_dim, type(self).__name__)
         # Draw for every env and keep the draws only where a chunk starts: the generator advances
         # by the same amount whatever the resets, so seeded runs repeat.
         uniform = torch.rand(*batch, self.action_dim, generator=self.generator)
@@ -185,16 +189,7 @@ class DiscreteChunkedRandomPolicy(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         batch = tensordict.batch_size
-        is_init = tensordict.get(keys.IS_INIT, None)
-        if is_init is None:
-            raise KeyError("DiscreteChunkedRandomPolicy needs 'is_init' (wrap the env with torchrl.envs.InitTracker())")
-        is_init = is_init.reshape(*batch, 1)
-        step = tensordict.get(keys.RANDOM_CHUNK_STEP, None)
-        held = tensordict.get(keys.RANDOM_CHUNK_MEAN, None)  # the action held in this chunk
-        if step is None or held is None:
-            new, step, held = torch.ones(*batch, 1, dtype=torch.bool), torch.zeros(*batch, 1, dtype=torch.int64), torch.zeros(*batch, 1)
-        else:
-            new = is_init | (step >= self.chunk_len)
+        new, step, held = _chunk_state(tensordict, self.chunk_len, 1, type(self).__name__)  # held: the chunk's action
         n = max(1, batch.numel())
         draw = torch.multinomial(self.probs, n, replacement=True, generator=self.generator).reshape(batch + (1,)).float()
         held = torch.where(new, draw, held.float())
