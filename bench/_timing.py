@@ -17,3 +17,16 @@ def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 1) -> f
         fn()
         times.append(time.perf_counter() - start)
     return statistics.median(times)
+
+
+def pin_cores(cores: int) -> list[int]:
+    """Pins this process to its first ``cores`` allowed cores (0: no pinning) and sizes torch's
+    thread pool to match; returns the cores in use."""
+    import os
+
+    import torch
+
+    if cores:
+        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[:cores]))
+    torch.set_num_threads(max(cores, 1))
+    return sorted(os.sched_getaffinity(0))

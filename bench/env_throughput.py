@@ -16,9 +16,10 @@ at each image size, measured alternately (a, b, c, a, b, c, ...) in one run; and
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import time
+
+from _timing import pin_cores  # bench/ is on sys.path when a bench runs as a script
 
 import torchrl_vg  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 
@@ -123,12 +124,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3, help="alternating a/b rounds; medians are printed")
     parser.add_argument("--cores", type=int, default=1, help="pin the process to this many cores (0: no pinning)")
     args = parser.parse_args()
-    if args.cores:
-        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[: args.cores]))
-    import torch
-
-    torch.set_num_threads(max(args.cores, 1))
-    print(f"task={args.task} frames={args.frames} rounds={args.rounds} cores={sorted(os.sched_getaffinity(0))}")
+    used = pin_cores(args.cores)
+    print(f"task={args.task} frames={args.frames} rounds={args.rounds} cores={used}")
     print(f"{'size':>5} {'default fps':>12} {'(a) bare fps':>13} {'(b) collector fps':>18} {'(c) video-guided random fps':>28} {'b/a':>6} {'c/a':>6} {'a/default':>10}")
     for size in args.sizes:
         default = default_render_fps(args.task, size, max(args.frames // 10, 50))

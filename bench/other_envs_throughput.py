@@ -16,9 +16,10 @@ measured alternately (a, b, a, b, ...) in one run; and the ratio b/a.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import time
+
+from _timing import pin_cores  # bench/ is on sys.path when a bench runs as a script
 
 import torchrl_vg  # noqa: F401  (MUJOCO_GL before mujoco, triton before GL)
 
@@ -123,18 +124,14 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--cores", type=int, default=1, help="pin the process to this many cores (0: no pinning)")
     args = parser.parse_args()
-    if args.cores:
-        os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[: args.cores]))
+    used = pin_cores(args.cores)
     import functools
-
-    import torch
 
     from torchrl_vg.envs.kitchen import make_kitchen_env
     from torchrl_vg.envs.libero import PAPER_TASKS, make_libero_env
     from torchrl_vg.envs.objectnav import make_objectnav_env
 
-    torch.set_num_threads(max(args.cores, 1))
-    print(f"frames={args.frames} rounds={args.rounds} cores={sorted(os.sched_getaffinity(0))}")
+    print(f"frames={args.frames} rounds={args.rounds} cores={used}")
     print(f"{'env':>10} {'size':>5} {'default fps':>12} {'(a) bare fps':>13} {'(b) collector fps':>18} {'b/a':>6}")
     for name in args.envs:
         for size in args.sizes:
