@@ -209,10 +209,9 @@ class VideoGuidedTrainer:
         self._log({f"eval/{k}": v for k, v in result.items() if isinstance(v, (int, float))}, self.step)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         (self.out_dir / "history.json").write_text(json.dumps(self.history, indent=2))
-        if len(self.history) >= 1:
-            from torchrl_vg.evaluation import plot_success_curves
+        from torchrl_vg.evaluation import plot_success_curves
 
-            plot_success_curves(self.history, self.out_dir / "success_curve.png")
+        plot_success_curves(self.history, self.out_dir / "success_curve.png")
         logger.info("eval at iteration %d (%d frames): success %.0f%%", self.iteration, entry["frames"], 100 * result["success_rate"])
         return entry
 
