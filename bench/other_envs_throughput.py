@@ -5,6 +5,8 @@ Prints frames per second of
   (a) a bare loop: the raw env stepped with random actions and rendered (LIBERO and kitchen: our
       tuned MuJoCo renderer; navigation: MiniWorld's own observation render), resetting when an
       episode ends,
+  (r) rendering alone: the frames per second of the render calls inside that loop (physics and
+      resets not counted; navigation: an extra ``render_obs()`` after each step, timed on its own),
   (b) ``make_libero_env`` / ``make_kitchen_env`` / ``make_objectnav_env`` in torchrl's ``Collector``
       with a RandomPolicy,
 measured alternately (a, b, a, b, ...) in one run; and the ratio b/a.
@@ -49,17 +51,19 @@ def kitchen_bare_fps(size: int, frames: int) -> float:
     raw = env.unwrapped
     renderer = MujocoPixelRenderer(raw.model, size, camera=KITCHEN_CAMERA)
     renderer.render_pixels(raw.data)
-    start = time.perf_counter()
+    start, rendering = time.perf_counter(), 0.0
     for _ in range(frames):
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        tick = time.perf_counter()
         renderer.render_pixels(raw.data)
+        rendering += time.perf_counter() - tick
         if terminated or truncated:
             env.reset()
             renderer.render_pixels(raw.data)
     fps = frames / (time.perf_counter() - start)
     renderer.close()
     env.close()
-    return fps
+    return fps, frames / rendering
 
 
 def libero_bare_fps(size: int, frames: int) -> float:
@@ -71,16 +75,18 @@ def libero_bare_fps(size: int, frames: int) -> float:
     env.reset(seed=0)
     rng = np.random.default_rng(0)
     env.render_pixels()
-    start = time.perf_counter()
+    start, rendering = time.perf_counter(), 0.0
     for k in range(frames):
         env.env.step(rng.uniform(-1, 1, 7))  # the robosuite task itself, no wrapper
+        tick = time.perf_counter()
         env.render_pixels()
+        rendering += time.perf_counter() - tick
         if (k + 1) % 120 == 0:  # episodes of 120 steps, as the collector's
             env.reset()
             env.render_pixels()
     fps = frames / (time.perf_counter() - start)
     env.close()
-    return fps
+    return fps, frames / rendering
 
 
 def objectnav_bare_fps(size: int, frames: int) -> float:
@@ -88,14 +94,18 @@ def objectnav_bare_fps(size: int, frames: int) -> float:
 
     env = make_objectnav_gym_env("house", "duck", image_size=size)
     env.reset(seed=0)
-    start = time.perf_counter()
+    world = env.unwrapped
+    start, rendering = time.perf_counter(), 0.0
     for _ in range(frames):
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())
         if terminated or truncated:
             env.reset()
-    fps = frames / (time.perf_counter() - start)
+        tick = time.perf_counter()
+        world.render_obs()  # the same render the step just did, timed alone
+        rendering += time.perf_counter() - tick
+    fps = frames / (time.perf_counter() - start - rendering)
     env.close()
-    return fps
+    return fps, frames / rendering
 
 
 def collector_fps(make_env, frames: int, frames_per_batch: int = 100) -> float:
@@ -132,7 +142,7 @@ def main() -> None:
     from torchrl_vg.envs.objectnav import make_objectnav_env
 
     print(f"frames={args.frames} rounds={args.rounds} cores={used}")
-    print(f"{'env':>10} {'size':>5} {'default fps':>12} {'(a) bare fps':>13} {'(b) collector fps':>18} {'b/a':>6}")
+    print(f"{'env':>10} {'size':>5} {'default fps':>12} {'(r) render fps':>15} {'(a) bare fps':>13} {'(b) collector fps':>18} {'b/a':>6}")
     for name in args.envs:
         for size in args.sizes:
             if name == "libero":
@@ -147,12 +157,14 @@ def main() -> None:
                 default = float("nan")
                 bare_fn = functools.partial(objectnav_bare_fps, size, args.frames * 4)
                 make = functools.partial(make_objectnav_env, "house", "duck", image_size=size, seed=0)
-            bare, coll = [], []
+            bare, render, coll = [], [], []
             for _ in range(args.rounds):
-                bare.append(bare_fn())
+                a, r = bare_fn()
+                bare.append(a)
+                render.append(r)
                 coll.append(collector_fps(make, args.frames * (4 if name == "objectnav" else 1)))
-            a, b = statistics.median(bare), statistics.median(coll)
-            print(f"{name:>10} {size:>5} {default:>12.1f} {a:>13.1f} {b:>18.1f} {b / a:>6.3f}")
+            a, r, b = statistics.median(bare), statistics.median(render), statistics.median(coll)
+            print(f"{name:>10} {size:>5} {default:>12.1f} {r:>15.1f} {a:>13.1f} {b:>18.1f} {b / a:>6.3f}")
 
 
 if __name__ == "__main__":

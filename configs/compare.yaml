@@ -33,10 +33,12 @@ train:                     # the baselines (ours: the main example's config at t
   batch_size: 64
   lr: 0.0001
 
-eval:
+eval:                      # the same as the main example's eval at this preset, so that every method is scored alike
   n_episodes: 25
   n_videos: 2
   seed: 1000
+  steps_per_subgoal: 24
+  max_episode_steps: 168
 
 ours:
   results: {}              # task -> a finished run's results.json to reuse instead of training
@@ -54,6 +56,8 @@ presets:
     train.batch_size: 8
     eval.n_episodes: 2
     eval.n_videos: 0
+    eval.steps_per_subgoal: 6
+    eval.max_episode_steps: 30
     ours.words: [preset=smoke]
 
 ablations:

@@ -46,6 +46,8 @@ explore:                  # torchrl_vg.collectors.VideoGuidedCollector
   chunk_len: 24           # l_c of the random-chunk policy
   sigma: 0.003
   steps_per_subgoal: [32, 48]   # env steps per plan frame (4-6 policy calls of 8 actions)
+  video_episode_steps: 336      # a video-guided episode follows the whole plan: 7 frames x 48 (the release
+                                # has no fixed limit; max_episode_steps above is the random episodes')
 
 buffer:                   # torchrl_vg.data.HindsightReplayBuffer
   capacity: 500           # episodes per pool (FIFO)
@@ -65,6 +67,8 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
 
 eval:                     # torchrl_vg.evaluation.evaluate
   n_episodes: 25
+  steps_per_subgoal: 40   # the release's evaluation: 5 policy calls per plan frame
+  max_episode_steps: 336  # the whole plan (7 x 40), then a replan from the last frame; stops at the first success
   n_videos: 3             # side-by-side videos (plan | rollout) per evaluation
   seed: 1000              # fixed layouts, disjoint from the training seeds
 
@@ -85,6 +89,10 @@ presets:
     explore.n_random_extra: 5
     explore.random_every: 250
     explore.video_every: 100
+    explore.steps_per_subgoal: [16, 24]   # 2-3 policy calls per frame: shorter plans, more updates per hour
+    explore.video_episode_steps: 168      # 7 x 24
+    eval.steps_per_subgoal: 24
+    eval.max_episode_steps: 168
     buffer.capacity: 300
     train.warm_start_steps: 3000
     train.iterations: 30000
@@ -104,6 +112,9 @@ presets:
     explore.video_every: 3
     explore.chunk_len: 8
     explore.steps_per_subgoal: 6
+    explore.video_episode_steps: 30
+    eval.steps_per_subgoal: 6
+    eval.max_episode_steps: 30
     buffer.capacity: 10
     train.warm_start_steps: 4
     train.iterations: 8

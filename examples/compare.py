@@ -68,7 +68,7 @@ def main(argv: list[str]) -> dict:
     results: dict[str, dict[str, list[float]]] = {m: {} for m in r["methods"]}
     for task in r["tasks"]:
         make_env = functools.partial(make_metaworld_env, task, image_size=env_cfg["image_size"], camera=env_cfg["camera"],
-                                     max_episode_steps=env_cfg["max_episode_steps"], sim_state=oracle, state="full" if oracle else None)
+                                     max_episode_steps=e["max_episode_steps"], sim_state=oracle, state="full" if oracle else None)
         probe = make_env()
         task_text, action_spec = probe.task_text, probe.action_spec
         probe.close()
@@ -91,7 +91,8 @@ def main(argv: list[str]) -> dict:
                     trainer = train_baseline(baseline, demos.episodes, steps=t["steps"], batch_size=t["batch_size"], lr=t["lr"],
                                              time_budget_s=60 * r["minutes"], out_dir=run_dir, seed=seed)
                     result = evaluate(baseline.env_policy, make_env, video_model, task_text=task_text, n_episodes=e["n_episodes"],
-                                      max_steps=env_cfg["max_episode_steps"], seed=e["seed"], n_videos=e["n_videos"], out_dir=run_dir / "eval")
+                                      max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"], seed=e["seed"],
+                                      n_videos=e["n_videos"], out_dir=run_dir / "eval")
                     rate = result["success_rate"]
                     log.info("%s on %s: %d updates, success %.0f%%", method, task, trainer.step, 100 * rate)
                 results[method].setdefault(task, []).append(rate)

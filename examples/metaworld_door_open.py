@@ -106,6 +106,11 @@ def make_loggers(cfg: dict, out: Path) -> list:
     return loggers
 
 
+def _budget(value) -> int | tuple[int, int]:
+    """A config's steps per plan frame: an int or a [low, high] range."""
+    return tuple(value) if isinstance(value, list) else value
+
+
 def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=lambda: "paper" if torch.cuda.is_available() else "small")
@@ -121,12 +126,17 @@ def main(argv: list[str]) -> dict:
     if env_cfg["task"] not in TASK_TEXTS and f"{env_cfg['task']}-v3" not in TASK_TEXTS:
         raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3")
     oracle = cfg["video"]["model"] == "oracle"
-    make_env = functools.partial(make_metaworld_env, env_cfg["task"], image_size=env_cfg["image_size"], camera=env_cfg["camera"],
-                                 max_episode_steps=env_cfg["max_episode_steps"], sim_state=oracle, state="full" if oracle else None)
-    probe = make_env()
+    # Random episodes last env.max_episode_steps; video-guided and evaluation episodes follow a whole plan, so they are longer.
+    e = cfg["eval"]
+    env_of = {
+        mode: functools.partial(make_metaworld_env, env_cfg["task"], image_size=env_cfg["image_size"], camera=env_cfg["camera"],
+                                max_episode_steps=steps, sim_state=oracle, state="full" if oracle else None)
+        for mode, steps in (("random", env_cfg["max_episode_steps"]), ("video", ex["video_episode_steps"]), ("eval", e["max_episode_steps"]))
+    }
+    probe = env_of["random"]()
     task_text, action_spec = probe.task_text, probe.action_spec
     probe.close()
-    make_envs = {task_text: make_env}
+    make_envs = {task_text: env_of["random"]}
 
     # 2. The video model (frozen from here on).
     tic = time.perf_counter()
@@ -154,21 +164,22 @@ def main(argv: list[str]) -> dict:
     b = cfg["buffer"]
     buffer = HindsightReplayBuffer(
         {"random": b["capacity"], "video": b["capacity"]}, horizon=p["horizon"], batch_size=tr["batch_size"], storage=b["storage"],
-        path=out / "replay_memmap", random_fraction=b["random_fraction"], max_episode_steps=env_cfg["max_episode_steps"], seed=seed,
+        path=out / "replay_memmap", random_fraction=b["random_fraction"],
+        max_episode_steps={"random": env_cfg["max_episode_steps"], "video": ex["video_episode_steps"]}, seed=seed,
     )
     collector = VideoGuidedCollector(
-        make_envs, video_model, env_policy, buffer, episode_steps=env_cfg["max_episode_steps"],
+        make_envs, video_model, env_policy, buffer, make_video_envs={task_text: env_of["video"]},
+        episode_steps=env_cfg["max_episode_steps"], video_episode_steps=ex["video_episode_steps"],
         n_random_init=ex["n_random_init"], n_random_extra=ex["n_random_extra"], random_every=ex["random_every"], video_every=ex["video_every"],
         random_policy_kwargs={"chunk_len": ex["chunk_len"], "sigma": ex["sigma"]},
-        steps_per_subgoal=tuple(ex["steps_per_subgoal"]) if isinstance(ex["steps_per_subgoal"], list) else ex["steps_per_subgoal"], seed=seed,
+        steps_per_subgoal=_budget(ex["steps_per_subgoal"]), seed=seed,
     )
 
     # 5. Algorithm 1.
-    e = cfg["eval"]
     evaluate_fn = functools.partial(
         lambda policy, iteration: evaluate_tasks(
-            policy, make_envs, video_model, n_episodes=e["n_episodes"], max_steps=env_cfg["max_episode_steps"], seed=e["seed"],
-            steps_per_subgoal=collector.transforms[task_text].budget_range, n_videos=e["n_videos"], out_dir=out / "eval" / f"iter_{iteration:06d}",
+            policy, {task_text: env_of["eval"]}, video_model, n_episodes=e["n_episodes"], max_steps=e["max_episode_steps"], seed=e["seed"],
+            steps_per_subgoal=_budget(e["steps_per_subgoal"]), n_videos=e["n_videos"], out_dir=out / "eval" / f"iter_{iteration:06d}",
         )
     )
     trainer = VideoGuidedTrainer(

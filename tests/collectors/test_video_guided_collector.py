@@ -75,3 +75,20 @@ def test_multi_task_shares_one_buffer():
 def test_buffer_without_pools_is_refused():
     with pytest.raises(ValueError, match="random_fraction=0.3"):
         VideoGuidedCollector({}, StillModel(), None, HindsightReplayBuffer(5, horizon=4, max_episode_steps=10))
+
+
+def test_video_episodes_follow_the_whole_plan():
+    tasks = {"open the door": functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=10)}
+    long = {"open the door": functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=14)}
+    buffer = HindsightReplayBuffer({"random": 5, "video": 5}, horizon=4, batch_size=8, random_fraction=0.3,
+                                   max_episode_steps={"random": 10, "video": 14}, seed=0)
+    policy = TensorDictModule(GoalDifference(), in_keys=["pixels", "goal_pixels"], out_keys=["action"])
+    with pytest.raises(ValueError, match="pass make_video_envs, env factories with max_episode_steps=14"):
+        VideoGuidedCollector(tasks, StillModel(), policy, buffer, episode_steps=10, video_episode_steps=14)
+    collector = VideoGuidedCollector(tasks, StillModel(), policy, buffer, make_video_envs=long, episode_steps=10, video_episode_steps=14,
+                                     n_random_init=1, video_every=1, n_random_extra=0, steps_per_subgoal=7)
+    collector.bootstrap(progress=False)
+    collector.step(1)
+    stats = buffer.stats()["pools"]
+    assert stats["random"]["frames"] == 11 and stats["video"]["frames"] == 15  # 2 plan frames x 7 steps
+    collector.shutdown()

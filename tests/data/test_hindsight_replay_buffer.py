@@ -112,6 +112,18 @@ def test_random_fraction_matches_within_binomial_tolerance():
     assert stats["random"]["episodes"] == 1 and stats["video"]["episodes"] == 1
 
 
+def test_pools_take_their_own_episode_lengths():
+    rb = HindsightReplayBuffer({"random": 2, "video": 2}, horizon=3, batch_size=32, random_fraction=0.5,
+                               max_episode_steps={"random": 10, "video": 25}, seed=0)
+    assert rb.max_episode_steps == {"random": 10, "video": 25}
+    rb.extend(episode(0, 25), source="video")  # a whole plan, longer than a random episode
+    with pytest.raises(ValueError, match="longer than max_episode_steps=10 of the 'random' pool"):
+        rb.extend(episode(1, 25), source="random")
+    assert rb.pools["random"].capacity_frames == 3 * 11 and rb.pools["video"].capacity_frames == 3 * 26
+    with pytest.raises(ValueError, match="must give one length per pool"):
+        HindsightReplayBuffer(2, horizon=3, random_fraction=0.5, max_episode_steps={"random": 10})
+
+
 def test_empty_pool_lets_the_other_serve_the_batch():
     rb = HindsightReplayBuffer(4, horizon=3, batch_size=32, random_fraction=0.3, max_episode_steps=10, seed=0)
     rb.extend(episode(0, 10), source="random")

@@ -89,7 +89,13 @@ class VideoGuidedCollector:
         buffer: the replay buffer (two pools: ``random_fraction`` set).
 
     Keyword Args:
-        episode_steps: steps per episode (the envs' step limit; 120 in the paper).
+        make_video_envs: task text -> the env of video-guided episodes, when they are longer than
+            the random ones (their step limit ``video_episode_steps``); ``None``: ``make_envs``.
+        episode_steps: steps per random episode (the envs' step limit; 120 in the paper).
+        video_episode_steps: steps per video-guided episode (``None``: ``episode_steps``). The
+            release follows the whole plan: 7 frames x 4-6 policy calls x 8 actions = 224-336
+            steps, so a 120-step episode would stop at the plan's third frame; when the plan is used
+            up before the end, the transform replans from the latest frame.
         n_random_init, n_random_extra, random_every, video_every: the schedule (see module doc);
             ``video_every=0`` never collects video-guided episodes (the no-video ablation),
             ``n_random_extra=0`` no extra random ones.
@@ -124,7 +130,9 @@ class VideoGuidedCollector:
         policy: TensorDictModuleBase,
         buffer: HindsightReplayBuffer,
         *,
+        make_video_envs: Mapping[str, Callable[[], EnvBase]] | None = None,
         episode_steps: int = 120,
+        video_episode_steps: int | None = None,
         n_random_init: int = 200,
         n_random_extra: int = 10,
         random_every: int = 500,
@@ -137,10 +145,23 @@ class VideoGuidedCollector:
             raise ValueError("the buffer must keep random and video pools: HindsightReplayBuffer(..., random_fraction=0.3)")
         if not (isinstance(episode_steps, int) and episode_steps >= 1):
             raise ValueError(f"episode_steps={episode_steps!r} must be a positive int")
+        video_episode_steps = episode_steps if video_episode_steps is None else video_episode_steps
+        if not (isinstance(video_episode_steps, int) and video_episode_steps >= 1):
+            raise ValueError(f"video_episode_steps={video_episode_steps!r} must be a positive int")
+        if make_video_envs is None:
+            if video_episode_steps != episode_steps:
+                raise ValueError(
+                    f"video_episode_steps={video_episode_steps} differs from episode_steps={episode_steps}: pass make_video_envs, "
+                    f"env factories with max_episode_steps={video_episode_steps}"
+                )
+            make_video_envs = make_envs
+        elif set(make_video_envs) != set(make_envs):
+            raise ValueError(f"make_video_envs has tasks {sorted(make_video_envs)} but make_envs has {sorted(make_envs)}: give the same tasks")
         for name, value in (("random_every", random_every), ("video_every", video_every)):
             if not (isinstance(value, int) and value >= 0):
                 raise ValueError(f"{name}={value!r} must be an int >= 0 (0: never)")
-        self.buffer, self.episode_steps = buffer, episode_steps
+        self.buffer, self.episode_steps, self.video_episode_steps = buffer, episode_steps, video_episode_steps
+        self._steps = {"random": episode_steps, "video": video_episode_steps}
         self.n_random_init, self.n_random_extra = n_random_init, n_random_extra
         self.random_every, self.video_every = random_every, video_every
         self.tasks = list(make_envs)
@@ -158,14 +179,14 @@ class VideoGuidedCollector:
             self.random_policies[task] = policy_r
             transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task], seed=seed + 1000 * i + 1)
             self.transforms[task] = transform
-            video_env = TransformedEnv(make_env(), Compose(InitTracker(), transform))
+            video_env = TransformedEnv(make_video_envs[task](), Compose(InitTracker(), transform))
             video_env.set_seed(seed + 1000 * i + 500)
             for mode, env, pol in (("random", random_env, policy_r), ("video", video_env, policy)):
                 self._seeders[task, mode] = _pixel_wrapper(env)
                 # reset_at_each_iter: each batch (= one episode) starts from a reset seeded just
                 # before it (see _collect); the collector's own reset after `done` is discarded.
                 self._collectors[task, mode] = Collector(
-                    env, pol, frames_per_batch=episode_steps, total_frames=-1, reset_at_each_iter=True,
+                    env, pol, frames_per_batch=self._steps[mode], total_frames=-1, reset_at_each_iter=True,
                     auto_register_policy_transforms=False,
                 )
         self.iteration = 0
@@ -183,7 +204,7 @@ class VideoGuidedCollector:
             done = batch.get(("next", keys.DONE)).reshape(-1)
             if not done[-1]:
                 raise RuntimeError(
-                    f"a {mode} batch of {task!r} did not end an episode: make its env with max_episode_steps={self.episode_steps}"
+                    f"a {mode} batch of {task!r} did not end an episode: make its env with max_episode_steps={self._steps[mode]}"
                 )
             self.buffer.extend(batch, source=mode, task=task)
             success = bool(batch.get(("next", keys.SUCCESS)).any())

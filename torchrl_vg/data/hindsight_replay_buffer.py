@@ -205,7 +205,9 @@ class HindsightReplayBuffer:
         random_fraction: ``None`` keeps one pool; a float keeps a ``"random"`` and a ``"video"``
             pool and draws each batch item from the random pool with this probability (0.3 in the
             paper's release). When one pool has nothing to sample, the other serves the whole batch.
-        max_episode_steps: the longest episode accepted (its frames size the storages).
+        max_episode_steps: the longest episode accepted (its frames size the storages); an int, or
+            a dict per pool like ``capacity_episodes`` (video-guided episodes follow a whole plan
+            and are longer than the random ones: ``{"random": 120, "video": 336}``).
         seed: seeds the pool choice and the slice draws.
 
     Examples:
@@ -237,7 +239,7 @@ class HindsightReplayBuffer:
         storage: Literal["memory", "memmap"] = "memory",
         path: str | Path | None = None,
         random_fraction: float | None = None,
-        max_episode_steps: int = 120,
+        max_episode_steps: int | Mapping[str, int] = 120,
         seed: int | None = None,
     ) -> None:
         if not (isinstance(horizon, int) and horizon >= 1):
@@ -248,8 +250,6 @@ class HindsightReplayBuffer:
             raise ValueError(f"storage={storage!r} must be 'memory' or 'memmap'")
         if random_fraction is not None and not (0.0 <= random_fraction <= 1.0):
             raise ValueError(f"random_fraction={random_fraction!r} must be None or in [0, 1]")
-        if not (isinstance(max_episode_steps, int) and max_episode_steps >= horizon):
-            raise ValueError(f"max_episode_steps={max_episode_steps!r} must be an int >= horizon={horizon}")
         names = ("all",) if random_fraction is None else _SOURCES
         if isinstance(capacity_episodes, Mapping):
             if set(capacity_episodes) != set(names):
@@ -260,8 +260,18 @@ class HindsightReplayBuffer:
         for name, cap in capacities.items():
             if not (isinstance(cap, int) and cap >= 1):
                 raise ValueError(f"capacity_episodes for pool {name!r} is {cap!r}; it must be a positive int")
+        if isinstance(max_episode_steps, Mapping):
+            if set(max_episode_steps) != set(names):
+                raise ValueError(f"max_episode_steps={dict(max_episode_steps)!r} must give one length per pool {names}")
+            lengths = {n: max_episode_steps[n] for n in names}
+        else:
+            lengths = {n: max_episode_steps for n in names}
+        for name, length in lengths.items():
+            if not (isinstance(length, int) and length >= horizon):
+                raise ValueError(f"max_episode_steps for pool {name!r} is {length!r}; it must be an int >= horizon={horizon}")
         self.horizon, self.batch_size, self.random_fraction = horizon, batch_size, random_fraction
-        self.max_episode_steps = max_episode_steps
+        #: the longest episode each pool accepts
+        self.max_episode_steps = lengths
         self.generator = torch.Generator()
         if seed is None:
             self.generator.seed()
@@ -272,7 +282,7 @@ class HindsightReplayBuffer:
             name: _EpisodePool(
                 name,
                 cap,
-                max_episode_frames=max_episode_steps + 1,
+                max_episode_frames=lengths[name] + 1,
                 horizon=horizon,
                 storage=storage,
                 path=root,
@@ -339,10 +349,10 @@ class HindsightReplayBuffer:
         actions = steps.get(keys.ACTION).reshape(steps.shape[0], -1).float()
         if pixels.dtype != torch.uint8:
             raise TypeError(f"pixels must be uint8 (got {pixels.dtype}): store the env's raw frames, not floats")
-        if steps.shape[0] > self.max_episode_steps:
+        if steps.shape[0] > pool.max_episode_frames - 1:
             raise ValueError(
-                f"an episode of {steps.shape[0]} steps is longer than max_episode_steps={self.max_episode_steps}; "
-                "create the buffer with a larger max_episode_steps"
+                f"an episode of {steps.shape[0]} steps is longer than max_episode_steps={pool.max_episode_frames - 1} of the "
+                f"{pool.name!r} pool; create the buffer with a larger max_episode_steps"
             )
         if self._image_shape is None:
             self._image_shape, self._action_dim = tuple(pixels.shape[1:]), actions.shape[-1]
