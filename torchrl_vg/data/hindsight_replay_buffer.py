@@ -53,6 +53,20 @@ def _bytes_per_slot(storage) -> int:
     return sum(t.numel() * t.element_size() for t in written.values(True, True)) // written.shape[0]
 
 
+def _per_pool(value: int | Mapping[str, int], names: tuple[str, ...], arg: str, what: str, minimum: int, rule: str) -> dict[str, int]:
+    """One int for every pool, or a dict that gives each pool its own (checked against ``minimum``)."""
+    if isinstance(value, Mapping):
+        if set(value) != set(names):
+            raise ValueError(f"{arg}={dict(value)!r} must give {what} per pool {names}")
+        values = {n: value[n] for n in names}
+    else:
+        values = {n: value for n in names}
+    for name, v in values.items():
+        if not (isinstance(v, int) and v >= minimum):
+            raise ValueError(f"{arg} for pool {name!r} is {v!r}; it must be {rule}")
+    return values
+
+
 class _EpisodePool:
     """One FIFO pool of whole episodes: a frames storage and an index storage with shared slots."""
 
@@ -251,24 +265,8 @@ class HindsightReplayBuffer:
         if random_fraction is not None and not (0.0 <= random_fraction <= 1.0):
             raise ValueError(f"random_fraction={random_fraction!r} must be None or in [0, 1]")
         names = ("all",) if random_fraction is None else _SOURCES
-        if isinstance(capacity_episodes, Mapping):
-            if set(capacity_episodes) != set(names):
-                raise ValueError(f"capacity_episodes={dict(capacity_episodes)!r} must give one capacity per pool {names}")
-            capacities = {n: capacity_episodes[n] for n in names}
-        else:
-            capacities = {n: capacity_episodes for n in names}
-        for name, cap in capacities.items():
-            if not (isinstance(cap, int) and cap >= 1):
-                raise ValueError(f"capacity_episodes for pool {name!r} is {cap!r}; it must be a positive int")
-        if isinstance(max_episode_steps, Mapping):
-            if set(max_episode_steps) != set(names):
-                raise ValueError(f"max_episode_steps={dict(max_episode_steps)!r} must give one length per pool {names}")
-            lengths = {n: max_episode_steps[n] for n in names}
-        else:
-            lengths = {n: max_episode_steps for n in names}
-        for name, length in lengths.items():
-            if not (isinstance(length, int) and length >= horizon):
-                raise ValueError(f"max_episode_steps for pool {name!r} is {length!r}; it must be an int >= horizon={horizon}")
+        capacities = _per_pool(capacity_episodes, names, "capacity_episodes", "one capacity", 1, "a positive int")
+        lengths = _per_pool(max_episode_steps, names, "max_episode_steps", "one length", horizon, f"an int >= horizon={horizon}")
         self.horizon, self.batch_size, self.random_fraction = horizon, batch_size, random_fraction
         #: the longest episode each pool accepts
         self.max_episode_steps = lengths
