@@ -37,8 +37,8 @@ eval:                      # the same as the main example's eval at this preset,
   n_episodes: 25
   n_videos: 2
   seed: 1000
-  steps_per_subgoal: 24
-  max_episode_steps: 168
+  steps_per_subgoal: 40
+  max_episode_steps: 336
 
 ours:
   results: {}              # task -> a finished run's results.json to reuse instead of training

@@ -89,10 +89,8 @@ presets:
     explore.n_random_extra: 5
     explore.random_every: 250
     explore.video_every: 100
-    explore.steps_per_subgoal: [16, 24]   # 2-3 policy calls per frame: shorter plans, more updates per hour
-    explore.video_episode_steps: 168      # 7 x 24
-    eval.steps_per_subgoal: 24
-    eval.max_episode_steps: 168
+    explore.steps_per_subgoal: [16, 24]   # 2-3 policy calls per frame: shorter video episodes, more updates per hour
+    explore.video_episode_steps: 168      # 7 x 24 (evaluation keeps the release's 40 steps per frame)
     buffer.capacity: 300
     train.warm_start_steps: 3000
     train.iterations: 30000
