@@ -1,6 +1,6 @@
 # python examples/metaworld_door_open.py [word=value ...] [section.key=value ...]
 #   words: preset=paper|small|smoke  video=trained|oracle|<checkpoint.pt>|avdc:<model-24.pt>
-#          task=<meta-world task>  out_dir=<folder>  resume=true  ablation=<name>  device=cpu|cuda
+#          task=<meta-world task>  out_dir=<folder>  resume=true  eval_only=true  ablation=<name>  device=cpu|cuda
 # Order: this file, then the preset, then the ablation, then the command line.
 # Sections mirror the torchrl_vg components they feed.
 
@@ -10,6 +10,7 @@ run:
   preset: auto            # paper where CUDA is available, small otherwise
   ablation: none          # see `ablations` below
   resume: false           # continue the run in out_dir from its last checkpoint
+  eval_only: false        # only evaluate the checkpoint in out_dir with the eval section below (no training)
   device: auto            # policy training device: cuda if available
 
 env:                      # torchrl_vg.envs.make_metaworld_env

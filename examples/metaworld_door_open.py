@@ -47,6 +47,7 @@ SHORTHANDS = {
     "task": "env.task",
     "out_dir": "run.out_dir",
     "resume": "run.resume",
+    "eval_only": "run.eval_only",
     "device": "run.device",
     "seed": "run.seed",
 }
@@ -117,7 +118,8 @@ def main(argv: list[str]) -> dict:
     run, env_cfg, ex, tr = cfg["run"], cfg["env"], cfg["explore"], cfg["train"]
     out, seed = Path(run["out_dir"]), run["seed"]
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(cfg, indent=2))
+    if not run["eval_only"]:  # the run's own config stays the one it trained with
+        (out / "config.json").write_text(json.dumps(cfg, indent=2))
     device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if run["device"] == "auto" else run["device"])
     log.info("preset %s, ablation %s, video %s, task %s, device %s -> %s", run["preset"], run["ablation"], cfg["video"]["model"], env_cfg["task"], device, out.resolve())
     torch.manual_seed(seed)
@@ -188,8 +190,19 @@ def main(argv: list[str]) -> dict:
         out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"],
         time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"],
     )
-    if run["resume"]:
+    if run["resume"] or run["eval_only"]:
         trainer.load_checkpoint()
+    if run["eval_only"]:  # score the checkpoint with this command line's eval section, e.g. another protocol or seed
+        folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}"
+        trainer.actor.eval()
+        result = evaluate_tasks(trainer.env_policy(), {task_text: env_of["eval"]}, video_model, n_episodes=e["n_episodes"],
+                                max_steps=e["max_episode_steps"], seed=e["seed"], steps_per_subgoal=_budget(e["steps_per_subgoal"]),
+                                n_videos=e["n_videos"], out_dir=folder)
+        collector.shutdown()
+        summary = {"iteration": trainer.iteration, "step": trainer.step, "eval": e, "result": result}
+        (folder / "eval_only.json").write_text(json.dumps(summary, indent=2))
+        log.info("eval only at iteration %d: success %.0f%%; results: %s", trainer.iteration, 100 * result["success_rate"], folder.resolve())
+        return summary
     n_frames = ex["n_random_init"] * env_cfg["max_episode_steps"]
     log.info(
         "phases: %d random episodes (%d frames), %d warm-start updates, %d iterations with a video-guided episode every %s and "

@@ -37,6 +37,17 @@ def test_smoke_preset_runs_end_to_end_and_resumes(tmp_path):
     history = json.loads((out / "results.json").read_text())["history"]
     assert [h["iteration"] for h in history] == [0, 4, 8, 10]
 
+    # eval_only=true scores the last checkpoint with another protocol and trains nothing
+    scored = run_example("preset=smoke", f"out_dir={out}", "eval_only=true", "eval.steps_per_subgoal=4", "eval.max_episode_steps=20")
+    assert scored.returncode == 0, scored.stderr[-3000:]
+    only_file = next((out / "eval_only").rglob("eval_only.json"))
+    only = json.loads(only_file.read_text())
+    episodes = json.loads((only_file.parent / "task_00" / "eval.json").read_text())
+    assert only["iteration"] == 10 and "open the door" in only["result"]
+    assert episodes["n_episodes"] == 2 and max(episodes["episode_steps"]) <= 20
+    assert json.loads((out / "results.json").read_text())["history"] == history  # untouched
+    assert json.loads((out / "config.json").read_text())["eval"]["max_episode_steps"] == 30
+
 
 def test_trained_video_model_is_trained_once_and_cached(tmp_path):
     words = ["preset=smoke", "video=trained", f"video.cache_dir={tmp_path / 'cache'}", "train.iterations=2", "eval.n_episodes=1"]
