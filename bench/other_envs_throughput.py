@@ -42,7 +42,7 @@ def kitchen_default_fps(size: int, frames: int) -> float:
     return fps
 
 
-def kitchen_bare_fps(size: int, frames: int) -> float:
+def kitchen_bare_fps(size: int, frames: int) -> tuple[float, float]:
     from torchrl_vg.envs.kitchen import KITCHEN_CAMERA, make_kitchen_gym_env
     from torchrl_vg.envs.rendering import MujocoPixelRenderer
 
@@ -66,7 +66,7 @@ def kitchen_bare_fps(size: int, frames: int) -> float:
     return fps, frames / rendering
 
 
-def libero_bare_fps(size: int, frames: int) -> float:
+def libero_bare_fps(size: int, frames: int) -> tuple[float, float]:
     import numpy as np
 
     from torchrl_vg.envs.libero import PAPER_TASKS, LiberoGymEnv
@@ -89,7 +89,7 @@ def libero_bare_fps(size: int, frames: int) -> float:
     return fps, frames / rendering
 
 
-def objectnav_bare_fps(size: int, frames: int) -> float:
+def objectnav_bare_fps(size: int, frames: int) -> tuple[float, float]:
     from torchrl_vg.envs.objectnav import make_objectnav_gym_env
 
     env = make_objectnav_gym_env("house", "duck", image_size=size)

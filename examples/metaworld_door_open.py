@@ -178,12 +178,12 @@ def main(argv: list[str]) -> dict:
     )
 
     # 5. Algorithm 1.
-    evaluate_fn = functools.partial(
-        lambda policy, iteration: evaluate_tasks(
-            policy, {task_text: env_of["eval"]}, video_model, n_episodes=e["n_episodes"], max_steps=e["max_episode_steps"], seed=e["seed"],
-            steps_per_subgoal=_budget(e["steps_per_subgoal"]), n_videos=e["n_videos"], out_dir=out / "eval" / f"iter_{iteration:06d}",
-        )
-    )
+    def evaluate_into(policy, folder: Path) -> dict:
+        return evaluate_tasks(policy, {task_text: env_of["eval"]}, video_model, n_episodes=e["n_episodes"], max_steps=e["max_episode_steps"],
+                              seed=e["seed"], steps_per_subgoal=_budget(e["steps_per_subgoal"]), n_videos=e["n_videos"], out_dir=folder)
+
+    def evaluate_fn(policy, iteration: int) -> dict:
+        return evaluate_into(policy, out / "eval" / f"iter_{iteration:06d}")
     trainer = VideoGuidedTrainer(
         loss_module, collector, buffer, ema, env_policy=env_policy, warm_start_steps=tr["warm_start_steps"], iterations=tr["iterations"],
         lr=tr["lr"], grad_clip=tr["grad_clip"], evaluate_fn=evaluate_fn, eval_every=tr["eval_every"], ckpt_every=tr["ckpt_every"],
@@ -195,9 +195,7 @@ def main(argv: list[str]) -> dict:
     if run["eval_only"]:  # score the checkpoint with this command line's eval section, e.g. another protocol or seed
         folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}"
         trainer.actor.eval()
-        result = evaluate_tasks(trainer.env_policy(), {task_text: env_of["eval"]}, video_model, n_episodes=e["n_episodes"],
-                                max_steps=e["max_episode_steps"], seed=e["seed"], steps_per_subgoal=_budget(e["steps_per_subgoal"]),
-                                n_videos=e["n_videos"], out_dir=folder)
+        result = evaluate_into(trainer.env_policy(), folder)
         collector.shutdown()
         summary = {"iteration": trainer.iteration, "step": trainer.step, "eval": e, "result": result}
         (folder / "eval_only.json").write_text(json.dumps(summary, indent=2))

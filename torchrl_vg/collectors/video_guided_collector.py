@@ -160,8 +160,9 @@ class VideoGuidedCollector:
         for name, value in (("random_every", random_every), ("video_every", video_every)):
             if not (isinstance(value, int) and value >= 0):
                 raise ValueError(f"{name}={value!r} must be an int >= 0 (0: never)")
-        self.buffer, self.episode_steps, self.video_episode_steps = buffer, episode_steps, video_episode_steps
-        self._steps = {"random": episode_steps, "video": video_episode_steps}
+        self.buffer = buffer
+        #: steps per episode of each mode (the batch size of its TorchRL collector)
+        self.episode_steps = {"random": episode_steps, "video": video_episode_steps}
         self.n_random_init, self.n_random_extra = n_random_init, n_random_extra
         self.random_every, self.video_every = random_every, video_every
         self.tasks = list(make_envs)
@@ -186,7 +187,7 @@ class VideoGuidedCollector:
                 # reset_at_each_iter: each batch (= one episode) starts from a reset seeded just
                 # before it (see _collect); the collector's own reset after `done` is discarded.
                 self._collectors[task, mode] = Collector(
-                    env, pol, frames_per_batch=self._steps[mode], total_frames=-1, reset_at_each_iter=True,
+                    env, pol, frames_per_batch=self.episode_steps[mode], total_frames=-1, reset_at_each_iter=True,
                     auto_register_policy_transforms=False,
                 )
         self.iteration = 0
@@ -204,7 +205,7 @@ class VideoGuidedCollector:
             done = batch.get(("next", keys.DONE)).reshape(-1)
             if not done[-1]:
                 raise RuntimeError(
-                    f"a {mode} batch of {task!r} did not end an episode: make its env with max_episode_steps={self._steps[mode]}"
+                    f"a {mode} batch of {task!r} did not end an episode: make its env with max_episode_steps={self.episode_steps[mode]}"
                 )
             self.buffer.extend(batch, source=mode, task=task)
             success = bool(batch.get(("next", keys.SUCCESS)).any())

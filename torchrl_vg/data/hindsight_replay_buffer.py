@@ -347,9 +347,10 @@ class HindsightReplayBuffer:
         actions = steps.get(keys.ACTION).reshape(steps.shape[0], -1).float()
         if pixels.dtype != torch.uint8:
             raise TypeError(f"pixels must be uint8 (got {pixels.dtype}): store the env's raw frames, not floats")
-        if steps.shape[0] > pool.max_episode_frames - 1:
+        limit = self.max_episode_steps[pool.name]
+        if steps.shape[0] > limit:
             raise ValueError(
-                f"an episode of {steps.shape[0]} steps is longer than max_episode_steps={pool.max_episode_frames - 1} of the "
+                f"an episode of {steps.shape[0]} steps is longer than max_episode_steps={limit} of the "
                 f"{pool.name!r} pool; create the buffer with a larger max_episode_steps"
             )
         if self._image_shape is None:
