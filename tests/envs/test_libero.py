@@ -33,6 +33,19 @@ def test_contract_specs_and_seeded_initial_states(env):
     assert torch.equal(first, env.reset()["pixels"])
 
 
+def test_frames_show_visual_geoms_only(env):
+    """robosuite's collision geoms (group 0) cover the scene with flat boxes when drawn: none in the frame."""
+    import mujoco
+
+    env.reset()
+    renderer = env._env.env.renderer  # PixelTaskWrapper -> LiberoGymEnv
+    model = renderer.model
+    assert (model.geom_group == 0).sum() > 50  # the table's and the robot's collision geoms
+    drawn = [renderer.scene.geoms[i] for i in range(renderer.scene.ngeom)]
+    geom_ids = [g.objid for g in drawn if g.objtype == mujoco.mjtObj.mjOBJ_GEOM]
+    assert len(geom_ids) > 50 and all(model.geom_group[i] != 0 for i in geom_ids)
+
+
 def test_success_fires_when_the_task_is_really_done(env):
     """Put the red mug on the left plate by hand (set its free joint), let it settle: success."""
     env.reset()

@@ -90,7 +90,11 @@ class LiberoGymEnv(gym.Env):
         self.task_name, self.task_text = task, task_text(task)
         self.max_episode_steps, self.steps = max_episode_steps, 0
         sim = self.env.sim
-        self.renderer = MujocoPixelRenderer(sim.model._model, as_image_size(image_size), camera=camera)
+        # robosuite keeps collision geoms in group 0 and hides that group in its own renderer; drawn,
+        # they cover the table and the robot with flat-coloured boxes.
+        self.renderer = MujocoPixelRenderer(
+            sim.model._model, as_image_size(image_size), camera=camera, hidden_geom_groups=(0,)
+        )
         self._data = sim.data._data
         self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)  # the wrapper renders pixels

@@ -126,6 +126,9 @@ class MujocoPixelRenderer(mujoco.Renderer):
             dict ``{distance, azimuth, elevation, lookat}`` for a free camera.
         rotate180: rotate frames by 180 degrees (Meta-World's cameras are mounted upside down).
         fast: offscreen buffer = image size, no multisampling, no shadows, no reflections.
+        hidden_geom_groups: geom groups not drawn (MuJoCo draws groups 0-2 by default). Models
+            whose collision geoms sit in a drawn group need it: robosuite/LIBERO keep collision
+            geoms in group 0 and hide it in their own renderer, so ``make_libero_env`` passes ``(0,)``.
 
     Raises:
         RuntimeError: no GL backend works; the message names the apt packages to install.
@@ -150,8 +153,14 @@ class MujocoPixelRenderer(mujoco.Renderer):
         camera: CameraLike = None,
         rotate180: bool = False,
         fast: bool = True,
+        hidden_geom_groups: Sequence[int] = (),
     ) -> None:
         height, width = as_image_size(image_size)
+        for group in hidden_geom_groups:
+            if not (isinstance(group, (int, np.integer)) and 0 <= int(group) < mujoco.mjNGROUP):
+                raise ValueError(
+                    f"hidden_geom_groups contains {group!r}: geom groups are ints in [0, {mujoco.mjNGROUP})"
+                )
         self._camera = _resolve_camera(model, camera)
         self._rotate180 = rotate180
         if fast:
@@ -176,6 +185,8 @@ class MujocoPixelRenderer(mujoco.Renderer):
         if fast:
             self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        for group in hidden_geom_groups:
+            self._scene_option.geomgroup[int(group)] = 0
         self._out = np.empty((height, width, 3), dtype=np.uint8)
         _track(self)
 
