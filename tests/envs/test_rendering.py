@@ -1,6 +1,8 @@
 import mujoco
+import numpy as np
 import pytest
 
+from torchrl_vg.envs.mesh_simplification import simplify_meshes
 from torchrl_vg.envs.rendering import MujocoPixelRenderer
 
 XML = (
@@ -26,3 +28,68 @@ def test_bad_geom_group_is_named():
     model = mujoco.MjModel.from_xml_string(XML)
     with pytest.raises(ValueError, match=r"hidden_geom_groups contains 9"):
         MujocoPixelRenderer(model, 16, hidden_geom_groups=(9,))
+
+
+def _ball_xml(n_points: int, texcoord: bool = False) -> str:
+    points = np.random.default_rng(0).normal(size=(n_points, 3))
+    points /= np.linalg.norm(points, axis=1, keepdims=True)
+    vertex = " ".join(map(str, points.ravel()))
+    mesh = f"<mesh name='ball' vertex='{vertex}'/>"
+    if texcoord:  # one texture coordinate per vertex: the mesh counts as textured
+        mesh = f"<mesh name='ball' vertex='{vertex}' texcoord='{' '.join(['0.5'] * 2 * n_points)}'/>"
+    return (
+        f"<mujoco><asset>{mesh}</asset><worldbody><light pos='0 0 3'/>"
+        "<camera name='front' pos='0 -3 0' xyaxes='1 0 0 0 0 1'/>"
+        "<body name='b' pos='0 0 0'><freejoint/><geom type='mesh' mesh='ball'/></body>"
+        "</worldbody></mujoco>"
+    )
+
+
+def test_simplify_meshes_reduces_untextured_meshes_only_and_leaves_the_model_alone():
+    model = mujoco.MjModel.from_xml_string(_ball_xml(3000))
+    before = int(model.mesh_facenum[0])
+    simple = simplify_meshes(model, 300)
+    assert before > 3000 and 0 < int(simple.mesh_facenum[0]) <= 300
+    assert int(model.mesh_facenum[0]) == before  # the original keeps every face
+    faces = simple.mesh_face[: int(simple.mesh_facenum[0])]
+    assert faces.min() >= 0 and faces.max() < int(model.mesh_vertnum[0])  # the mesh's own vertices
+    assert len({tuple(sorted(f)) for f in faces.tolist()}) == len(faces)  # no duplicate triangles
+    textured = mujoco.MjModel.from_xml_string(_ball_xml(3000, texcoord=True))
+    assert int(simplify_meshes(textured, 300).mesh_facenum[0]) == int(textured.mesh_facenum[0])
+    with pytest.raises(ValueError, match=r"max_faces=2 is not valid"):
+        simplify_meshes(model, 2)
+
+
+def test_simplified_renderer_follows_the_live_model_and_data():
+    model = mujoco.MjModel.from_xml_string(_ball_xml(3000))
+    data = mujoco.MjData(model)
+    exact = MujocoPixelRenderer(model, 48, camera="front")
+    simple = MujocoPixelRenderer(model, 48, camera="front", max_mesh_faces=200)
+    try:
+        for x in (0.0, 0.8):  # the ball moves: both renderers must see it at the same place
+            data.qpos[0] = x
+            mujoco.mj_forward(model, data)
+            a = exact.render_pixels(data).astype(np.int16)
+            b = simple.render_pixels(data).astype(np.int16)
+            lit = (a.sum(0) > 0).nonzero()
+            assert abs(lit[1].mean() - (b.sum(0) > 0).nonzero()[1].mean()) < 1.0
+            assert 0 < np.abs(a - b).mean() < 12.0  # coarser facets (200 of ~6k), same picture
+    finally:
+        exact.close()
+        simple.close()
+
+
+def test_simplified_metaworld_frames_are_close_to_the_exact_ones():
+    from torchrl_vg.envs.metaworld import make_metaworld_gym_env
+
+    envs = [make_metaworld_gym_env("door-open", image_size=64, seed=0, max_mesh_faces=m) for m in (None, 2000)]
+    try:
+        frames = [env.reset(seed=3)[0]["pixels"].astype(np.int16) for env in envs]
+        for _ in range(10):
+            action = np.full(4, 0.5, np.float32)
+            frames += [env.step(action)[0]["pixels"].astype(np.int16) for env in envs]
+        exact, simple = np.stack(frames[0::2]), np.stack(frames[1::2])
+        assert 0 < np.abs(exact - simple).mean() < 1.5
+    finally:
+        for env in envs:
+            env.close()

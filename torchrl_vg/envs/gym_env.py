@@ -85,6 +85,7 @@ def make_gym_env(
     camera: CameraLike = None,
     rotate180: bool = False,
     renderer: Literal["auto", "mujoco", "env"] = "auto",
+    max_mesh_faces: int | None = None,
     state: bool = False,
     terminate_on_success: bool = False,
     seed: int | None = None,
@@ -107,6 +108,8 @@ def make_gym_env(
         rotate180: rotate frames by 180 degrees (for cameras mounted upside down).
         renderer: ``"auto"`` uses the fast MuJoCo renderer when the env is MuJoCo-based, else
             ``env.render()``; ``"mujoco"``/``"env"`` force one.
+        max_mesh_faces: for the MuJoCo renderer: draw meshes with at most this many triangles
+            each (``None``: as they are); see :class:`~torchrl_vg.envs.rendering.MujocoPixelRenderer`.
         state: also return the env's observation, flattened to float32, under ``"observation"``.
         terminate_on_success: set ``terminated`` at the first success.
         seed: seeds the env (``env.set_seed``).
@@ -149,13 +152,21 @@ def make_gym_env(
     if parts is not None and renderer in ("auto", "mujoco"):
         model, data = parts
         fast = MujocoPixelRenderer(
-            model, hw, camera=camera if camera is not None else _default_camera(gym_env), rotate180=rotate180
+            model,
+            hw,
+            camera=camera if camera is not None else _default_camera(gym_env),
+            rotate180=rotate180,
+            max_mesh_faces=max_mesh_faces,
         )
         render_pixels = lambda: fast.render_pixels(data)  # noqa: E731
         close_fn = fast.close
     else:
         if camera is not None:
             raise ValueError("camera is only used by the MuJoCo renderer; configure the env's own camera")
+        if max_mesh_faces is not None:
+            raise ValueError(
+                f"max_mesh_faces={max_mesh_faces!r} is only used by the MuJoCo renderer; pass None with renderer='env'"
+            )
         if gym_env.render_mode != "rgb_array":
             raise ValueError(
                 f"env {name!r} has render_mode={gym_env.render_mode!r}; create it with render_mode='rgb_array'"

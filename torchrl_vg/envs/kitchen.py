@@ -60,6 +60,7 @@ def make_kitchen_env(
     image_size: int | Sequence[int] = 128,
     max_episode_steps: int = 280,
     camera=None,
+    max_mesh_faces: int | None = 2000,
     state: bool = False,
     terminate_on_success: bool = False,
     seed: int | None = None,
@@ -74,6 +75,8 @@ def make_kitchen_env(
         image_size: ``H`` or ``(H, W)``.
         max_episode_steps: the step limit (280, the kitchen's default).
         camera: a free-camera dict or a model camera name (default :data:`KITCHEN_CAMERA`).
+        max_mesh_faces: triangles per drawn mesh (the Franka's visual meshes have ~130k in all);
+            2000 renders ~2.3x faster at 128 px with frames within ~1 grey level; ``None``: exact.
         state: also return the 59-D robot + object state as ``"observation"``.
         terminate_on_success: end the episode at the first success.
         seed: seeds the initial-state noise of every reset.
@@ -94,6 +97,7 @@ def make_kitchen_env(
         success_fn=lambda info: task in info.get("step_task_completions", ()),
         camera=KITCHEN_CAMERA if camera is None else camera,
         renderer="mujoco",
+        max_mesh_faces=max_mesh_faces,
         state=state,
         terminate_on_success=terminate_on_success,
         seed=seed,

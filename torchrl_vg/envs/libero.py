@@ -69,7 +69,7 @@ class LiberoGymEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task: str, *, suite: str = "libero_90", image_size=128, camera: str = "agentview", max_episode_steps: int = 120) -> None:
+    def __init__(self, task: str, *, suite: str = "libero_90", image_size=128, camera: str = "agentview", max_episode_steps: int = 120, max_mesh_faces: int | None = 2000) -> None:
         bench = _benchmark(suite)
         names = list(bench.get_task_names())
         if task not in names:
@@ -93,7 +93,11 @@ class LiberoGymEnv(gym.Env):
         # robosuite keeps collision geoms in group 0 and hides that group in its own renderer; drawn,
         # they cover the table and the robot with flat-coloured boxes.
         self.renderer = MujocoPixelRenderer(
-            sim.model._model, as_image_size(image_size), camera=camera, hidden_geom_groups=(0,)
+            sim.model._model,
+            as_image_size(image_size),
+            camera=camera,
+            hidden_geom_groups=(0,),
+            max_mesh_faces=max_mesh_faces,
         )
         self._data = sim.data._data
         self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
@@ -132,6 +136,7 @@ def make_libero_env(
     image_size: int | Sequence[int] = 128,
     camera: str = "agentview",
     max_episode_steps: int = 120,
+    max_mesh_faces: int | None = 2000,
     terminate_on_success: bool = False,
     seed: int | None = None,
     device: str | torch.device = "cpu",
@@ -145,10 +150,12 @@ def make_libero_env(
         suite: the LIBERO suite (``libero_90`` holds the paper's tasks).
         image_size, camera: the rendered view (``agentview``: the front camera).
         max_episode_steps: the step limit (120 in the paper).
+        max_mesh_faces: triangles per drawn untextured mesh (the scene has ~250k in all, most in
+            the Franka and the mugs); 2000 renders ~2.5x faster at 128 px; ``None``: exact.
         terminate_on_success: end the episode at the first success.
         seed: seeds which initial state each reset starts from.
     """
-    base = LiberoGymEnv(task, suite=suite, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps)
+    base = LiberoGymEnv(task, suite=suite, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, max_mesh_faces=max_mesh_faces)
     wrapped = PixelTaskWrapper(
         base, render_pixels=base.render_pixels, task_name=task, task_text=base.task_text,
         success_fn=lambda info: info["success"], terminate_on_success=terminate_on_success, close_fn=base.close,

@@ -148,6 +148,7 @@ def make_metaworld_gym_env(
     state: StateMode | None = None,
     terminate_on_success: bool = False,
     sim_state: bool = False,
+    max_mesh_faces: int | None = None,
 ) -> PixelTaskWrapper:
     """The gymnasium side of :func:`make_metaworld_env` (same arguments, no TorchRL wrapper).
 
@@ -173,7 +174,7 @@ def make_metaworld_gym_env(
     raw._freeze_rand_vec = not random_init
     raw.seeded_rand_vec = True
     raw.max_path_length = max_episode_steps
-    renderer = MujocoPixelRenderer(raw.model, hw, camera=camera, rotate180=True)
+    renderer = MujocoPixelRenderer(raw.model, hw, camera=camera, rotate180=True, max_mesh_faces=max_mesh_faces)
     state_fn = None
     if state == "proprio":
         state_fn = _proprio
@@ -241,6 +242,7 @@ def make_metaworld_env(
     state: StateMode | None = None,
     terminate_on_success: bool = False,
     sim_state: bool = False,
+    max_mesh_faces: int | None = None,
     device: str | torch.device = "cpu",
 ):
     """A Meta-World task as a TorchRL env with uint8 ``"pixels"`` and a ``"success"`` flag.
@@ -260,6 +262,9 @@ def make_metaworld_env(
             :class:`~torchrl_vg.video.OracleVideoModel` replay the scripted expert from here.
         terminate_on_success: set ``terminated`` at the first success (evaluation); exploration
             keeps going until the step limit.
+        max_mesh_faces: draw each mesh with at most this many triangles (2000: ~1.9x faster at
+            128 px, frames within ~0.4 grey levels on average); ``None`` (default) renders the
+            exact frames that video models trained on Meta-World (AVDC's) saw.
         device: the TorchRL env's device.
 
     Returns:
@@ -284,5 +289,6 @@ def make_metaworld_env(
         state=state,
         terminate_on_success=terminate_on_success,
         sim_state=sim_state,
+        max_mesh_faces=max_mesh_faces,
     )
     return to_torchrl(gym_env, device=device, seed=seed)

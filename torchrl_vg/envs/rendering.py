@@ -25,6 +25,8 @@ from typing import Union
 import mujoco
 import numpy as np
 
+from torchrl_vg.envs.mesh_simplification import simplify_meshes
+
 CameraLike = Union[str, int, Mapping, None]
 
 GL_INSTALL_HINT = (
@@ -129,6 +131,11 @@ class MujocoPixelRenderer(mujoco.Renderer):
         hidden_geom_groups: geom groups not drawn (MuJoCo draws groups 0-2 by default). Models
             whose collision geoms sit in a drawn group need it: robosuite/LIBERO keep collision
             geoms in group 0 and hide it in their own renderer, so ``make_libero_env`` passes ``(0,)``.
+        max_mesh_faces: draw every untextured mesh with at most this many triangles (see
+            :func:`~torchrl_vg.envs.mesh_simplification.simplify_meshes`); ``None`` draws the meshes
+            as they are. Only the uploaded copy is simplified: physics and the live model are not.
+            Software GL spends most of a frame on triangles, so 2000 renders LIBERO ~2.5x and the
+            kitchen ~2.3x faster at 128 px with frames that differ by ~1 grey level on average.
 
     Raises:
         RuntimeError: no GL backend works; the message names the apt packages to install.
@@ -154,6 +161,7 @@ class MujocoPixelRenderer(mujoco.Renderer):
         rotate180: bool = False,
         fast: bool = True,
         hidden_geom_groups: Sequence[int] = (),
+        max_mesh_faces: int | None = None,
     ) -> None:
         height, width = as_image_size(image_size)
         for group in hidden_geom_groups:
@@ -171,10 +179,14 @@ class MujocoPixelRenderer(mujoco.Renderer):
         else:
             model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
             model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        # The GL context uploads the meshes of the model it is built from; the scene keeps coming from
+        # the live model (``self._model`` is what ``update_scene`` reads), so simplified meshes change
+        # the pixels only.
+        render_model = model if max_mesh_faces is None else simplify_meshes(model, max_mesh_faces)
         self._gl_context = None
         self._mjr_context = None
         try:
-            super().__init__(model, height, width)
+            super().__init__(render_model, height, width)
         except Exception as err:  # noqa: BLE001 - any GL failure gets the same actionable message
             backend = os.environ.get("MUJOCO_GL", "<unset>")
             raise RuntimeError(
@@ -182,6 +194,7 @@ class MujocoPixelRenderer(mujoco.Renderer):
                 f"{type(err).__name__}: {str(err).strip().splitlines()[0] if str(err).strip() else ''}); "
                 f"{GL_INSTALL_HINT}"
             ) from err
+        self._model = model
         if fast:
             self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
