@@ -11,7 +11,8 @@ Prints frames per second of
       and r/r0, the speed-up of drawing each mesh with at most ``--max-mesh-faces`` triangles,
   (b) ``make_libero_env`` / ``make_kitchen_env`` / ``make_objectnav_env`` in torchrl's ``Collector``
       with a RandomPolicy,
-measured alternately (a, b, a, b, ...) in one run; and the ratio b/a.
+measured alternately (a, b, a, b, ...) in one run, on one env build per env (LIBERO builds take
+10-50 s, and a new build starts from other initial states); and the ratio b/a.
 
     python bench/other_envs_throughput.py                 # pinned to one core, 128x128
     python bench/other_envs_throughput.py --cores 0 --sizes 64 128
@@ -45,51 +46,35 @@ def kitchen_default_fps(size: int, frames: int) -> float:
     return fps
 
 
-def kitchen_bare_fps(size: int, frames: int, max_faces: int | None) -> tuple[float, float]:
-    from torchrl_vg.envs.kitchen import KITCHEN_CAMERA, make_kitchen_gym_env
-    from torchrl_vg.envs.rendering import MujocoPixelRenderer
-
-    env = make_kitchen_gym_env("microwave")
-    env.reset(seed=0)
-    raw = env.unwrapped
-    renderer = MujocoPixelRenderer(raw.model, size, camera=KITCHEN_CAMERA, max_mesh_faces=max_faces)
-    renderer.render_pixels(raw.data)
-    start, rendering = time.perf_counter(), 0.0
-    for _ in range(frames):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        tick = time.perf_counter()
-        renderer.render_pixels(raw.data)
-        rendering += time.perf_counter() - tick
-        if terminated or truncated:
-            env.reset()
-            renderer.render_pixels(raw.data)
-    fps = frames / (time.perf_counter() - start)
-    renderer.close()
-    env.close()
-    return fps, frames / rendering
-
-
-def libero_bare_fps(size: int, frames: int, max_faces: int | None) -> tuple[float, float]:
+def mujoco_bare_fps(env, frames: int, exact_renderer) -> tuple[float, float, float]:
+    """(a), (r) and (r0) on the env that (b) runs: its raw gymnasium env under our wrappers, stepped
+    with random actions and rendered by the same renderer our wrapper calls; ``exact_renderer`` (or
+    None) also renders every frame with the exact meshes, timed apart and left out of (a)."""
     import numpy as np
 
-    from torchrl_vg.envs.libero import PAPER_TASKS, LiberoGymEnv
-
-    env = LiberoGymEnv(PAPER_TASKS[0], image_size=size, max_episode_steps=120, max_mesh_faces=max_faces)
-    env.reset(seed=0)
+    wrapper = env._env  # PixelTaskWrapper: .env is the raw env, ._render_pixels our renderer call
+    raw, render = wrapper.env, wrapper._render_pixels
+    data = raw.unwrapped._data if hasattr(raw.unwrapped, "_data") else raw.unwrapped.data
+    space = raw.action_space
     rng = np.random.default_rng(0)
-    env.render_pixels()
-    start, rendering = time.perf_counter(), 0.0
-    for k in range(frames):
-        env.env.step(rng.uniform(-1, 1, 7))  # the robosuite task itself, no wrapper
+    raw.reset(seed=0)
+    render()
+    start, rendering, exact = time.perf_counter(), 0.0, 0.0
+    for _ in range(frames):
+        action = rng.uniform(space.low, space.high).astype(space.dtype)
+        _, _, terminated, truncated, _ = raw.step(action)
         tick = time.perf_counter()
-        env.render_pixels()
+        render()
         rendering += time.perf_counter() - tick
-        if (k + 1) % 120 == 0:  # episodes of 120 steps, as the collector's
-            env.reset()
-            env.render_pixels()
-    fps = frames / (time.perf_counter() - start)
-    env.close()
-    return fps, frames / rendering
+        if exact_renderer is not None:
+            tick = time.perf_counter()
+            exact_renderer.render_pixels(data)
+            exact += time.perf_counter() - tick
+        if terminated or truncated:
+            raw.reset()
+            render()
+    fps = frames / (time.perf_counter() - start - exact)
+    return fps, frames / rendering, frames / exact if exact else float("nan")
 
 
 def objectnav_bare_fps(size: int, frames: int) -> tuple[float, float]:
@@ -111,22 +96,33 @@ def objectnav_bare_fps(size: int, frames: int) -> tuple[float, float]:
     return fps, frames / rendering
 
 
-def collector_fps(make_env, frames: int, frames_per_batch: int = 100) -> float:
+def collector_fps(env, frames: int, frames_per_batch: int = 100) -> float:
+    """(b): ``env`` in torchrl's ``Collector`` with a RandomPolicy (the env is kept open)."""
     from torchrl.collectors import Collector
     from torchrl.envs.utils import RandomPolicy
 
-    env = make_env()
-    collector = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=frames_per_batch, total_frames=frames + frames_per_batch,
+    # An endless collector stopped by hand: one that runs to total_frames shuts down and closes its env.
+    collector = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=frames_per_batch, total_frames=-1,
                           auto_register_policy_transforms=False)
     it = iter(collector)
     next(it)  # warm-up batch
     start, collected = time.perf_counter(), 0
-    for batch in it:
-        collected += batch.numel()
+    while collected < frames:
+        collected += next(it).numel()
     fps = collected / (time.perf_counter() - start)
-    collector.shutdown()
-    env.close()
+    collector.shutdown(close_env=False)
     return fps
+
+
+def exact_renderer(name: str, env, size: int):
+    """A renderer with the exact meshes on the same model, camera and hidden groups, for (r0)."""
+    from torchrl_vg.envs.kitchen import KITCHEN_CAMERA
+    from torchrl_vg.envs.rendering import MujocoPixelRenderer
+
+    raw = env._env.env
+    if name == "libero":
+        return MujocoPixelRenderer(raw.env.sim.model._model, size, camera="agentview", hidden_geom_groups=(0,))
+    return MujocoPixelRenderer(raw.unwrapped.model, size, camera=KITCHEN_CAMERA)
 
 
 def main() -> None:
@@ -139,8 +135,6 @@ def main() -> None:
     parser.add_argument("--cores", type=int, default=1, help="pin the process to this many cores (0: no pinning)")
     args = parser.parse_args()
     used = pin_cores(args.cores)
-    import functools
-
     from torchrl_vg.envs.kitchen import make_kitchen_env
     from torchrl_vg.envs.libero import PAPER_TASKS, make_libero_env
     from torchrl_vg.envs.objectnav import make_objectnav_env
@@ -153,30 +147,37 @@ def main() -> None:
     )
     for name in args.envs:
         for size in args.sizes:
-            if name == "libero":
+            if name == "objectnav":
+                bare, render, coll = [], [], []
+                for _ in range(args.rounds):  # cheap builds: a fresh env per round
+                    a, r = objectnav_bare_fps(size, args.frames * 4)
+                    bare.append(a)
+                    render.append(r)
+                    env = make_objectnav_env("house", "duck", image_size=size, seed=0)
+                    coll.append(collector_fps(env, args.frames * 4))
+                    env.close()
+                a, r, b = statistics.median(bare), statistics.median(render), statistics.median(coll)
+                print(f"{name:>10} {size:>5} {'nan':>12} {'nan':>18} {r:>15.1f} {'nan':>5} {a:>13.1f} {b:>18.1f} {b / a:>6.3f}")
+                continue
+            if name == "libero":  # one build (10-50 s) serves every round of (a), (r), (r0) and (b)
                 default = float("nan")
-                bare_fn = functools.partial(libero_bare_fps, size, args.frames)
-                make = functools.partial(
-                    make_libero_env, PAPER_TASKS[0], image_size=size, max_episode_steps=120, seed=0, max_mesh_faces=faces
-                )
-            elif name == "kitchen":
-                default = kitchen_default_fps(size, max(args.frames // 20, 10))
-                bare_fn = functools.partial(kitchen_bare_fps, size, args.frames)
-                make = functools.partial(make_kitchen_env, "microwave", image_size=size, seed=0, max_mesh_faces=faces)
+                env = make_libero_env(PAPER_TASKS[0], image_size=size, max_episode_steps=120, seed=0, max_mesh_faces=faces)
             else:
-                default = float("nan")
-                bare_fn = lambda max_faces, size=size: objectnav_bare_fps(size, args.frames * 4)  # noqa: E731
-                make = functools.partial(make_objectnav_env, "house", "duck", image_size=size, seed=0)
+                default = kitchen_default_fps(size, max(args.frames // 20, 10))
+                env = make_kitchen_env("microwave", image_size=size, seed=0, max_mesh_faces=faces)
+            exact_r = exact_renderer(name, env, size) if faces is not None else None
             bare, render, exact, coll = [], [], [], []
             for _ in range(args.rounds):
-                a, r = bare_fn(faces)
+                a, r, r0 = mujoco_bare_fps(env, args.frames, exact_r)
                 bare.append(a)
                 render.append(r)
-                if name != "objectnav" and faces is not None:
-                    exact.append(bare_fn(None)[1])
-                coll.append(collector_fps(make, args.frames * (4 if name == "objectnav" else 1)))
+                exact.append(r0)
+                coll.append(collector_fps(env, args.frames))
+            if exact_r is not None:
+                exact_r.close()
+            env.close()
             a, r, b = statistics.median(bare), statistics.median(render), statistics.median(coll)
-            r0 = statistics.median(exact) if exact else float("nan")
+            r0 = statistics.median(exact)
             print(
                 f"{name:>10} {size:>5} {default:>12.1f} {r0:>18.1f} {r:>15.1f} {r / r0:>5.2f} "
                 f"{a:>13.1f} {b:>18.1f} {b / a:>6.3f}"

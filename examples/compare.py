@@ -8,7 +8,9 @@ For every task: expert demos with actions (the same the video model sees, 20 per
 GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; ours explores without any
 action label (examples/metaworld_door_open.py). Every method is evaluated by
 torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
-comparison.md / .csv / .png and results.json under out_dir.
+comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
+holds an evaluation (a call that was stopped, or the same call with more methods) is not trained
+again: its eval.json is reused.
 """
 
 from __future__ import annotations
@@ -84,6 +86,9 @@ def main(argv: list[str]) -> dict:
                 log.info("%s on %s (seed %d): %s min", method, task, seed, r["minutes"])
                 if method == "ours":
                     rate = run_ours(cfg, task, seed, run_dir)
+                elif (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
+                    rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]
+                    log.info("%s on %s (seed %d): reusing %s", method, task, seed, run_dir / "eval" / "eval.json")
                 else:
                     torch.manual_seed(seed)
                     baseline = make_baseline(method, action_spec, image_size=env_cfg["image_size"], preset=p["preset"],
@@ -98,6 +103,10 @@ def main(argv: list[str]) -> dict:
                 results[method].setdefault(task, []).append(rate)
                 (out / "results.json").write_text(json.dumps({"config": cfg, "results": results}, indent=2))
     note = f"Budget: {r['minutes']} min of training per method, task and seed on this machine; video goals: {r['video']}; preset {r['preset']}."
+    if cfg["ours"]["results"]:
+        reused = ", ".join(f"{t}: {p}" for t, p in cfg["ours"]["results"].items())
+        note += f" Ours reused finished runs at their own budget ({reused})."
+
     paths = write_comparison_table(results, out, note=note)
     log.info("table: %s (csv %s, plot %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve())
     print(paths["md"].read_text())

@@ -46,7 +46,7 @@ def test_demos_without_actions_are_refused(tmp_path):
         make_baseline("dp", None, image_size=32)
 
 
-def test_compare_smoke_writes_the_table(tmp_path):
+def test_compare_smoke_writes_the_table(tmp_path, caplog):
     spec = importlib.util.spec_from_file_location("compare", ROOT / "examples" / "compare.py")
     compare = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(compare)
@@ -57,3 +57,7 @@ def test_compare_smoke_writes_the_table(tmp_path):
     assert table[2].startswith("| BC* |") and table[4].startswith("| Ours |")
     assert (tmp_path / "comparison.png").stat().st_size > 1000
     assert json.loads((tmp_path / "results.json").read_text())["results"]["ours"]["handle-press-v3"][0] >= 0.0
+    # a second call finds the baseline's finished evaluation and does not train it again
+    with caplog.at_level("INFO", logger="compare"):
+        again = compare.main(["preset=smoke", "methods=[bc]", f"out_dir={tmp_path}"])
+    assert again["bc"] == results["bc"] and "bc on handle-press-v3 (seed 0): reusing" in caplog.text

@@ -18,7 +18,8 @@ pytestmark = pytest.mark.slow  # each env build takes ~10 s
 def env():
     env = make_libero_env(PAPER_TASKS[0], image_size=32, max_episode_steps=6, seed=0)
     yield env
-    env.close()
+    if not env.is_closed:
+        env.close()
 
 
 def test_contract_specs_and_seeded_initial_states(env):
@@ -67,6 +68,20 @@ def test_success_fires_when_the_task_is_really_done(env):
         if success:
             break
     assert success
+
+
+def test_a_closed_env_raises_instead_of_hanging(env):
+    # The last test of the shared env: a Collector that reaches total_frames closes its env, and
+    # LIBERO's own reset loops forever on any error (``finally: continue``); ours names the problem.
+    from torchrl.collectors import Collector
+    from torchrl.envs.utils import RandomPolicy
+
+    collector = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=4, total_frames=4)
+    for _ in collector:
+        pass
+    assert env.is_closed
+    with pytest.raises(RuntimeError, match="is closed; make a new one"):
+        env._env.env.reset()
 
 
 def test_serial_env_of_a_scene():

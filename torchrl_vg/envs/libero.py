@@ -105,13 +105,29 @@ class LiberoGymEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.env.reset()
+        if self.renderer is None:
+            raise RuntimeError(f"LIBERO env {self.task_name!r} is closed; make a new one with make_libero_env")
+        self._reset_simulation()
         state = self.init_states[int(self.np_random.integers(len(self.init_states)))]
         self.env.set_init_state(state)
         for _ in range(5):  # let objects settle, as LIBERO's evaluation does (zero actions)
             self.env.step(np.zeros(7))
         self.steps = 0
         return np.zeros(1, np.float32), {"success": False}
+
+    def _reset_simulation(self, attempts: int = 100) -> None:
+        # LIBERO's ControlEnv.reset retries robosuite's reset inside ``finally: continue``, which
+        # swallows every exception and loops forever on any error (e.g. a closed env); here only
+        # robosuite's RandomizationError (a placement that did not fit) is retried, a bounded number of times.
+        from robosuite.utils.errors import RandomizationError
+
+        for _ in range(attempts):
+            try:
+                self.env.env.reset()
+                return
+            except RandomizationError:
+                continue
+        raise RuntimeError(f"LIBERO could not place the objects of {self.task_name!r} in {attempts} resets")
 
     def step(self, action):
         self.env.step(np.asarray(action, dtype=np.float64))
