@@ -76,7 +76,8 @@ def make_kitchen_env(
         max_episode_steps: the step limit (280, the kitchen's default).
         camera: a free-camera dict or a model camera name (default :data:`KITCHEN_CAMERA`).
         max_mesh_faces: triangles per drawn mesh (the Franka's visual meshes have ~130k in all);
-            2000 renders ~2.3x faster at 128 px with frames within ~1 grey level; ``None``: exact.
+            2000 renders 1.8x faster at 128 px (76 vs 42 fps, one core) with frames within ~1 grey
+            level on average; ``None``: exact.
         state: also return the 59-D robot + object state as ``"observation"``.
         terminate_on_success: end the episode at the first success.
         seed: seeds the initial-state noise of every reset.

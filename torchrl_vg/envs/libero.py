@@ -69,7 +69,7 @@ class LiberoGymEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, task: str, *, suite: str = "libero_90", image_size=128, camera: str = "agentview", max_episode_steps: int = 120, max_mesh_faces: int | None = 2000) -> None:
+    def __init__(self, task: str, *, suite: str = "libero_90", image_size=128, camera: str = "agentview", max_episode_steps: int = 120, max_mesh_faces: int | None = None) -> None:
         bench = _benchmark(suite)
         names = list(bench.get_task_names())
         if task not in names:
@@ -152,7 +152,7 @@ def make_libero_env(
     image_size: int | Sequence[int] = 128,
     camera: str = "agentview",
     max_episode_steps: int = 120,
-    max_mesh_faces: int | None = 2000,
+    max_mesh_faces: int | None = None,
     terminate_on_success: bool = False,
     seed: int | None = None,
     device: str | torch.device = "cpu",
@@ -166,8 +166,10 @@ def make_libero_env(
         suite: the LIBERO suite (``libero_90`` holds the paper's tasks).
         image_size, camera: the rendered view (``agentview``: the front camera).
         max_episode_steps: the step limit (120 in the paper).
-        max_mesh_faces: triangles per drawn untextured mesh (the scene has ~250k in all, most in
-            the Franka and the mugs); 2000 renders ~2.5x faster at 128 px; ``None``: exact.
+        max_mesh_faces: triangles per drawn untextured mesh (``None``, the default: exact meshes,
+            the frames LIBERO's demos show). The scene has ~250k, most in the Franka and the mugs,
+            yet 2000 renders only 1.0-1.1x faster on an idle core at 128 px (41 vs 41 fps; the
+            textured room and table dominate).
         terminate_on_success: end the episode at the first success.
         seed: seeds which initial state each reset starts from.
     """

@@ -134,8 +134,8 @@ class MujocoPixelRenderer(mujoco.Renderer):
         max_mesh_faces: draw every untextured mesh with at most this many triangles (see
             :func:`~torchrl_vg.envs.mesh_simplification.simplify_meshes`); ``None`` draws the meshes
             as they are. Only the uploaded copy is simplified: physics and the live model are not.
-            Software GL spends most of a frame on triangles, so 2000 renders LIBERO ~2.5x and the
-            kitchen ~2.3x faster at 128 px with frames that differ by ~1 grey level on average.
+            Software GL spends much of a frame on triangles: 2000 renders the kitchen 1.8x faster
+            at 128 px (76 vs 42 fps, one idle core) with frames within ~1 grey level on average.
 
     Raises:
         RuntimeError: no GL backend works; the message names the apt packages to install.
