@@ -62,9 +62,15 @@ def test_trained_video_model_is_trained_once_and_cached(tmp_path):
 
 
 def test_example_rejects_bad_words(tmp_path):
-    result = run_example("env.imagesize=32", timeout=120)
-    assert result.returncode != 0 and "unknown key 'imagesize'" in result.stderr
-    result = run_example("preset=huge", timeout=120)
-    assert result.returncode != 0 and "preset='huge' is unknown" in result.stderr
-    result = run_example("preset=smoke", "task=door-opening", f"out_dir={tmp_path}", timeout=120)
-    assert result.returncode != 0 and "'door-opening' is not a Meta-World v3 task" in result.stderr
+    # In-process (the same main() the command line calls): three interpreters cost ~30 s of suite time.
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    with pytest.raises(Exception, match="unknown key 'imagesize'"):
+        example.main(["env.imagesize=32", f"out_dir={tmp_path}"])
+    with pytest.raises(Exception, match="preset='huge' is unknown"):
+        example.main(["preset=huge", f"out_dir={tmp_path}"])
+    with pytest.raises(Exception, match="'door-opening' is not a Meta-World v3 task"):
+        example.main(["preset=smoke", "task=door-opening", f"out_dir={tmp_path}"])
