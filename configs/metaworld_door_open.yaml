@@ -90,8 +90,8 @@ presets:
     explore.n_random_extra: 5
     explore.random_every: 250
     explore.video_every: 100
-    explore.steps_per_subgoal: [16, 24]   # 2-3 policy calls per frame: shorter video episodes, more updates per hour
-    explore.video_episode_steps: 168      # 7 x 24 (evaluation keeps the release's 40 steps per frame)
+    # exploration keeps the release's [32, 48] steps per frame and 336-step video episodes: with them
+    # door-open reached 52 % at 108 min on one idle core (with [16, 24] x 168: 28 % at 106 min, under load)
     buffer.capacity: 300
     train.warm_start_steps: 3000
     train.iterations: 30000

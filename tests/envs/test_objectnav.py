@@ -28,6 +28,7 @@ def test_contract_specs_and_tasks():
     assert len(objectnav_tasks()) == 12 and len(SCENES) == 4
     env = make_objectnav_env("apartment", "barrel", image_size=32, seed=0)
     check_env_specs(env)
+    torch.manual_seed(0)  # the rollout's random actions come from torch's global generator
     td = env.rollout(5, break_when_any_done=False)
     assert td["pixels"].dtype == torch.uint8 and td["pixels"].shape == (5, 3, 32, 32)
     assert td["pixels"].float().std() > 5 and env.task_text == "go to the barrel"
