@@ -9,8 +9,8 @@ GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; ours explor
 action label (examples/metaworld_door_open.py). Every method is evaluated by
 torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
 comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
-holds an evaluation (a call that was stopped, or the same call with more methods) is not trained
-again: its eval.json is reused.
+holds an evaluation with the same settings (a call that was stopped, or the same call with more
+methods) is not trained again: its eval.json is reused; other settings there are an error.
 """
 
 from __future__ import annotations
@@ -57,6 +57,18 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
     return float(summary["final"]["success_rate"])
 
 
+def check_reusable(run_dir: Path, settings: dict) -> None:
+    """Raises unless ``run_dir`` was trained and evaluated with ``settings``."""
+    saved_file = run_dir / "settings.json"
+    saved = json.loads(saved_file.read_text()) if saved_file.exists() else None
+    if saved != settings:
+        changed = sorted(k for k in settings if saved is None or saved.get(k) != settings[k])
+        raise ValueError(
+            f"{run_dir} holds a finished run with other settings ({', '.join(changed)} differ); "
+            "use another out_dir, or delete that folder to train it again"
+        )
+
+
 def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS)
@@ -68,6 +80,8 @@ def main(argv: list[str]) -> dict:
     oracle = r["video"] == "oracle"
     video_model = OracleVideoModel(image_size=env_cfg["image_size"], camera=env_cfg["camera"]) if oracle else load_video_model(r["video"])
     results: dict[str, dict[str, list[float]]] = {m: {} for m in r["methods"]}
+    # everything a baseline's result depends on, kept beside its run so that a later call reuses it only if it matches
+    settings = {"run": {k: r[k] for k in ("preset", "minutes", "video")}, **{k: cfg[k] for k in ("env", "demos", "policy", "train", "eval")}}
     for task in r["tasks"]:
         make_env = functools.partial(make_metaworld_env, task, image_size=env_cfg["image_size"], camera=env_cfg["camera"],
                                      max_episode_steps=e["max_episode_steps"], sim_state=oracle, state="full" if oracle else None)
@@ -87,9 +101,12 @@ def main(argv: list[str]) -> dict:
                 if method == "ours":
                     rate = run_ours(cfg, task, seed, run_dir)
                 elif (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
+                    check_reusable(run_dir, settings)
                     rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]
                     log.info("%s on %s (seed %d): reusing %s", method, task, seed, run_dir / "eval" / "eval.json")
                 else:
+                    run_dir.mkdir(parents=True, exist_ok=True)
+                    (run_dir / "settings.json").write_text(json.dumps(settings, indent=2))
                     torch.manual_seed(seed)
                     baseline = make_baseline(method, action_spec, image_size=env_cfg["image_size"], preset=p["preset"],
                                              horizon=p["horizon"], n_action_steps=p["n_action_steps"])
@@ -106,7 +123,6 @@ def main(argv: list[str]) -> dict:
     if cfg["ours"]["results"]:
         reused = ", ".join(f"{t}: {p}" for t, p in cfg["ours"]["results"].items())
         note += f" Ours reused finished runs at their own budget ({reused})."
-
     paths = write_comparison_table(results, out, note=note)
     log.info("table: %s (csv %s, plot %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve())
     print(paths["md"].read_text())

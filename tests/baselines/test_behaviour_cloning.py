@@ -61,3 +61,5 @@ def test_compare_smoke_writes_the_table(tmp_path, caplog):
     with caplog.at_level("INFO", logger="compare"):
         again = compare.main(["preset=smoke", "methods=[bc]", f"out_dir={tmp_path}"])
     assert again["bc"] == results["bc"] and "bc on handle-press-v3 (seed 0): reusing" in caplog.text
+    with pytest.raises(ValueError, match=r"holds a finished run with other settings \(run differ\)"):
+        compare.main(["preset=smoke", "methods=[bc]", "minutes=0.06", f"out_dir={tmp_path}"])
