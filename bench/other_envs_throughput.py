@@ -46,15 +46,14 @@ def kitchen_default_fps(size: int, frames: int) -> float:
     return fps
 
 
-def mujoco_bare_fps(env, frames: int, exact_renderer) -> tuple[float, float, float]:
+def mujoco_bare_fps(env, frames: int, exact_render) -> tuple[float, float, float]:
     """(a), (r) and (r0) on the env that (b) runs: its raw gymnasium env under our wrappers, stepped
-    with random actions and rendered by the same renderer our wrapper calls; ``exact_renderer`` (or
+    with random actions and rendered by the same renderer our wrapper calls; ``exact_render`` (or
     None) also renders every frame with the exact meshes, timed apart and left out of (a)."""
     import numpy as np
 
     wrapper = env._env  # PixelTaskWrapper: .env is the raw env, ._render_pixels our renderer call
     raw, render = wrapper.env, wrapper._render_pixels
-    data = raw.unwrapped._data if hasattr(raw.unwrapped, "_data") else raw.unwrapped.data
     space = raw.action_space
     rng = np.random.default_rng(0)
     raw.reset(seed=0)
@@ -66,9 +65,9 @@ def mujoco_bare_fps(env, frames: int, exact_renderer) -> tuple[float, float, flo
         tick = time.perf_counter()
         render()
         rendering += time.perf_counter() - tick
-        if exact_renderer is not None:
+        if exact_render is not None:
             tick = time.perf_counter()
-            exact_renderer.render_pixels(data)
+            exact_render()
             exact += time.perf_counter() - tick
         if terminated or truncated:
             raw.reset()
@@ -115,14 +114,16 @@ def collector_fps(env, frames: int, frames_per_batch: int = 100) -> float:
 
 
 def exact_renderer(name: str, env, size: int):
-    """A renderer with the exact meshes on the same model, camera and hidden groups, for (r0)."""
+    """A renderer with the exact meshes on the env's model, camera and hidden groups, and the env's
+    data to render, for (r0)."""
     from torchrl_vg.envs.kitchen import KITCHEN_CAMERA
     from torchrl_vg.envs.rendering import MujocoPixelRenderer
 
     raw = env._env.env
     if name == "libero":
-        return MujocoPixelRenderer(raw.env.sim.model._model, size, camera="agentview", hidden_geom_groups=(0,))
-    return MujocoPixelRenderer(raw.unwrapped.model, size, camera=KITCHEN_CAMERA)
+        renderer = MujocoPixelRenderer(raw.env.sim.model._model, size, camera="agentview", hidden_geom_groups=(0,))
+        return renderer, raw._data
+    return MujocoPixelRenderer(raw.unwrapped.model, size, camera=KITCHEN_CAMERA), raw.unwrapped.data
 
 
 def main() -> None:
@@ -165,10 +166,11 @@ def main() -> None:
             else:
                 default = kitchen_default_fps(size, max(args.frames // 20, 10))
                 env = make_kitchen_env("microwave", image_size=size, seed=0, max_mesh_faces=faces)
-            exact_r = exact_renderer(name, env, size) if faces is not None else None
+            exact_r, data = exact_renderer(name, env, size) if faces is not None else (None, None)
+            exact_render = None if exact_r is None else lambda: exact_r.render_pixels(data)
             bare, render, exact, coll = [], [], [], []
             for _ in range(args.rounds):
-                a, r, r0 = mujoco_bare_fps(env, args.frames, exact_r)
+                a, r, r0 = mujoco_bare_fps(env, args.frames, exact_render)
                 bare.append(a)
                 render.append(r)
                 exact.append(r0)

@@ -1,8 +1,10 @@
 """Fewer triangles for rendering: vertex-clustering simplification of a model's untextured meshes.
 
-Software rendering (llvmpipe, the headless GL here) spends most of a frame on mesh triangles, and
-robot models ship visual meshes far finer than a 64-128 px camera can show: the Franka arm of LIBERO
-and FrankaKitchen is ~130k triangles, Meta-World's Sawyer scene ~68k. :func:`simplify_meshes`
+Software rendering (llvmpipe, the headless GL here) spends much of a frame on mesh triangles, and
+robot models ship visual meshes far finer than a 64-128 px camera can show: the Franka arm of
+FrankaKitchen is ~130k triangles (76 vs 42 fps at 128 px simplified to 2000 per mesh), Meta-World's
+Sawyer scene ~68k (210 vs 127 fps). LIBERO's scene is dominated by its textured room and table,
+which are never simplified (1.0-1.1x). :func:`simplify_meshes`
 returns a copy of a model whose large meshes have at most ``max_faces`` triangles each; the renderer
 builds its GL context (the uploaded meshes) from that copy while the scene keeps coming from the
 live model and data, so physics and everything else are untouched.
@@ -46,8 +48,8 @@ def simplify_meshes(model: mujoco.MjModel, max_faces: int) -> mujoco.MjModel:
 
     Each mesh above the limit is clustered on the finest grid (128 cells per side, then coarser,
     down to 2) that brings it under ``max_faces``; a mesh that even 2 cells per side leave above the
-    limit (a rare, tangled one) keeps that coarsest version, and a warning names it. The copy is for rendering only: build the GL context from
-    it, and the scene from the live model.
+    limit (a rare, tangled one) keeps that coarsest version, and a warning names it. The copy is
+    for rendering only: build the GL context from it, and the scene from the live model.
 
     Args:
         model: the model; it is not modified.
@@ -81,9 +83,10 @@ def simplify_meshes(model: mujoco.MjModel, max_faces: int) -> mujoco.MjModel:
         k = len(keep)
         if k > max_faces:
             logger.warning("mesh %r keeps %d faces (> max_faces=%d) at the coarsest grid", out.mesh(i).name, k, max_faces)
-        normals, texcoords = out.mesh_facenormal[fa : fa + n][keep], out.mesh_facetexcoord[fa : fa + n][keep]
+        # kept faces move to the front of the mesh's block: its per-face normal indices move with them
+        # (texture-coordinate indices are unused: textured meshes are skipped above)
+        normals = out.mesh_facenormal[fa : fa + n][keep]
         out.mesh_face[fa : fa + k] = remapped[keep]
         out.mesh_facenormal[fa : fa + k] = normals
-        out.mesh_facetexcoord[fa : fa + k] = texcoords
         out.mesh_facenum[i] = k
     return out

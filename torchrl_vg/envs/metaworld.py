@@ -263,8 +263,9 @@ def make_metaworld_env(
         terminate_on_success: set ``terminated`` at the first success (evaluation); exploration
             keeps going until the step limit.
         max_mesh_faces: draw each mesh with at most this many triangles (2000: 1.65x faster at
-            128 px, 210 vs 127 fps on one core, frames within ~0.4 grey levels on average); ``None`` (default) renders the
-            exact frames that video models trained on Meta-World (AVDC's) saw.
+            128 px, 210 vs 127 fps on one core, frames within ~0.4 grey levels on average);
+            ``None`` (default) renders the exact frames that video models trained on Meta-World
+            (AVDC's) saw.
         device: the TorchRL env's device.
 
     Returns:
