@@ -6,6 +6,12 @@ tens of minutes on this CPU, so its figures are extrapolated from timed denoiser
 (steps x pass time; the small preset's two columns show how close that extrapolation is).
 
     python bench/video_speed.py [--presets small avdc] [--steps 10 25 100] [--batches 1 8] [--threads 2]
+    python bench/video_speed.py --train [--threads 1]   # a small-preset train step: ours vs transposing convs
+
+``--train`` times one training step (loss and backward, 8 clips of 7 frames at 64x64) of the small
+preset with the library's factorised convolution (applied to ``[B, C, F, H, W]`` directly) and with
+the straightforward version that transposes frames into the batch and pixels into the batch around
+its Conv2d and Conv1d, alternating the two in one run; prints both and their ratio.
 """
 
 from __future__ import annotations
@@ -15,13 +21,43 @@ from _timing import median_seconds  # bench/ is on sys.path when a bench runs as
 import argparse
 
 import torch
+import torch.nn.functional as F
 
 from torchrl_vg.video import AVDCVideoModel
+from torchrl_vg.video import avdc_unet
 from torchrl_vg.video.avdc_video_model import PRESETS
 
 SIZES = {"small": 64, "avdc": 128}
 
 
+def transposing_conv_forward(self: avdc_unet.Conv3d, x: torch.Tensor) -> torch.Tensor:
+    """The same convolution through transposes: frames into the batch for the Conv2d, then pixels
+    into the batch for the temporal Conv1d (the reference for ``--train``)."""
+    b, c, f, h, w = x.shape
+    x = self.spatial_conv(x.transpose(1, 2).reshape(b * f, c, h, w))
+    c, h, w = x.shape[1:]
+    x = x.reshape(b, f, c, h, w).transpose(1, 2)
+    if self.temporal_conv is None:
+        return x
+    t = self.temporal_conv(F.pad(x.permute(0, 3, 4, 1, 2).reshape(b * h * w, c, f), (1, 1)))
+    return t.reshape(b, h, w, c, f).permute(0, 3, 4, 1, 2)
+
+
+def bench_train_step(repeats: int) -> None:
+    model = AVDCVideoModel("small", image_size=64, text_encoder=lambda texts: torch.zeros(len(texts), 1, 384))
+    frames = torch.randint(0, 256, (8, 7, 3, 64, 64), dtype=torch.uint8)
+    start = torch.randint(0, 256, (8, 3, 64, 64), dtype=torch.uint8)
+    ours = avdc_unet.Conv3d.forward
+    times: dict[str, list[float]] = {"ours": [], "transposing": []}
+    try:
+        for _ in range(repeats):
+            for name, forward in (("ours", ours), ("transposing", transposing_conv_forward)):
+                avdc_unet.Conv3d.forward = forward
+                times[name].append(median_seconds(lambda: model.loss(frames, start, ["open the door"] * 8).backward(), 1))
+    finally:
+        avdc_unet.Conv3d.forward = ours
+    a, b = min(times["ours"]), min(times["transposing"])
+    print(f"small-preset train step (8 clips x 7 frames, 64x64): ours {a:.3f} s, transposing {b:.3f} s, speed-up {b / a:.2f}x")
 
 
 def main() -> None:
@@ -31,8 +67,12 @@ def main() -> None:
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 8])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--train", action="store_true", help="time a small-preset train step instead")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    if args.train:
+        bench_train_step(args.repeats)
+        return
     print(f"threads={args.threads}, 7 frames per plan")
     print(f"{'preset':>6} {'size':>5} {'batch':>5} {'steps':>5} {'pass s':>8} {'plans/s (extrap.)':>18} {'plans/s (timed)':>16}")
     for preset in args.presets:

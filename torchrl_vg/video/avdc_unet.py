@@ -79,15 +79,17 @@ class Conv3d(nn.Module):
             nn.init.zeros_(self.temporal_conv.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        b, c, f, h, w = x.shape
-        x = self.spatial_conv(x.transpose(1, 2).reshape(b * f, c, h, w))
-        c, h, w = x.shape[1:]
-        x = x.reshape(b, f, c, h, w).transpose(1, 2)
+        # The weights live in Conv2d/Conv1d modules (AVDC's parameter names and shapes); the forward
+        # applies them to [B, C, F, H, W] directly, the spatial one as a (1, k, k) conv3d and the
+        # temporal one as a (3, 1) conv2d over [B, C, F, H*W]: no frame/pixel transposes, which cost
+        # ~40 % of a CPU train step (bench/video_speed.py --train measures both).
+        s, k = self.spatial_conv.stride[0], self.spatial_conv.kernel_size[0]
+        x = F.conv3d(x, self.spatial_conv.weight.unsqueeze(2), self.spatial_conv.bias, stride=(1, s, s), padding=(0, k // 2, k // 2))
         if self.temporal_conv is None:
             return x
-        t = x.permute(0, 3, 4, 1, 2).reshape(b * h * w, c, f)
-        t = self.temporal_conv(F.pad(t, (1, 1)))
-        return t.reshape(b, h, w, c, f).permute(0, 3, 4, 1, 2)
+        b, c, f, h, w = x.shape
+        t = F.conv2d(x.reshape(b, c, f, h * w), self.temporal_conv.weight.unsqueeze(-1), self.temporal_conv.bias, padding=(1, 0))
+        return t.reshape(b, c, f, h, w)
 
 
 def zero_init(module: nn.Module) -> nn.Module:
