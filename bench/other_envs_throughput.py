@@ -9,10 +9,11 @@ Prints frames per second of
       resets not counted; navigation: an extra ``render_obs()`` after each step, timed on its own),
   (r0) LIBERO and kitchen: (r) with the exact meshes (``max_mesh_faces=None``), in the same rounds,
       and r/r0, the speed-up of drawing each mesh with at most ``--max-mesh-faces`` triangles,
-  (b) ``make_libero_env`` / ``make_kitchen_env`` / ``make_objectnav_env`` in torchrl's ``Collector``
-      with a RandomPolicy,
-measured alternately (a, b, a, b, ...) in one run, on one env build per env (LIBERO builds take
-10-50 s, and a new build starts from other initial states); and the ratio b/a.
+  (w) our env wrapper alone: ``make_libero_env`` / ``make_kitchen_env`` / ``make_objectnav_env``
+      stepped by TorchRL's ``step_and_maybe_reset`` with a RandomPolicy (the issue's "env wrapper"),
+  (b) the same env in torchrl's ``Collector`` with a RandomPolicy (adds the collector's batching),
+measured alternately (a, w, b, a, w, b, ...) in one run, on one env build per env (LIBERO builds take
+10-50 s, and a new build starts from other initial states); and the ratios w/a and b/a.
 
     python bench/other_envs_throughput.py                 # pinned to one core, 128x128
     python bench/other_envs_throughput.py --cores 0 --sizes 64 128
@@ -95,6 +96,18 @@ def objectnav_bare_fps(size: int, frames: int) -> tuple[float, float]:
     return fps, frames / rendering
 
 
+def env_loop_fps(env, frames: int) -> float:
+    """(w): ``env`` stepped by TorchRL's ``step_and_maybe_reset`` with a RandomPolicy."""
+    from torchrl.envs.utils import RandomPolicy
+
+    policy = RandomPolicy(env.action_spec)
+    td = env.reset()
+    start = time.perf_counter()
+    for _ in range(frames):
+        _, td = env.step_and_maybe_reset(policy(td))
+    return frames / (time.perf_counter() - start)
+
+
 def collector_fps(env, frames: int, frames_per_batch: int = 100) -> float:
     """(b): ``env`` in torchrl's ``Collector`` with a RandomPolicy (the env is kept open)."""
     from torchrl.collectors import Collector
@@ -144,21 +157,25 @@ def main() -> None:
     print(f"frames={args.frames} rounds={args.rounds} cores={used} max_mesh_faces={faces}")
     print(
         f"{'env':>10} {'size':>5} {'default fps':>12} {'(r0) exact render':>18} {'(r) render fps':>15} {'r/r0':>5} "
-        f"{'(a) bare fps':>13} {'(b) collector fps':>18} {'b/a':>6}"
+        f"{'(a) bare fps':>13} {'(w) wrapper fps':>16} {'w/a':>6} {'(b) collector fps':>18} {'b/a':>6}"
     )
     for name in args.envs:
         for size in args.sizes:
             if name == "objectnav":
-                bare, render, coll = [], [], []
+                bare, render, loop, coll = [], [], [], []
                 for _ in range(args.rounds):  # cheap builds: a fresh env per round
                     a, r = objectnav_bare_fps(size, args.frames * 4)
                     bare.append(a)
                     render.append(r)
                     env = make_objectnav_env("house", "duck", image_size=size, seed=0)
+                    loop.append(env_loop_fps(env, args.frames * 4))
                     coll.append(collector_fps(env, args.frames * 4))
                     env.close()
-                a, r, b = statistics.median(bare), statistics.median(render), statistics.median(coll)
-                print(f"{name:>10} {size:>5} {'nan':>12} {'nan':>18} {r:>15.1f} {'nan':>5} {a:>13.1f} {b:>18.1f} {b / a:>6.3f}")
+                a, r, w, b = (statistics.median(v) for v in (bare, render, loop, coll))
+                print(
+                    f"{name:>10} {size:>5} {'nan':>12} {'nan':>18} {r:>15.1f} {'nan':>5} {a:>13.1f} {w:>16.1f} {w / a:>6.3f} "
+                    f"{b:>18.1f} {b / a:>6.3f}"
+                )
                 continue
             if name == "libero":  # one build (10-50 s) serves every round of (a), (r), (r0) and (b)
                 default = float("nan")
@@ -168,21 +185,22 @@ def main() -> None:
                 env = make_kitchen_env("microwave", image_size=size, seed=0, max_mesh_faces=faces)
             exact_r, data = exact_renderer(name, env, size) if faces is not None else (None, None)
             exact_render = None if exact_r is None else lambda: exact_r.render_pixels(data)
-            bare, render, exact, coll = [], [], [], []
+            bare, render, exact, loop, coll = [], [], [], [], []
             for _ in range(args.rounds):
                 a, r, r0 = mujoco_bare_fps(env, args.frames, exact_render)
                 bare.append(a)
                 render.append(r)
                 exact.append(r0)
+                loop.append(env_loop_fps(env, args.frames))
                 coll.append(collector_fps(env, args.frames))
             if exact_r is not None:
                 exact_r.close()
             env.close()
-            a, r, b = statistics.median(bare), statistics.median(render), statistics.median(coll)
+            a, r, w, b = (statistics.median(v) for v in (bare, render, loop, coll))
             r0 = statistics.median(exact)
             print(
                 f"{name:>10} {size:>5} {default:>12.1f} {r0:>18.1f} {r:>15.1f} {r / r0:>5.2f} "
-                f"{a:>13.1f} {b:>18.1f} {b / a:>6.3f}"
+                f"{a:>13.1f} {w:>16.1f} {w / a:>6.3f} {b:>18.1f} {b / a:>6.3f}"
             )
 
 

@@ -89,7 +89,7 @@ def make_gym_env(
     state: bool = False,
     terminate_on_success: bool = False,
     seed: int | None = None,
-    device: str | torch.device = "cpu",
+    device: str | torch.device | None = None,
     make_kwargs: Mapping[str, Any] | None = None,
 ):
     """Wraps a gymnasium env (or id) as a TorchRL env with the torchrl_vg contract.
@@ -113,7 +113,8 @@ def make_gym_env(
         state: also return the env's observation, flattened to float32, under ``"observation"``.
         terminate_on_success: set ``terminated`` at the first success.
         seed: seeds the env (``env.set_seed``).
-        device: the TorchRL env's device.
+        device: the TorchRL env's device; None (the default) keeps its tensors on the CPU without
+            the per-step ``.to(device)`` copy that an explicit ``"cpu"`` makes TorchRL do.
         make_kwargs: extra keyword arguments of ``gymnasium.make`` when an id is given.
 
     Examples:

@@ -64,7 +64,7 @@ def make_kitchen_env(
     state: bool = False,
     terminate_on_success: bool = False,
     seed: int | None = None,
-    device: str | torch.device = "cpu",
+    device: str | torch.device | None = None,
 ):
     """A kitchen subtask as a TorchRL env: uint8 ``"pixels"``, bool ``"success"``, the task text.
 

@@ -155,7 +155,7 @@ def make_libero_env(
     max_mesh_faces: int | None = None,
     terminate_on_success: bool = False,
     seed: int | None = None,
-    device: str | torch.device = "cpu",
+    device: str | torch.device | None = None,
 ):
     """A LIBERO task as a TorchRL env: uint8 ``"pixels"``, bool ``"success"``, the task text.
 

@@ -243,7 +243,7 @@ def make_metaworld_env(
     terminate_on_success: bool = False,
     sim_state: bool = False,
     max_mesh_faces: int | None = None,
-    device: str | torch.device = "cpu",
+    device: str | torch.device | None = None,
 ):
     """A Meta-World task as a TorchRL env with uint8 ``"pixels"`` and a ``"success"`` flag.
 
@@ -266,7 +266,8 @@ def make_metaworld_env(
             128 px, 210 vs 127 fps on one core, frames within ~0.4 grey levels on average);
             ``None`` (default) renders the exact frames that video models trained on Meta-World
             (AVDC's) saw.
-        device: the TorchRL env's device.
+        device: the TorchRL env's device; None (the default) keeps its tensors on the CPU without
+            the per-step ``.to(device)`` copy that an explicit ``"cpu"`` makes TorchRL do.
 
     Returns:
         a ``GymWrapper`` env; ``env.task_name`` and ``env.task_text`` describe the task.

@@ -257,7 +257,7 @@ def make_objectnav_env(
     max_episode_steps: int = 50,
     seed: int | None = None,
     sim_state: bool = False,
-    device: str | torch.device = "cpu",
+    device: str | torch.device | None = None,
 ):
     """One object-navigation task as a TorchRL env: uint8 ``"pixels"``, bool ``"success"``,
     a categorical action (0 move ahead, 1 turn left, 2 turn right, 3 done), the task text;

@@ -171,11 +171,14 @@ class PixelTaskWrapper(gym.Wrapper):
 
 
 def to_torchrl(
-    env: PixelTaskWrapper, *, device: str | torch.device = "cpu", seed: int | None = None, categorical_actions: bool = False
+    env: PixelTaskWrapper, *, device: str | torch.device | None = None, seed: int | None = None, categorical_actions: bool = False
 ) -> GymWrapper:
     """Wraps a :class:`PixelTaskWrapper` in TorchRL's ``GymWrapper`` with a bool ``"success"`` entry
     (seeded with ``env.set_seed(seed)`` when ``seed`` is given). Discrete action spaces become
     ``Categorical`` int actions with ``categorical_actions=True``, else TorchRL's one-hot default.
+    ``device=None`` (the default) leaves the tensors on the CPU where they are made: with an explicit
+    ``"cpu"``, TorchRL moves every step's tensordict to it, a copy that cost ~40 % of the wrapper's
+    per-step overhead on the 600-fps navigation env (bench/other_envs_throughput.py).
 
     The returned env forwards unknown attributes to the gymnasium env, so ``env.task_text`` and
     ``env.task_name`` work on it (and, as lists, on ``SerialEnv``/``ParallelEnv`` of it).
