@@ -202,7 +202,9 @@ class AVDCVideoModel(nn.Module, VideoModel):
             if self.guidance_weight:
                 uncond = self._denoise(sample, cond, step, text * 0)
                 out = (1 + self.guidance_weight) * out - self.guidance_weight * uncond
-            sample = self._sampler.step(out, t, sample, generator=generator).prev_sample
+            # AVDC's DDIM re-derives the noise from the clipped x0 prediction; diffusers does that
+            # with use_clipped_model_output (its default keeps the unclipped noise)
+            sample = self._sampler.step(out, t, sample, generator=generator, use_clipped_model_output=True).prev_sample
         frames = sample.clamp(-1, 1).add(1).mul(127.5).round().to(torch.uint8)
         return frames.reshape(b, n, 3, *self.image_size).to(pixels.device)
 
