@@ -177,7 +177,7 @@ def main() -> None:
                     f"{b:>18.1f} {b / a:>6.3f}"
                 )
                 continue
-            if name == "libero":  # one build (10-50 s) serves every round of (a), (r), (r0) and (b)
+            if name == "libero":  # one build (10-50 s) serves every round of (a), (r), (r0), (w) and (b)
                 default = float("nan")
                 env = make_libero_env(PAPER_TASKS[0], image_size=size, max_episode_steps=120, seed=0, max_mesh_faces=faces)
             else:

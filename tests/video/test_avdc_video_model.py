@@ -40,6 +40,23 @@ def _avdc_format_checkpoint(path, online, ema):
     torch.save({"step": 24, "model": model, "opt": {"state": {}, "param_groups": []}, "ema": state, "scaler": None, "version": "0.0"}, path)
 
 
+@pytest.mark.parametrize("kernel, stride", [(3, 1), (3, 2), (1, 1)])
+def test_factorised_conv_is_a_per_frame_conv_then_a_per_pixel_temporal_conv(kernel, stride):
+    from torchrl_vg.video.avdc_unet import Conv3d
+
+    torch.manual_seed(0)
+    conv = Conv3d(4, 6, kernel, stride=stride)
+    if conv.temporal_conv is not None:
+        torch.nn.init.normal_(conv.temporal_conv.weight)  # not the identity it starts as
+    x = torch.randn(2, 4, 5, 8, 8)  # [B, C, F, H, W]
+    frames = torch.stack([conv.spatial_conv(x[:, :, i]) for i in range(x.shape[2])], dim=2)
+    if conv.temporal_conv is not None:
+        b, c, f, h, w = frames.shape
+        seqs = torch.nn.functional.pad(frames.permute(0, 3, 4, 1, 2).reshape(-1, c, f), (1, 1))
+        frames = conv.temporal_conv(seqs).reshape(b, h, w, c, f).permute(0, 3, 4, 1, 2)
+    torch.testing.assert_close(conv(x), frames, rtol=1e-5, atol=1e-5)
+
+
 def test_avdc_checkpoint_loader_takes_the_ema_weights(tmp_path):
     online, ema = AVDCUnet(TINY), AVDCUnet(TINY)
     _avdc_format_checkpoint(tmp_path / "model-24.pt", online, ema)

@@ -82,7 +82,7 @@ class Conv3d(nn.Module):
         # The weights live in Conv2d/Conv1d modules (AVDC's parameter names and shapes); the forward
         # applies them to [B, C, F, H, W] directly, the spatial one as a (1, k, k) conv3d and the
         # temporal one as a (3, 1) conv2d over [B, C, F, H*W]: no frame/pixel transposes, which cost
-        # ~40 % of a CPU train step (bench/video_speed.py --train measures both).
+        # 20-35 % of a small-preset CPU train step (bench/video_speed.py --train measures both).
         s, k = self.spatial_conv.stride[0], self.spatial_conv.kernel_size[0]
         x = F.conv3d(x, self.spatial_conv.weight.unsqueeze(2), self.spatial_conv.bias, stride=(1, s, s), padding=(0, k // 2, k // 2))
         if self.temporal_conv is None:
