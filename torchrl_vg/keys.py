@@ -31,6 +31,7 @@ ACTION_IS_PAD = "action_is_pad"
 #: TorchRL's "first step of an episode" flag (written by ``InitTracker``).
 IS_INIT = "is_init"
 DONE = "done"
+REWARD = "reward"
 TERMINATED = "terminated"
 TRUNCATED = "truncated"
 #: Trajectory ids written by TorchRL collectors.

@@ -22,7 +22,7 @@ from torchrl_vg.envs.objectnav import (
     objectnav_tasks,
     record_objectnav_demos,
 )
-from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
+from torchrl_vg.envs.pixel_env import PixelTaskEnv, PixelTaskWrapper, to_torchrl
 from torchrl_vg.envs.rendering import MujocoPixelRenderer, as_image_size
 
 __all__ = [
@@ -44,6 +44,7 @@ __all__ = [
     "PAPER_TASKS",
     "TASK_TEXTS",
     "MujocoPixelRenderer",
+    "PixelTaskEnv",
     "PixelTaskWrapper",
     "as_image_size",
     "make_gym_env",

@@ -270,7 +270,7 @@ def make_metaworld_env(
             the per-step ``.to(device)`` copy that an explicit ``"cpu"`` makes TorchRL do.
 
     Returns:
-        a ``GymWrapper`` env; ``env.task_name`` and ``env.task_text`` describe the task.
+        a :class:`~torchrl_vg.envs.PixelTaskEnv`; ``env.task_name`` and ``env.task_text`` describe the task.
 
     Examples:
         >>> env = make_metaworld_env("door-open-v3", image_size=64, seed=0)

@@ -2,8 +2,8 @@
 
 A gymnasium wrapper turns an env's step into: ``"pixels"`` (uint8 ``[3, H, W]``, upright), optionally
 ``"observation"`` (float32 state), ``info["success"]`` (bool) and ``task_name``/``task_text``
-attributes; :func:`to_torchrl` wraps it in TorchRL's ``GymWrapper`` with a ``"success"`` entry on
-every step. ``make_metaworld_env`` and ``make_gym_env`` are both built from these two pieces.
+attributes; :func:`to_torchrl` makes it a TorchRL env (:class:`PixelTaskEnv`) with a ``"success"``
+entry on every step. ``make_metaworld_env`` and ``make_gym_env`` are both built from these two pieces.
 """
 
 from __future__ import annotations
@@ -15,9 +15,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from torchrl.data import Categorical
-from torchrl.envs import GymWrapper
-from torchrl.envs.gym_like import default_info_dict_reader
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, OneHot, Unbounded
+from torchrl.data.utils import numpy_to_torch_dtype_dict
+from torchrl.envs import EnvBase
 
 from torchrl_vg import keys
 
@@ -170,35 +171,147 @@ class PixelTaskWrapper(gym.Wrapper):
         return super().close()
 
 
-def to_torchrl(
-    env: PixelTaskWrapper, *, device: str | torch.device | None = None, seed: int | None = None, categorical_actions: bool = False
-) -> GymWrapper:
-    """Wraps a :class:`PixelTaskWrapper` in TorchRL's ``GymWrapper`` with a bool ``"success"`` entry
-    (seeded with ``env.set_seed(seed)`` when ``seed`` is given). Discrete action spaces become
-    ``Categorical`` int actions with ``categorical_actions=True``, else TorchRL's one-hot default.
-    ``device=None`` (the default) leaves the tensors on the CPU where they are made: with an explicit
-    ``"cpu"``, TorchRL moves every step's tensordict to it, a copy that cost ~40 % of the wrapper's
-    per-step overhead on the 600-fps navigation env (bench/other_envs_throughput.py).
+def _flag(value: bool) -> torch.Tensor:
+    # a bool [1] tensor; from numpy is ~3x faster than torch.tensor([value]) and this runs 4x per step
+    return torch.from_numpy(np.array([value], dtype=bool))
 
-    The returned env forwards unknown attributes to the gymnasium env, so ``env.task_text`` and
-    ``env.task_name`` work on it (and, as lists, on ``SerialEnv``/``ParallelEnv`` of it).
+
+class PixelTaskEnv(EnvBase):
+    """A :class:`PixelTaskWrapper` as a TorchRL env: its observation entries, a bool ``"success"``
+    every step, ``"reward"``, ``"done"``/``"terminated"``/``"truncated"``, and an action spec from the
+    gymnasium action space (``Box`` -> ``Bounded``; ``Discrete`` -> ``Categorical`` int with
+    ``categorical_actions=True``, else ``OneHot``).
+
+    Written by hand instead of TorchRL's ``GymWrapper`` because the wrapper's generic path (reading
+    observations through spec encoding, an info-dict reader for ``"success"``, gym-version dispatch)
+    cost 0.43 ms per step against 0.30 ms for this one on the 180-fps navigation env, a third of
+    the 10 % that the env contract allows over the bare loop (bench/other_envs_throughput.py).
+    Like ``GymWrapper``, it forwards unknown attributes to the gymnasium env (``env.task_text``,
+    ``env.task_name``, and, as lists, on ``SerialEnv``/``ParallelEnv`` of it), keeps that env under
+    ``env._env``, and ``set_seed(seed)`` resets the env with ``seed`` (later resets continue its
+    generator). Arrays that the gymnasium env returns become tensors without a copy, so its
+    ``render_pixels`` and observation functions must return new arrays on every call (ours do).
+
+    Args:
+        env: the :class:`PixelTaskWrapper`.
+
+    Keyword Args:
+        device: the tensors' device; ``None`` (the default) leaves them on the CPU where they are
+            made, without a per-step ``.to(device)`` copy.
+        categorical_actions: discrete actions as int indices (``Categorical``) instead of one-hot.
 
     Examples:
         >>> import gymnasium as gym, numpy as np
         >>> from torchrl.envs.utils import check_env_specs
         >>> base = PixelTaskWrapper(gym.make("CartPole-v1"), render_pixels=lambda: np.zeros((3, 8, 8), np.uint8),
         ...     task_name="cartpole", task_text="balance the pole", success_fn=lambda info: False)
-        >>> env = to_torchrl(base)
+        >>> env = PixelTaskEnv(base, categorical_actions=True)
+        >>> check_env_specs(env)
+        >>> td = env.rollout(3)
+        >>> td["pixels"].dtype, td["action"].dtype, td["next", "success"].shape, env.task_text
+        (torch.uint8, torch.int64, torch.Size([3, 1]), 'balance the pole')
+    """
+
+    def __init__(
+        self, env: PixelTaskWrapper, *, device: str | torch.device | None = None, categorical_actions: bool = False
+    ) -> None:
+        if not isinstance(env, PixelTaskWrapper):
+            raise TypeError(f"PixelTaskEnv wraps a PixelTaskWrapper, got {type(env).__name__}; wrap the env in one first")
+        super().__init__(device=device, batch_size=torch.Size([]))
+        self._env = env
+        observation = {}
+        for name, space in env.observation_space.spaces.items():
+            dtype = numpy_to_torch_dtype_dict[np.dtype(space.dtype)]
+            if name == keys.PIXELS:
+                observation[name] = Bounded(0, 255, space.shape, dtype=dtype, device=device)
+            else:
+                observation[name] = Unbounded(shape=space.shape, dtype=dtype, device=device)
+        observation[keys.SUCCESS] = Categorical(2, shape=(1,), dtype=torch.bool, device=device)
+        self.observation_spec = Composite(observation, device=device)
+        space = env.action_space
+        self._discrete = isinstance(space, gym.spaces.Discrete)
+        self._categorical = categorical_actions
+        if self._discrete:
+            self._action_start = int(space.start)
+            n = int(space.n)
+            self.action_spec = (Categorical(n, shape=(), dtype=torch.int64, device=device) if categorical_actions
+                                else OneHot(n, dtype=torch.int64, device=device))
+        elif isinstance(space, gym.spaces.Box):
+            self.action_spec = Bounded(
+                torch.as_tensor(space.low), torch.as_tensor(space.high), space.shape,
+                dtype=numpy_to_torch_dtype_dict[np.dtype(space.dtype)], device=device,
+            )
+        else:
+            raise TypeError(
+                f"action space {space} of {env.task_name!r} is not supported; use a gymnasium Box or Discrete space"
+            )
+        self.reward_spec = Unbounded(shape=(1,), dtype=torch.float32, device=device)
+        self.done_spec = Composite(
+            {k: Categorical(2, shape=(1,), dtype=torch.bool, device=device) for k in (keys.DONE, keys.TERMINATED, keys.TRUNCATED)},
+            device=device,
+        )
+
+    def __getattr__(self, attr: str) -> Any:
+        # only reached when normal lookup fails: the gymnasium env's attributes, as with GymWrapper
+        inner = self.__dict__.get("_env")
+        if inner is None or attr.startswith("__"):
+            raise AttributeError(f"{type(self).__name__} has no attribute {attr!r}")
+        return getattr(inner, attr)
+
+    def _tensors(self, obs: Mapping[str, np.ndarray], out: dict) -> TensorDict:
+        for name, value in obs.items():
+            out[name] = torch.from_numpy(value)
+        td = TensorDict(out, batch_size=torch.Size([]))
+        return td if self.device is None else td.to(self.device)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        obs, _ = self._env.reset(**kwargs)
+        return self._tensors(obs, {k: _flag(False) for k in (keys.SUCCESS, keys.DONE, keys.TERMINATED, keys.TRUNCATED)})
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(keys.ACTION)
+        if self._discrete:
+            index = action if self._categorical else action.argmax(-1)
+            action = self._action_start + int(index.reshape(()).item())
+        else:
+            action = action.detach().cpu().numpy()
+        obs, reward, terminated, truncated, info = self._env.step(action)
+        terminated, truncated = bool(terminated), bool(truncated)
+        return self._tensors(obs, {
+            keys.SUCCESS: _flag(info[keys.SUCCESS].item()), keys.DONE: _flag(terminated or truncated),
+            keys.TERMINATED: _flag(terminated), keys.TRUNCATED: _flag(truncated),
+            keys.REWARD: torch.from_numpy(np.array([reward], dtype=np.float32)),
+        })
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._env.reset(seed=seed)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.is_closed = True
+        self._env.close()
+
+
+def to_torchrl(
+    env: PixelTaskWrapper, *, device: str | torch.device | None = None, seed: int | None = None, categorical_actions: bool = False
+) -> PixelTaskEnv:
+    """The TorchRL env of a :class:`PixelTaskWrapper` (a :class:`PixelTaskEnv`), seeded with
+    ``env.set_seed(seed)`` when ``seed`` is given. Discrete action spaces become ``Categorical`` int
+    actions with ``categorical_actions=True``, else one-hot. ``device=None`` (the default) leaves
+    the tensors on the CPU where they are made: an explicit ``"cpu"`` moves every step's tensordict
+    to it, a copy that cost ~40 % of TorchRL's per-step overhead on the 600-fps navigation env.
+
+    Examples:
+        >>> import gymnasium as gym, numpy as np
+        >>> from torchrl.envs.utils import check_env_specs
+        >>> base = PixelTaskWrapper(gym.make("CartPole-v1"), render_pixels=lambda: np.zeros((3, 8, 8), np.uint8),
+        ...     task_name="cartpole", task_text="balance the pole", success_fn=lambda info: False)
+        >>> env = to_torchrl(base, seed=0)
         >>> check_env_specs(env)
         >>> td = env.rollout(3)
         >>> td["pixels"].dtype, td["next", "success"].shape
         (torch.uint8, torch.Size([3, 1]))
     """
-    torchrl_env = GymWrapper(env, device=device, categorical_action_encoding=categorical_actions)
-    reader = default_info_dict_reader(
-        [keys.SUCCESS], spec=[Categorical(2, shape=(1,), dtype=torch.bool, device=device)]
-    )
-    torchrl_env.set_info_dict_reader(reader)
+    torchrl_env = PixelTaskEnv(env, device=device, categorical_actions=categorical_actions)
     if seed is not None:
         torchrl_env.set_seed(seed)
     return torchrl_env
