@@ -1,6 +1,7 @@
 """Train the text-conditioned video model on action-free expert demos (frames only).
 
     python examples/train_video_model.py [section.key=value ...]   # e.g. train.minutes=10
+    python examples/train_video_model.py train.resume=true train.minutes=30   # 30 more minutes of the same run
 
 Records (or loads) demos, trains with an EMA, and writes checkpoints and grids of real vs
 generated frames (samples/step_*.png, generated_vs_real.png) under run.out_dir.
@@ -27,8 +28,8 @@ def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv)
     out = Path(cfg["run"]["out_dir"])
     d = cfg["demos"]
-    if d["dir"]:
-        demos = load_expert_episodes(d["dir"], task=d["task"])
+    if d["dir"] or (cfg["train"]["resume"] and any((out / "demos").glob("*.npz"))):  # a resumed run keeps its demos
+        demos = load_expert_episodes(d["dir"] or out / "demos", task=d["task"])
     else:
         demos = record_expert_episodes(d["task"], d["n_episodes"], image_size=d["image_size"], camera=d["camera"], seed=cfg["run"]["seed"], out_dir=out / "demos")
     log.info("%d demos of %s (%d frames each on average)", len(demos), d["task"], sum(len(e) for e in demos) // max(len(demos), 1))
@@ -47,6 +48,7 @@ def main(argv: list[str]) -> None:
         sample_every=t["sample_every"],
         ckpt_every=t["ckpt_every"],
         seed=cfg["run"]["seed"],
+        resume=t["resume"],
     )
     log.info("done: %s; checkpoint %s, grid %s", stats, (out / "video_model.pt").resolve(), (out / "generated_vs_real.png").resolve())
 

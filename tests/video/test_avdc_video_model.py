@@ -158,3 +158,27 @@ def test_clips_end_at_the_episode_end_and_training_writes_its_outputs(tmp_path):
     with pytest.raises(ValueError, match="not a torchrl_vg video model checkpoint"):
         (tmp_path / "junk.pt").write_bytes(b"junk")
         load_video_model(tmp_path / "junk.pt")
+
+
+def test_a_resumed_training_ends_with_the_weights_of_an_uninterrupted_one(tmp_path):
+    frames = torch.randint(0, 255, (10, 3, 16, 16), dtype=torch.uint8)
+    ep = ExpertEpisode(frames, "door-open-v3", "open the door")
+    kwargs = dict(batch_size=2, sample_every=100, ckpt_every=100, progress=False)
+    torch.manual_seed(0)
+    straight = tiny()
+    train_video_model(straight, [ep], steps=4, out_dir=tmp_path / "straight", **kwargs)
+    torch.manual_seed(0)
+    first = tiny()
+    train_video_model(first, [ep], steps=2, out_dir=tmp_path / "resumed", **kwargs)
+    torch.manual_seed(123)  # a new process: other initial weights and global RNG, all replaced by the checkpoint
+    resumed = tiny()
+    stats = train_video_model(resumed, [ep], steps=4, out_dir=tmp_path / "resumed", resume=True, **kwargs)
+    assert stats["steps"] == 4
+    for key, value in straight.state_dict().items():
+        assert torch.equal(value, resumed.state_dict()[key]), key
+    ema_straight = torch.load(tmp_path / "straight" / "video_model.pt", weights_only=True)["ema"]
+    ema_resumed = torch.load(tmp_path / "resumed" / "video_model.pt", weights_only=True)["ema"]
+    assert all(torch.allclose(ema_straight[k], ema_resumed[k]) for k in ema_straight)
+    other = AVDCVideoModel(TINY, image_size=16, num_frames=2, text_encoder=text8)
+    with pytest.raises(ValueError, match="another model"):
+        train_video_model(other, [ep], steps=5, out_dir=tmp_path / "resumed", resume=True, **kwargs)

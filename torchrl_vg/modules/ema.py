@@ -78,6 +78,24 @@ class PolicyEMA:
             self._stale = False
         return self._module
 
+    def restore(self, averaged: Mapping, *, step: int) -> None:
+        """Restores the average from the averaged module's weights (``ema.module.state_dict()``) and
+        the number of :meth:`step` calls that made it, so that the decay schedule goes on from there.
+
+        Examples:
+            >>> import torch
+            >>> net = torch.nn.Linear(2, 2)
+            >>> ema = PolicyEMA(net)
+            >>> ema.restore({"weight": torch.zeros(2, 2), "bias": torch.zeros(2)}, step=99)
+            >>> ema.step()
+            >>> round(ema.decay, 3), bool(ema.module.weight.abs().max() < net.weight.abs().max())
+            (0.968, True)
+        """
+        self._module.load_state_dict(dict(averaged))
+        self._ema.shadow_params = [p.detach().clone() for p in self._module.parameters()]
+        self._ema.optimization_step = int(step)
+        self._stale = False
+
     def state_dict(self) -> dict:
         return self._ema.state_dict()
 

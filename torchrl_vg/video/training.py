@@ -69,14 +69,38 @@ def train_video_model(
     sample_every: int = 250,
     ckpt_every: int = 500,
     seed: int = 0,
+    resume: bool = False,
     progress: bool = True,
 ) -> dict:
     """Trains ``model`` on the demos' frames; returns the final stats.
 
-    Stops after ``steps`` steps or ``time_budget_s`` seconds, whichever comes first. Writes
-    ``video_model.pt`` (weights, EMA, optimiser, config) every ``ckpt_every`` steps and at the end,
-    and ``samples/step_XXXXXX.png`` grids (real frames above the EMA model's plan, from the first
-    frame of a demo) every ``sample_every`` steps.
+    Stops after ``steps`` steps in all or ``time_budget_s`` seconds of this call, whichever comes
+    first. Writes ``video_model.pt`` (weights, EMA, optimiser, clip sampler state, config) every
+    ``ckpt_every`` steps and at the end, and ``samples/step_XXXXXX.png`` grids (real frames above the
+    EMA model's plan, from the first frame of a demo) every ``sample_every`` steps. With
+    ``resume=True``, a ``video_model.pt`` already in ``out_dir`` is continued from its step (weights,
+    EMA, optimiser and random states as they were, ``lr`` as given now: the same weights as one
+    uninterrupted run); without one, training starts afresh.
+
+    Raises:
+        ValueError: no episodes, or ``resume=True`` on a checkpoint of another architecture.
+
+    Examples:
+        >>> import tempfile, torch
+        >>> from torchrl_vg.video import AVDCUnetConfig
+        >>> from torchrl_vg.data.demos import ExpertEpisode
+        >>> cfg = AVDCUnetConfig(model_channels=16, channel_mult=(1,), num_res_blocks=1, attention_resolutions=(),
+        ...     num_head_channels=8, text_dim=4, perceiver_depth=1, perceiver_latents=2, perceiver_heads=1,
+        ...     perceiver_dim_head=4, max_text_len=4)
+        >>> text = lambda texts: torch.ones(len(texts), 1, 4)
+        >>> ep = ExpertEpisode(torch.randint(0, 255, (6, 3, 8, 8), dtype=torch.uint8), "t", "open the door")
+        >>> out = tempfile.mkdtemp()
+        >>> model = AVDCVideoModel(cfg, image_size=8, num_frames=2, text_encoder=text, num_inference_steps=2)
+        >>> train_video_model(model, [ep], steps=2, out_dir=out, batch_size=2, progress=False)["steps"]
+        2
+        >>> again = AVDCVideoModel(cfg, image_size=8, num_frames=2, text_encoder=text, num_inference_steps=2)
+        >>> train_video_model(again, [ep], steps=3, out_dir=out, batch_size=2, resume=True, progress=False)["steps"]
+        3
     """
     if not episodes:
         raise ValueError("no demo episodes to train on: record some with record_expert_episodes")
@@ -86,9 +110,15 @@ def train_video_model(
     torch.manual_seed(seed)
     opt = torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.99))
     ema = PolicyEMA(model, max_decay=0.999)
+    step = 0
+    if resume and (out / "video_model.pt").is_file():
+        step = _resume(out / "video_model.pt", model, ema, opt, generator, seed=seed)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        logger.info("video model: resuming %s at step %d", out / "video_model.pt", step)
     model.train()
-    start_time, losses, step = time.perf_counter(), [], 0
-    bar = tqdm(total=steps, desc="video model", disable=not progress)
+    start_time, losses = time.perf_counter(), []
+    bar = tqdm(total=steps, initial=step, desc="video model", disable=not progress)
     try:
         while step < steps and (time_budget_s is None or time.perf_counter() - start_time < time_budget_s):
             start, frames, tasks = sample_clips(episodes, batch_size, model.num_frames, generator=generator)
@@ -105,19 +135,63 @@ def train_video_model(
             if step % sample_every == 0:
                 write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png")
             if step % ckpt_every == 0:
-                save_video_model(model, ema, opt, step, out / "video_model.pt")
+                save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator)
     finally:
         bar.close()
-    save_video_model(model, ema, opt, step, out / "video_model.pt")
+    save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator)
     grid = write_sample_grid(ema.module, episodes[-1], out / "generated_vs_real.png")
     stats = {"steps": step, "seconds": time.perf_counter() - start_time, "final_loss": sum(losses[-50:]) / max(len(losses[-50:]), 1)}
     logger.info("video model: %d steps in %.0f s, loss %.4f; grid %s", step, stats["seconds"], stats["final_loss"], grid)
     return stats
 
 
+def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, generator: torch.Generator,
+            *, seed: int) -> int:
+    """Loads a :func:`save_video_model` checkpoint into the training state; returns its step."""
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        saved = {k: tuple(v) if isinstance(v, list) else v for k, v in ckpt["config"].items()}
+        step = int(ckpt["step"])
+    except Exception as err:  # noqa: BLE001
+        raise ValueError(f"cannot resume from {path}: not a torchrl_vg video model checkpoint ({type(err).__name__}: {err})") from err
+    ours = dataclasses.asdict(model.net.config)
+    changed = sorted(k for k in ours if saved.get(k) != ours[k])
+    if changed or tuple(ckpt["image_size"]) != tuple(model.image_size) or ckpt["num_frames"] != model.num_frames:
+        raise ValueError(
+            f"cannot resume from {path}: it holds another model ({', '.join(changed) or 'image_size/num_frames'} "
+            "differ); use the same preset and sizes, another out_dir, or resume=False"
+        )
+    model.load_state_dict(ckpt["model"])
+    opt.load_state_dict(ckpt["optimizer"])
+    # ema.step() runs once per training step, so the EMA's own step count is the checkpoint's step
+    ema.restore(ckpt["ema"], step=step)
+    if "generator" in ckpt:
+        generator.set_state(ckpt["generator"])
+        torch.set_rng_state(ckpt["torch_rng"])
+    else:  # checkpoints written before the random states were saved: fresh streams for the steps to come
+        generator.manual_seed(seed + step)
+        torch.manual_seed(seed + step)
+    return step
+
+
 @torch.no_grad()
 def write_sample_grid(model: AVDCVideoModel, episode: ExpertEpisode, path: Path, *, seed: int = 0) -> Path:
-    """Real frames of ``episode`` (top) and the model's plan from its first frame (bottom)."""
+    """Real frames of ``episode`` (top) and the model's plan from its first frame (bottom), saved
+    as an image at ``path`` (returned).
+
+    Examples:
+        >>> import tempfile, torch
+        >>> from pathlib import Path
+        >>> from torchrl_vg.video import AVDCUnetConfig
+        >>> cfg = AVDCUnetConfig(model_channels=16, channel_mult=(1,), num_res_blocks=1, attention_resolutions=(),
+        ...     num_head_channels=8, text_dim=4, perceiver_depth=1, perceiver_latents=2, perceiver_heads=1,
+        ...     perceiver_dim_head=4, max_text_len=4)
+        >>> model = AVDCVideoModel(cfg, image_size=8, num_frames=2, text_encoder=lambda t: torch.ones(len(t), 1, 4),
+        ...     num_inference_steps=2)
+        >>> ep = ExpertEpisode(torch.zeros(5, 3, 8, 8, dtype=torch.uint8), "t", "open the door")
+        >>> write_sample_grid(model, ep, Path(tempfile.mkdtemp()) / "grid.png").suffix
+        '.png'
+    """
     was_training = model.training
     model.eval()
     last = episode.frames.shape[0] - 1
@@ -127,7 +201,28 @@ def write_sample_grid(model: AVDCVideoModel, episode: ExpertEpisode, path: Path,
     return save_image_grid([real, torch.cat([real[:1], plan])], path, scale=2)
 
 
-def save_video_model(model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, step: int, path: Path) -> None:
+def save_video_model(
+    model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, step: int, path: Path, *, generator: torch.Generator | None = None
+) -> None:
+    """Writes the training state of :func:`train_video_model` to ``path`` (loaded with
+    ``weights_only=True`` by :func:`load_video_model` and by ``train_video_model(..., resume=True)``).
+
+    Examples:
+        >>> import tempfile, torch
+        >>> from pathlib import Path
+        >>> from torchrl_vg.video import AVDCUnetConfig
+        >>> cfg = AVDCUnetConfig(model_channels=16, channel_mult=(1,), num_res_blocks=1, attention_resolutions=(),
+        ...     num_head_channels=8, text_dim=4, perceiver_depth=1, perceiver_latents=2, perceiver_heads=1,
+        ...     perceiver_dim_head=4, max_text_len=4)
+        >>> model = AVDCVideoModel(cfg, image_size=8, num_frames=2, text_encoder=lambda t: torch.ones(len(t), 1, 4))
+        >>> path = Path(tempfile.mkdtemp()) / "video_model.pt"
+        >>> save_video_model(model, PolicyEMA(model), torch.optim.Adam(model.parameters()), 0, path)
+        >>> load_video_model(path, text_encoder=lambda t: torch.ones(len(t), 1, 4)).num_frames
+        2
+    """
+    # the clip sampler's and the global generator's (diffusion noise, timesteps) states: a resumed run goes on
+    # exactly as an uninterrupted one
+    extra = {"torch_rng": torch.get_rng_state()} | ({} if generator is None else {"generator": generator.get_state()})
     torch.save(
         {
             "config": dataclasses.asdict(model.net.config),
@@ -137,6 +232,7 @@ def save_video_model(model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Opt
             "model": model.state_dict(),
             "ema": ema.module.state_dict(),
             "optimizer": opt.state_dict(),
+            **extra,
         },
         path,
     )
@@ -147,6 +243,13 @@ def load_video_model(path: str | Path, *, text_encoder=None, use_ema: bool = Tru
 
     Raises:
         FileNotFoundError / ValueError: missing or unreadable checkpoint (the message names it).
+
+    Examples:
+        >>> import tempfile
+        >>> load_video_model(tempfile.mkdtemp() + "/missing.pt")
+        Traceback (most recent call last):
+        ...
+        FileNotFoundError: no video model checkpoint at ...missing.pt; train one with examples/train_video_model.py
     """
     file = Path(path)
     if not file.is_file():
