@@ -10,6 +10,8 @@ see ``loss_weighting``), targets in
 
 from __future__ import annotations
 
+import dataclasses
+
 import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -46,6 +48,13 @@ PRESETS: dict[str, AVDCUnetConfig] = {
     ),
 }
 
+# tests and examples: the small preset with one level and no attention (1.9M parameters, most in the
+# text projections; a fraction of a second per step at 8x8)
+PRESETS["tiny"] = dataclasses.replace(
+    PRESETS["small"], channel_mult=(1,), attention_resolutions=(), num_head_channels=8, perceiver_latents=2,
+    perceiver_heads=1, perceiver_dim_head=8, max_text_len=8,
+)
+
 _EMA_PREFIX = "ema_model.model."  # AVDC checkpoint: ckpt["ema"] (ema_pytorch) -> GoalGaussianDiffusion.model
 
 
@@ -53,7 +62,8 @@ class AVDCVideoModel(nn.Module, VideoModel):
     """Imagines ``num_frames`` future frames from a start frame and a task text.
 
     Args:
-        preset: ``"avdc"`` (AVDC's sizes and parameter names), ``"small"`` (CPU), or a config.
+        preset: ``"avdc"`` (AVDC's sizes and parameter names), ``"small"`` (CPU), ``"tiny"`` (tests
+            and examples), or a config.
 
     Keyword Args:
         image_size: ``H`` or ``(H, W)``; divisible by the UNet's downsampling.

@@ -87,18 +87,14 @@ def train_video_model(
 
     Examples:
         >>> import tempfile, torch
-        >>> from torchrl_vg.video import AVDCUnetConfig
         >>> from torchrl_vg.data.demos import ExpertEpisode
-        >>> cfg = AVDCUnetConfig(model_channels=16, channel_mult=(1,), num_res_blocks=1, attention_resolutions=(),
-        ...     num_head_channels=8, text_dim=4, perceiver_depth=1, perceiver_latents=2, perceiver_heads=1,
-        ...     perceiver_dim_head=4, max_text_len=4)
-        >>> text = lambda texts: torch.ones(len(texts), 1, 4)
+        >>> text = lambda texts: torch.ones(len(texts), 1, 384)  # any text encoder; the default is MiniLM
         >>> ep = ExpertEpisode(torch.randint(0, 255, (6, 3, 8, 8), dtype=torch.uint8), "t", "open the door")
         >>> out = tempfile.mkdtemp()
-        >>> model = AVDCVideoModel(cfg, image_size=8, num_frames=2, text_encoder=text, num_inference_steps=2)
+        >>> model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=text, num_inference_steps=2)
         >>> train_video_model(model, [ep], steps=2, out_dir=out, batch_size=2, progress=False)["steps"]
         2
-        >>> again = AVDCVideoModel(cfg, image_size=8, num_frames=2, text_encoder=text, num_inference_steps=2)
+        >>> again = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=text, num_inference_steps=2)
         >>> train_video_model(again, [ep], steps=3, out_dir=out, batch_size=2, resume=True, progress=False)["steps"]
         3
     """
@@ -182,12 +178,8 @@ def write_sample_grid(model: AVDCVideoModel, episode: ExpertEpisode, path: Path,
     Examples:
         >>> import tempfile, torch
         >>> from pathlib import Path
-        >>> from torchrl_vg.video import AVDCUnetConfig
-        >>> cfg = AVDCUnetConfig(model_channels=16, channel_mult=(1,), num_res_blocks=1, attention_resolutions=(),
-        ...     num_head_channels=8, text_dim=4, perceiver_depth=1, perceiver_latents=2, perceiver_heads=1,
-        ...     perceiver_dim_head=4, max_text_len=4)
-        >>> model = AVDCVideoModel(cfg, image_size=8, num_frames=2, text_encoder=lambda t: torch.ones(len(t), 1, 4),
-        ...     num_inference_steps=2)
+        >>> text = lambda texts: torch.ones(len(texts), 1, 384)
+        >>> model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=text, num_inference_steps=2)
         >>> ep = ExpertEpisode(torch.zeros(5, 3, 8, 8, dtype=torch.uint8), "t", "open the door")
         >>> write_sample_grid(model, ep, Path(tempfile.mkdtemp()) / "grid.png").suffix
         '.png'
@@ -210,14 +202,11 @@ def save_video_model(
     Examples:
         >>> import tempfile, torch
         >>> from pathlib import Path
-        >>> from torchrl_vg.video import AVDCUnetConfig
-        >>> cfg = AVDCUnetConfig(model_channels=16, channel_mult=(1,), num_res_blocks=1, attention_resolutions=(),
-        ...     num_head_channels=8, text_dim=4, perceiver_depth=1, perceiver_latents=2, perceiver_heads=1,
-        ...     perceiver_dim_head=4, max_text_len=4)
-        >>> model = AVDCVideoModel(cfg, image_size=8, num_frames=2, text_encoder=lambda t: torch.ones(len(t), 1, 4))
+        >>> text = lambda texts: torch.ones(len(texts), 1, 384)
+        >>> model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=text)
         >>> path = Path(tempfile.mkdtemp()) / "video_model.pt"
         >>> save_video_model(model, PolicyEMA(model), torch.optim.Adam(model.parameters()), 0, path)
-        >>> load_video_model(path, text_encoder=lambda t: torch.ones(len(t), 1, 4)).num_frames
+        >>> load_video_model(path, text_encoder=text).num_frames
         2
     """
     # the clip sampler's and the global generator's (diffusion noise, timesteps) states: a resumed run goes on
