@@ -10,7 +10,8 @@ action label (examples/metaworld_door_open.py). Every method is evaluated by
 torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
 comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
 holds an evaluation with the same settings (a call that was stopped, or the same call with more
-methods) is not trained again: its eval.json is reused; other settings there are an error.
+methods) is not trained again: its eval.json is reused (ours: its results.json, when the run's
+config.json is the config this call would give it); other settings there are an error.
 """
 
 from __future__ import annotations
@@ -53,6 +54,19 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
     words = [f"preset={r['preset']}", f"task={task}", f"video={r['video']}", f"seed={seed}", f"out_dir={out}",
              f"train.minutes={r['minutes']}", f"env.image_size={cfg['env']['image_size']}", f"eval.n_episodes={e['n_episodes']}",
              f"eval.seed={e['seed']}", *cfg["ours"]["words"]]
+    finished = out / "results.json"
+    if finished.exists():  # a finished run of an earlier call: reused only if it was made with the same config
+        expected = json.loads(json.dumps(load_experiment_config(example.CONFIG, words, shorthands=example.SHORTHANDS)))
+        saved_file = out / "config.json"
+        saved = json.loads(saved_file.read_text()) if saved_file.exists() else {}
+        if saved != expected:
+            changed = sorted(k for k in expected if saved.get(k) != expected[k])
+            raise ValueError(
+                f"{out} holds a finished run of ours with another config ({', '.join(changed)} differ); "
+                "use another out_dir, or delete that folder to train it again"
+            )
+        log.info("ours on %s (seed %d): reusing %s", task, seed, finished)
+        return float(json.loads(finished.read_text())["final"]["success_rate"])
     summary = example.main(words)
     return float(summary["final"]["success_rate"])
 

@@ -59,7 +59,10 @@ def test_compare_smoke_writes_the_table(tmp_path, caplog):
     assert json.loads((tmp_path / "results.json").read_text())["results"]["ours"]["handle-press-v3"][0] >= 0.0
     # a second call finds the baseline's finished evaluation and does not train it again
     with caplog.at_level("INFO", logger="compare"):
-        again = compare.main(["preset=smoke", "methods=[bc]", f"out_dir={tmp_path}"])
+        again = compare.main(["preset=smoke", "methods=[bc,ours]", f"out_dir={tmp_path}"])
     assert again["bc"] == results["bc"] and "bc on handle-press-v3 (seed 0): reusing" in caplog.text
+    assert again["ours"] == results["ours"] and "ours on handle-press-v3 (seed 0): reusing" in caplog.text
+    with pytest.raises(ValueError, match=r"finished run of ours with another config \(eval differ\)"):
+        compare.main(["preset=smoke", "methods=[ours]", "eval.n_episodes=3", f"out_dir={tmp_path}"])
     with pytest.raises(ValueError, match=r"holds a finished run with other settings \(run differ\)"):
         compare.main(["preset=smoke", "methods=[bc]", "minutes=0.06", f"out_dir={tmp_path}"])
