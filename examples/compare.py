@@ -57,28 +57,21 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
     finished = out / "results.json"
     if finished.exists():  # a finished run of an earlier call: reused only if it was made with the same config
         expected = json.loads(json.dumps(load_experiment_config(example.CONFIG, words, shorthands=example.SHORTHANDS)))
-        saved_file = out / "config.json"
-        saved = json.loads(saved_file.read_text()) if saved_file.exists() else {}
-        if saved != expected:
-            changed = sorted(k for k in expected if saved.get(k) != expected[k])
-            raise ValueError(
-                f"{out} holds a finished run of ours with another config ({', '.join(changed)} differ); "
-                "use another out_dir, or delete that folder to train it again"
-            )
+        check_reusable(out / "config.json", expected, "a finished run of ours with another config")
         log.info("ours on %s (seed %d): reusing %s", task, seed, finished)
         return float(json.loads(finished.read_text())["final"]["success_rate"])
     summary = example.main(words)
     return float(summary["final"]["success_rate"])
 
 
-def check_reusable(run_dir: Path, settings: dict) -> None:
-    """Raises unless ``run_dir`` was trained and evaluated with ``settings``."""
-    saved_file = run_dir / "settings.json"
+def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run with other settings") -> None:
+    """Raises unless the JSON ``saved_file`` (a finished run's settings or config) holds ``expected``;
+    the error names the run folder, ``what`` it holds and the top-level sections that differ."""
     saved = json.loads(saved_file.read_text()) if saved_file.exists() else None
-    if saved != settings:
-        changed = sorted(k for k in settings if saved is None or saved.get(k) != settings[k])
+    if saved != expected:
+        changed = sorted(k for k in expected if saved is None or saved.get(k) != expected[k])
         raise ValueError(
-            f"{run_dir} holds a finished run with other settings ({', '.join(changed)} differ); "
+            f"{saved_file.parent} holds {what} ({', '.join(changed)} differ); "
             "use another out_dir, or delete that folder to train it again"
         )
 
@@ -115,7 +108,7 @@ def main(argv: list[str]) -> dict:
                 if method == "ours":
                     rate = run_ours(cfg, task, seed, run_dir)
                 elif (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
-                    check_reusable(run_dir, settings)
+                    check_reusable(run_dir / "settings.json", settings)
                     rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]
                     log.info("%s on %s (seed %d): reusing %s", method, task, seed, run_dir / "eval" / "eval.json")
                 else:

@@ -144,15 +144,10 @@ def train_video_model(
 def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, generator: torch.Generator,
             *, seed: int) -> int:
     """Loads a :func:`save_video_model` checkpoint into the training state; returns its step."""
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-        saved = {k: tuple(v) if isinstance(v, list) else v for k, v in ckpt["config"].items()}
-        step = int(ckpt["step"])
-    except Exception as err:  # noqa: BLE001
-        raise ValueError(f"cannot resume from {path}: not a torchrl_vg video model checkpoint ({type(err).__name__}: {err})") from err
-    ours = dataclasses.asdict(model.net.config)
-    changed = sorted(k for k in ours if saved.get(k) != ours[k])
-    if changed or tuple(ckpt["image_size"]) != tuple(model.image_size) or ckpt["num_frames"] != model.num_frames:
+    ckpt, config = _read_checkpoint(path)
+    step = int(ckpt["step"])
+    if config != model.net.config or tuple(ckpt["image_size"]) != tuple(model.image_size) or ckpt["num_frames"] != model.num_frames:
+        changed = [f.name for f in dataclasses.fields(config) if getattr(config, f.name) != getattr(model.net.config, f.name)]
         raise ValueError(
             f"cannot resume from {path}: it holds another model ({', '.join(changed) or 'image_size/num_frames'} "
             "differ); use the same preset and sizes, another out_dir, or resume=False"
@@ -161,13 +156,26 @@ def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.
     opt.load_state_dict(ckpt["optimizer"])
     # ema.step() runs once per training step, so the EMA's own step count is the checkpoint's step
     ema.restore(ckpt["ema"], step=step)
+    # checkpoints written before the random states were saved resume with fresh streams
     if "generator" in ckpt:
         generator.set_state(ckpt["generator"])
-        torch.set_rng_state(ckpt["torch_rng"])
-    else:  # checkpoints written before the random states were saved: fresh streams for the steps to come
+    else:
         generator.manual_seed(seed + step)
+    if "torch_rng" in ckpt:
+        torch.set_rng_state(ckpt["torch_rng"])
+    else:
         torch.manual_seed(seed + step)
     return step
+
+
+def _read_checkpoint(file: Path) -> tuple[dict, AVDCUnetConfig]:
+    """The checkpoint dict of :func:`save_video_model` and its UNet config (``weights_only=True``)."""
+    try:
+        ckpt = torch.load(file, map_location="cpu", weights_only=True)
+        config = AVDCUnetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ckpt["config"].items()})
+    except Exception as err:  # noqa: BLE001
+        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint ({type(err).__name__}: {err})") from err
+    return ckpt, config
 
 
 @torch.no_grad()
@@ -243,11 +251,7 @@ def load_video_model(path: str | Path, *, text_encoder=None, use_ema: bool = Tru
     file = Path(path)
     if not file.is_file():
         raise FileNotFoundError(f"no video model checkpoint at {file}; train one with examples/train_video_model.py")
-    try:
-        ckpt = torch.load(file, map_location="cpu", weights_only=True)
-        config = AVDCUnetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ckpt["config"].items()})
-    except Exception as err:  # noqa: BLE001
-        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint ({type(err).__name__}: {err})") from err
+    ckpt, config = _read_checkpoint(file)
     model = AVDCVideoModel(config, image_size=tuple(ckpt["image_size"]), num_frames=ckpt["num_frames"], text_encoder=text_encoder, **kwargs)
     model.load_state_dict(ckpt["ema" if use_ema else "model"])
     return model.eval()
