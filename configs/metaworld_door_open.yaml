@@ -26,6 +26,7 @@ demos:                    # torchrl_vg.data.record_expert_episodes (action-free,
 video:                    # the video model that plans subgoals
   model: trained          # trained (train one from the demos, cached) | oracle | path to our checkpoint | avdc:<path to AVDC's model-24.pt>
   preset: avdc            # AVDCVideoModel preset when training one: avdc | small
+  residual: false         # diffuse differences from the start frame (AVDCVideoModel residual=)
   minutes: 600            # training budget when training one
   batch_size: 8
   lr: 0.0001

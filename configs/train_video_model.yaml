@@ -15,6 +15,7 @@ model:                      # torchrl_vg.video.AVDCVideoModel
   preset: small
   num_frames: 7
   num_inference_steps: 10
+  residual: false           # diffuse differences from the start frame instead of the frames
 
 train:                      # torchrl_vg.video.training.train_video_model
   steps: 100000

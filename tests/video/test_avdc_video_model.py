@@ -182,3 +182,34 @@ def test_a_resumed_training_ends_with_the_weights_of_an_uninterrupted_one(tmp_pa
     other = AVDCVideoModel(TINY, image_size=16, num_frames=2, text_encoder=text8)
     with pytest.raises(ValueError, match="another model"):
         train_video_model(other, [ep], steps=5, out_dir=tmp_path / "resumed", resume=True, **kwargs)
+
+
+def _still_denoiser(model):
+    """A denoiser that is exact when the diffused x0 is zero: v = alpha_t / sigma_t * x_t."""
+    alphas = model.noise_scheduler.alphas_cumprod
+
+    def denoise(noisy, cond, t, text):
+        a = alphas[t].view(-1, 1, 1, 1)
+        return a.sqrt() / (1 - a).sqrt() * noisy
+
+    return denoise
+
+
+def test_residual_model_diffuses_the_differences_from_the_start_frame(tmp_path):
+    start = torch.randint(0, 256, (2, 3, 16, 16), dtype=torch.uint8)
+    still = start.unsqueeze(1).expand(-1, 3, -1, -1, -1)  # a clip where nothing moves
+    residual, frames = tiny(residual=True, num_inference_steps=5), tiny(num_inference_steps=5)
+    for model in (residual, frames):
+        model._denoise = _still_denoiser(model)
+    # x0 = 0 is a still clip for the residual model (the start frame, exactly) and mid-grey for the other
+    plan = residual.generate(start, ["a", "b"], generator=torch.Generator().manual_seed(0))
+    assert (plan.int() - still.int()).abs().max() <= 1
+    assert (frames.generate(start, ["a", "b"]).int() - 128).abs().max() <= 1
+    assert residual.loss(still, start, ["a", "b"]) < 1e-6 < frames.loss(still, start, ["a", "b"])
+    # the option travels with the checkpoint, and resuming it as a frames model is refused
+    ep = ExpertEpisode(torch.randint(0, 255, (6, 3, 16, 16), dtype=torch.uint8), "door-open-v3", "open the door")
+    kwargs = dict(batch_size=2, sample_every=100, ckpt_every=100, progress=False)
+    train_video_model(tiny(residual=True), [ep], steps=1, out_dir=tmp_path, **kwargs)
+    assert load_video_model(tmp_path / "video_model.pt", text_encoder=text8).residual
+    with pytest.raises(ValueError, match=r"another model \(residual differ"):
+        train_video_model(tiny(), [ep], steps=2, out_dir=tmp_path, resume=True, **kwargs)

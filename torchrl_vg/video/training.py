@@ -146,8 +146,10 @@ def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.
     """Loads a :func:`save_video_model` checkpoint into the training state; returns its step."""
     ckpt, config = _read_checkpoint(path)
     step = int(ckpt["step"])
-    if config != model.net.config or tuple(ckpt["image_size"]) != tuple(model.image_size) or ckpt["num_frames"] != model.num_frames:
+    if (config != model.net.config or tuple(ckpt["image_size"]) != tuple(model.image_size) or ckpt["num_frames"] != model.num_frames
+            or ckpt.get("residual", False) != model.residual):
         changed = [f.name for f in dataclasses.fields(config) if getattr(config, f.name) != getattr(model.net.config, f.name)]
+        changed += ["residual"] * (ckpt.get("residual", False) != model.residual)
         raise ValueError(
             f"cannot resume from {path}: it holds another model ({', '.join(changed) or 'image_size/num_frames'} "
             "differ); use the same preset and sizes, another out_dir, or resume=False"
@@ -225,6 +227,7 @@ def save_video_model(
             "config": dataclasses.asdict(model.net.config),
             "image_size": list(model.image_size),
             "num_frames": model.num_frames,
+            "residual": model.residual,
             "step": step,
             "model": model.state_dict(),
             "ema": ema.module.state_dict(),
@@ -252,6 +255,8 @@ def load_video_model(path: str | Path, *, text_encoder=None, use_ema: bool = Tru
     if not file.is_file():
         raise FileNotFoundError(f"no video model checkpoint at {file}; train one with examples/train_video_model.py")
     ckpt, config = _read_checkpoint(file)
-    model = AVDCVideoModel(config, image_size=tuple(ckpt["image_size"]), num_frames=ckpt["num_frames"], text_encoder=text_encoder, **kwargs)
+    # checkpoints written before the residual option diffused the frames themselves
+    model = AVDCVideoModel(config, image_size=tuple(ckpt["image_size"]), num_frames=ckpt["num_frames"], text_encoder=text_encoder,
+                           residual=ckpt.get("residual", False), **kwargs)
     model.load_state_dict(ckpt["ema" if use_ema else "model"])
     return model.eval()
