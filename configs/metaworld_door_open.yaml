@@ -9,8 +9,8 @@ run:
   seed: 0
   preset: auto            # paper where CUDA is available, small otherwise
   ablation: none          # see `ablations` below
-  resume: false           # continue the run in out_dir from its last checkpoint
-  eval_only: false        # only evaluate the checkpoint in out_dir with the eval section below (no training)
+  resume: false           # continue the run in out_dir from its last checkpoint (resume and eval_only start
+  eval_only: false        #   from the run's config.json; words given then go on top) / only evaluate it, no training
   device: auto            # policy training device: cuda if available
 
 env:                      # torchrl_vg.envs.make_metaworld_env

@@ -2,7 +2,8 @@
 
     python examples/metaworld_door_open.py                       # the whole method, default preset
     python examples/metaworld_door_open.py preset=small video=oracle task=handle-press-v3 out_dir=runs/x
-    python examples/metaworld_door_open.py out_dir=runs/x resume=true      # continue a killed run
+    python examples/metaworld_door_open.py out_dir=runs/x resume=true      # continue a killed run (its config.json)
+    python examples/metaworld_door_open.py out_dir=runs/x eval_only=true video=<checkpoint.pt>   # score it with other plans
 
 Top to bottom, every part a torchrl_vg component:
   1. the pixel env (make_metaworld_env), one per task text;
@@ -114,7 +115,12 @@ def _budget(value) -> int | tuple[int, int]:
 
 def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=lambda: "paper" if torch.cuda.is_available() else "small")
+    choose = lambda: "paper" if torch.cuda.is_available() else "small"  # noqa: E731
+    cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose)
+    saved = Path(cfg["run"]["out_dir"]) / "config.json"
+    if (cfg["run"]["resume"] or cfg["run"]["eval_only"]) and saved.is_file():
+        # a resumed or re-scored run keeps the config it was started with; this command line's words go on top
+        cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose, saved=json.loads(saved.read_text()))
     run, env_cfg, ex, tr = cfg["run"], cfg["env"], cfg["explore"], cfg["train"]
     out, seed = Path(run["out_dir"]), run["seed"]
     out.mkdir(parents=True, exist_ok=True)
@@ -193,11 +199,14 @@ def main(argv: list[str]) -> dict:
     if run["resume"] or run["eval_only"]:
         trainer.load_checkpoint()
     if run["eval_only"]:  # score the checkpoint with this command line's eval section, e.g. another protocol or seed
-        folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}"
+        # the plans' source is part of the name: one checkpoint can be scored with the oracle, then with a trained video model
+        choice = str(cfg["video"]["model"])
+        source = choice if choice in ("oracle", "trained") else Path(choice.removeprefix("avdc:")).parent.name or "model"
+        folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}_{source}"
         trainer.actor.eval()
         result = evaluate_into(trainer.env_policy(), folder)
         collector.shutdown()
-        summary = {"iteration": trainer.iteration, "step": trainer.step, "eval": e, "result": result}
+        summary = {"iteration": trainer.iteration, "step": trainer.step, "video": choice, "eval": e, "result": result}
         (folder / "eval_only.json").write_text(json.dumps(summary, indent=2))
         log.info("eval only at iteration %d: success %.0f%%; results: %s", trainer.iteration, 100 * result["success_rate"], folder.resolve())
         return summary

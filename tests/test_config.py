@@ -50,3 +50,17 @@ def test_experiment_config_order_preset_ablation_words(tmp_path):
         load_experiment_config(path, ["preset=big"], shorthands=short)
     with pytest.raises(ValueError, match="unknown word 'presett'"):
         load_experiment_config(path, ["presett=small"], shorthands=short)
+
+
+def test_a_saved_run_config_is_the_base_of_a_resumed_one(tmp_path):
+    from torchrl_vg.config import load_experiment_config
+
+    short = {"preset": "run.preset", "ablation": "run.ablation", "task": "env.task"}
+    path = _experiment_yaml(tmp_path)
+    first = load_experiment_config(path, ["preset=small", "task=handle-press-v3", "ablation=no_video"], shorthands=short)
+    del first["explore"]  # a section the YAML has gained since the run was made keeps its YAML values
+    again = load_experiment_config(path, ["env.image_size=32"], shorthands=short, saved=first)
+    assert again["env"] == {"image_size": 32, "task": "handle-press-v3"} and again["run"]["preset"] == "small"
+    assert again["explore"] == {"video_every": 200}
+    with pytest.raises(ValueError, match=r"preset='paper' differs from the run's own preset \('small'"):
+        load_experiment_config(path, ["preset=paper"], shorthands=short, saved=first)

@@ -40,6 +40,7 @@ def load_experiment_config(
     *,
     shorthands: Mapping[str, str],
     choose_preset: Any = None,
+    saved: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Loads an experiment config with presets, ablations and short command-line words.
 
@@ -48,6 +49,10 @@ def load_experiment_config(
     ``word=value`` shorthands (``shorthands`` maps ``word`` to ``section.key``, e.g. ``preset`` to
     ``run.preset``). Order: the YAML, then the chosen preset, then the ablation, then the words.
     The preset ``auto`` is replaced by ``choose_preset()``.
+
+    ``saved`` is the config a run was started with (a resumed or re-scored run): it replaces the
+    YAML, the preset and the ablation (keys the YAML has gained since keep their YAML values), and
+    the words apply on top; a word that changes the saved preset or ablation is an error.
 
     Examples:
         >>> import tempfile, pathlib
@@ -71,6 +76,18 @@ def load_experiment_config(
                 raise ValueError(f"argument {word!r}: unknown word {name!r}; use section.key=value or one of {sorted(shorthands)}")
             word = f"{shorthands[name]}={word.split('=', 1)[1] if '=' in word else ''}"
         words.append(word)
+    if saved is not None:
+        merged = copy.deepcopy(dict(config))
+        for section, values in saved.items():
+            merged[section] = {**merged.get(section, {}), **values} if isinstance(values, Mapping) else values
+        out = apply_overrides(merged, words)
+        for key in ("preset", "ablation"):
+            if out["run"].get(key) != saved.get("run", {}).get(key):
+                raise ValueError(
+                    f"{key}={out['run'].get(key)!r} differs from the run's own {key} ({saved.get('run', {}).get(key)!r}, in its "
+                    "config.json): a run keeps its preset and ablation; drop the word or use another out_dir"
+                )
+        return out
     plain = apply_overrides(config, words)  # validates every word once, and tells the preset
     preset = plain["run"]["preset"]
     if preset == "auto" and choose_preset is not None:
