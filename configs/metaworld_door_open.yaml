@@ -27,6 +27,7 @@ video:                    # the video model that plans subgoals
   model: trained          # trained (train one from the demos, cached) | oracle | path to our checkpoint | avdc:<path to AVDC's model-24.pt>
   preset: avdc            # AVDCVideoModel preset when training one: avdc | small
   residual: false         # diffuse differences from the start frame (AVDCVideoModel residual=)
+  prediction_type: v_prediction   # what its network predicts: v_prediction (AVDC) | sample
   minutes: 600            # training budget when training one
   batch_size: 8
   lr: 0.0001

@@ -16,6 +16,7 @@ model:                      # torchrl_vg.video.AVDCVideoModel
   num_frames: 7
   num_inference_steps: 10
   residual: false           # diffuse differences from the start frame instead of the frames
+  prediction_type: v_prediction   # what the network predicts: v_prediction (AVDC's) | sample (the frames)
 
 train:                      # torchrl_vg.video.training.train_video_model
   steps: 100000

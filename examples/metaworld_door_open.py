@@ -64,7 +64,7 @@ def make_video_model(cfg: dict, out: Path):
         return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"])
     if choice != "trained":
         return load_video_model(choice, num_inference_steps=v["num_inference_steps"])
-    cached = Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{'_residual' * bool(v['residual'])}_{env['image_size']}px_{v['minutes']}min"
+    cached = Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}_{env['image_size']}px_{v['minutes']}min"
     if (cached / "video_model.pt").exists():
         log.info("video model: reusing %s", cached / "video_model.pt")
         return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"])
@@ -78,7 +78,8 @@ def make_video_model(cfg: dict, out: Path):
             env["task"], d["n_episodes"], image_size=env["image_size"], camera=env["camera"],
             seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"], out_dir=demo_dir,
         )
-    model = AVDCVideoModel(v["preset"], image_size=env["image_size"], num_inference_steps=v["num_inference_steps"], residual=v["residual"])
+    model = AVDCVideoModel(v["preset"], image_size=env["image_size"], num_inference_steps=v["num_inference_steps"], residual=v["residual"],
+                           prediction_type=v["prediction_type"])
     log.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
     train_video_model(
         model, demos.episodes, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"],

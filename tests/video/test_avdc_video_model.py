@@ -95,6 +95,8 @@ def test_generate_interface_and_seeding():
         AVDCVideoModel(TINY, image_size=17, text_encoder=text8)
     with pytest.raises(ValueError, match="preset='big' is unknown"):
         AVDCVideoModel("big")
+    with pytest.raises(ValueError, match="prediction_type='epsilon' must be 'v_prediction'"):
+        tiny(prediction_type="epsilon")
 
 
 def _x0_error(model, clip, start, steps):
@@ -185,20 +187,22 @@ def test_a_resumed_training_ends_with_the_weights_of_an_uninterrupted_one(tmp_pa
 
 
 def _still_denoiser(model):
-    """A denoiser that is exact when the diffused x0 is zero: v = alpha_t / sigma_t * x_t."""
+    """A denoiser that is exact when the diffused x0 is zero: v = alpha_t / sigma_t * x_t, or x0 = 0."""
     alphas = model.noise_scheduler.alphas_cumprod
 
     def denoise(noisy, cond, t, text):
         a = alphas[t].view(-1, 1, 1, 1)
-        return a.sqrt() / (1 - a).sqrt() * noisy
+        return a.sqrt() / (1 - a).sqrt() * noisy if model.prediction_type == "v_prediction" else torch.zeros_like(noisy)
 
     return denoise
 
 
-def test_residual_model_diffuses_the_differences_from_the_start_frame(tmp_path):
+@pytest.mark.parametrize("prediction_type", ["v_prediction", "sample"])
+def test_residual_model_diffuses_the_differences_from_the_start_frame(tmp_path, prediction_type):
     start = torch.randint(0, 256, (2, 3, 16, 16), dtype=torch.uint8)
     still = start.unsqueeze(1).expand(-1, 3, -1, -1, -1)  # a clip where nothing moves
-    residual, frames = tiny(residual=True, num_inference_steps=5), tiny(num_inference_steps=5)
+    kwargs = dict(num_inference_steps=5, prediction_type=prediction_type)
+    residual, frames = tiny(residual=True, **kwargs), tiny(**kwargs)
     for model in (residual, frames):
         model._denoise = _still_denoiser(model)
     # x0 = 0 is a still clip for the residual model (the start frame, exactly) and mid-grey for the other
@@ -209,7 +213,8 @@ def test_residual_model_diffuses_the_differences_from_the_start_frame(tmp_path):
     # the option travels with the checkpoint, and resuming it as a frames model is refused
     ep = ExpertEpisode(torch.randint(0, 255, (6, 3, 16, 16), dtype=torch.uint8), "door-open-v3", "open the door")
     kwargs = dict(batch_size=2, sample_every=100, ckpt_every=100, progress=False)
-    train_video_model(tiny(residual=True), [ep], steps=1, out_dir=tmp_path, **kwargs)
-    assert load_video_model(tmp_path / "video_model.pt", text_encoder=text8).residual
+    train_video_model(tiny(residual=True, prediction_type=prediction_type), [ep], steps=1, out_dir=tmp_path, **kwargs)
+    loaded = load_video_model(tmp_path / "video_model.pt", text_encoder=text8)
+    assert loaded.residual and loaded.prediction_type == prediction_type
     with pytest.raises(ValueError, match=r"another model \(residual differ"):
-        train_video_model(tiny(), [ep], steps=2, out_dir=tmp_path, resume=True, **kwargs)
+        train_video_model(tiny(prediction_type=prediction_type), [ep], steps=2, out_dir=tmp_path, resume=True, **kwargs)

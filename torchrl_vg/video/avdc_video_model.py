@@ -85,6 +85,12 @@ class AVDCVideoModel(nn.Module, VideoModel):
             training on the motion: at high noise the frames model predicts worse than a copy of
             the start frame for its first thousands of CPU steps (x0 error 0.041 vs 0.037 after
             2,316 steps of ``small`` on door-open).
+        prediction_type: what the network predicts: ``"v_prediction"`` (AVDC's) or ``"sample"``
+            (the clean frames, or their differences with ``residual``). A v-predicting network
+            must turn its output from noise-like at low noise to frame-like at high noise with
+            the step; a small network does that badly for thousands of steps and leaks the input
+            noise into its high-noise predictions, which fix a plan's layout. ``"sample"`` has one
+            target at every step. Training weights its error with the same ``loss_weighting``.
 
     Examples:
         >>> import torch
@@ -113,6 +119,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         cond_drop_prob: float = 0.1,
         loss_weighting: str = "truncated_min_snr",
         residual: bool = False,
+        prediction_type: str = "v_prediction",
     ) -> None:
         super().__init__()
         if isinstance(preset, str):
@@ -132,9 +139,12 @@ class AVDCVideoModel(nn.Module, VideoModel):
         self.text_encoder = text_encoder
         self.guidance_weight, self.cond_drop_prob = float(guidance_weight), float(cond_drop_prob)
         self.residual = bool(residual)
+        if prediction_type not in ("v_prediction", "sample"):
+            raise ValueError(f"prediction_type={prediction_type!r} must be 'v_prediction' (AVDC's) or 'sample'")
+        self.prediction_type = prediction_type
         # differences of two frames in [-1, 1] lie in [-2, 2]
         self.noise_scheduler = DDPMScheduler(
-            num_train_timesteps=num_train_timesteps, beta_schedule="squaredcos_cap_v2", prediction_type="v_prediction", clip_sample=True,
+            num_train_timesteps=num_train_timesteps, beta_schedule="squaredcos_cap_v2", prediction_type=prediction_type, clip_sample=True,
             clip_sample_range=2.0 if self.residual else 1.0,
         )
         # "trailing" spacing starts sampling at the last training step (t = 99), where the cosine
@@ -147,7 +157,8 @@ class AVDCVideoModel(nn.Module, VideoModel):
             raise ValueError(f"loss_weighting={loss_weighting!r} must be 'min_snr' or 'truncated_min_snr'")
         x0_weight = snr.clamp(max=5.0) if loss_weighting == "min_snr" else snr.clamp(min=1.0, max=5.0)
         self.loss_weighting = loss_weighting
-        self.register_buffer("loss_weight", x0_weight / (snr + 1), persistent=False)
+        # the error of a v prediction is sqrt(snr + 1) times that of the x0 it implies
+        self.register_buffer("loss_weight", x0_weight / (snr + 1) if prediction_type == "v_prediction" else x0_weight, persistent=False)
 
     # -- pieces -----------------------------------------------------------------------------------
     def _check_steps(self, steps: int) -> int:
@@ -194,7 +205,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         noise = torch.randn_like(x0)
         steps = torch.randint(0, self.noise_scheduler.config.num_train_timesteps, (b,), device=x0.device)
         noisy = self.noise_scheduler.add_noise(x0, noise, steps)
-        target = self.noise_scheduler.get_velocity(x0, noise, steps)
+        target = self.noise_scheduler.get_velocity(x0, noise, steps) if self.prediction_type == "v_prediction" else x0
         error = (self._denoise(noisy, cond, steps, text) - target).pow(2).mean(dim=(1, 2, 3))
         return (error * self.loss_weight[steps]).mean()
 

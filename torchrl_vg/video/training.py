@@ -147,9 +147,9 @@ def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.
     ckpt, config = _read_checkpoint(path)
     step = int(ckpt["step"])
     if (config != model.net.config or tuple(ckpt["image_size"]) != tuple(model.image_size) or ckpt["num_frames"] != model.num_frames
-            or ckpt.get("residual", False) != model.residual):
+            or _options(ckpt) != _options(model)):
         changed = [f.name for f in dataclasses.fields(config) if getattr(config, f.name) != getattr(model.net.config, f.name)]
-        changed += ["residual"] * (ckpt.get("residual", False) != model.residual)
+        changed += [k for k, v in _options(ckpt).items() if v != _options(model)[k]]
         raise ValueError(
             f"cannot resume from {path}: it holds another model ({', '.join(changed) or 'image_size/num_frames'} "
             "differ); use the same preset and sizes, another out_dir, or resume=False"
@@ -168,6 +168,13 @@ def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.
     else:
         torch.manual_seed(seed + step)
     return step
+
+
+def _options(source: AVDCVideoModel | dict) -> dict:
+    """The diffusion options a checkpoint records (those written before them had the defaults)."""
+    if isinstance(source, dict):
+        return {"residual": source.get("residual", False), "prediction_type": source.get("prediction_type", "v_prediction")}
+    return {"residual": source.residual, "prediction_type": source.prediction_type}
 
 
 def _read_checkpoint(file: Path) -> tuple[dict, AVDCUnetConfig]:
@@ -227,7 +234,7 @@ def save_video_model(
             "config": dataclasses.asdict(model.net.config),
             "image_size": list(model.image_size),
             "num_frames": model.num_frames,
-            "residual": model.residual,
+            **_options(model),
             "step": step,
             "model": model.state_dict(),
             "ema": ema.module.state_dict(),
@@ -255,8 +262,7 @@ def load_video_model(path: str | Path, *, text_encoder=None, use_ema: bool = Tru
     if not file.is_file():
         raise FileNotFoundError(f"no video model checkpoint at {file}; train one with examples/train_video_model.py")
     ckpt, config = _read_checkpoint(file)
-    # checkpoints written before the residual option diffused the frames themselves
     model = AVDCVideoModel(config, image_size=tuple(ckpt["image_size"]), num_frames=ckpt["num_frames"], text_encoder=text_encoder,
-                           residual=ckpt.get("residual", False), **kwargs)
+                           **_options(ckpt), **kwargs)
     model.load_state_dict(ckpt["ema" if use_ema else "model"])
     return model.eval()
