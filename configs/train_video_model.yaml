@@ -15,8 +15,10 @@ model:                      # torchrl_vg.video.AVDCVideoModel
   preset: small
   num_frames: 7
   num_inference_steps: 10
-  residual: false           # diffuse differences from the start frame instead of the frames
-  prediction_type: v_prediction   # what the network predicts: v_prediction (AVDC's) | sample (the frames)
+  # the small preset on a CPU: predict the differences from the start frame, not v (AVDC's: residual
+  # false, v_prediction), which gives clean plans within the hour (see AVDCVideoModel's residual=)
+  residual: true            # diffuse differences from the start frame instead of the frames
+  prediction_type: sample   # what the network predicts: v_prediction (AVDC's) | sample (the frames / differences)
 
 train:                      # torchrl_vg.video.training.train_video_model
   steps: 100000

@@ -5,7 +5,9 @@ start frame; the text embedding joins the step embedding. Diffusion follows AVDC
 schedule (diffusers' ``squaredcos_cap_v2``), v-prediction, min-SNR(5) loss weights (floored at 1,
 see ``loss_weighting``), targets in
 [-1, 1] and the start frame in [0, 1] (as AVDC feeds it, so that its checkpoint works unchanged),
-10 % text dropout for classifier-free guidance; DDIM sampling from diffusers.
+10 % text dropout for classifier-free guidance; DDIM sampling from diffusers. Two options leave
+AVDC's recipe for small CPU budgets (``residual=True, prediction_type="sample"``: the network predicts
+the future frames' differences from the start frame), which the CPU configs use.
 """
 
 from __future__ import annotations
