@@ -89,7 +89,7 @@ presets:
     video.minutes: 60
     video.lr: 0.0003
     video.residual: true            # a CPU hour: predicting the differences from the start frame, not v,
-    video.prediction_type: sample   #   gives a clean plan (loss 0.027 after 629 steps vs 2,316 for AVDC's v)
+    video.prediction_type: sample   #   gives clean plans (loss 0.026 after 741 steps vs 2,316 with AVDC's v)
     explore.n_random_init: 100
     explore.n_random_extra: 5
     explore.random_every: 250

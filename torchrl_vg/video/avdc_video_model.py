@@ -93,6 +93,9 @@ class AVDCVideoModel(nn.Module, VideoModel):
             the step; a small network does that badly for thousands of steps and leaks the input
             noise into its high-noise predictions, which fix a plan's layout. ``"sample"`` has one
             target at every step. Training weights its error with the same ``loss_weighting``.
+            Measured (``small``, door-open, 64x64; x0 error at t = 99 / 39 / 9): v on the frames
+            after 2,316 steps 0.041 / 0.014 / 0.005; ``residual`` + ``"sample"`` after 2,800 steps
+            0.023 / 0.009 / 0.005, and its plans are free of the v model's pixel noise.
 
     Examples:
         >>> import torch
