@@ -210,6 +210,10 @@ def test_residual_model_diffuses_the_differences_from_the_start_frame(tmp_path, 
     assert (plan.int() - still.int()).abs().max() <= 1
     assert (frames.generate(start, ["a", "b"]).int() - 128).abs().max() <= 1
     assert residual.loss(still, start, ["a", "b"]) < 1e-6 < frames.loss(still, start, ["a", "b"])
+    # the per-step diagnostic: exact for the residual model, the copy of the start frame costs nothing here
+    assert max(residual.denoising_error(still, start, ["a", "b"], [0, 50, 99]).values()) < 1e-4
+    assert min(frames.denoising_error(still, start, ["a", "b"], [0, 50, 99]).values()) > 0.01
+    assert AVDCVideoModel.copy_error(still, start) == 0.0
     # the option travels with the checkpoint, and resuming it as a frames model is refused
     ep = ExpertEpisode(torch.randint(0, 255, (6, 3, 16, 16), dtype=torch.uint8), "door-open-v3", "open the door")
     kwargs = dict(batch_size=2, sample_every=100, ckpt_every=100, progress=False)

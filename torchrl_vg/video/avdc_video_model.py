@@ -214,6 +214,54 @@ class AVDCVideoModel(nn.Module, VideoModel):
         error = (self._denoise(noisy, cond, steps, text) - target).pow(2).mean(dim=(1, 2, 3))
         return (error * self.loss_weight[steps]).mean()
 
+    @torch.no_grad()
+    def denoising_error(
+        self, frames: torch.Tensor, start: torch.Tensor, tasks: Sequence[str], steps: Sequence[int], *, generator: torch.Generator | None = None
+    ) -> dict[int, float]:
+        """Mean squared error (in [-1, 1] units) of the frames the network predicts from ``frames``
+        noised to each of ``steps``, whatever it predicts (v or the sample, frames or differences).
+
+        The reference is :meth:`copy_error`, the error of repeating the start frame: a network
+        that does worse at high noise fixes a poor layout for every plan it samples.
+
+        Examples:
+            >>> import torch
+            >>> model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=lambda t: torch.ones(len(t), 1, 384))
+            >>> clip = torch.randint(0, 256, (2, 2, 3, 8, 8), dtype=torch.uint8)
+            >>> sorted(model.denoising_error(clip, clip[:, 0], ["open the door"] * 2, [0, 99]))
+            [0, 99]
+        """
+        self._check_frames(frames, "frames")
+        self._check_frames(start, "start")
+        b, n = frames.shape[:2]
+        device = self.loss_weight.device
+        full = frames.to(device).float().div(127.5).sub(1).reshape(b, 3 * n, *self.image_size)
+        cond = start.to(device).float().div(255)
+        base = cond.mul(2).sub(1).repeat(1, n, 1, 1) if self.residual else torch.zeros_like(full)
+        text = self.embed_text(tasks)
+        errors = {}
+        for t in steps:
+            step = torch.full((b,), int(t), device=device)
+            noise = torch.randn(full.shape, generator=generator).to(device)
+            noisy = self.noise_scheduler.add_noise(full - base, noise, step)
+            out = self._denoise(noisy, cond, step, text)
+            alpha = self.noise_scheduler.alphas_cumprod[int(t)]
+            x0 = out if self.prediction_type == "sample" else alpha.sqrt() * noisy - (1 - alpha).sqrt() * out
+            errors[int(t)] = (x0 + base).clamp(-1, 1).sub(full).pow(2).mean().item()
+        return errors
+
+    @staticmethod
+    def copy_error(frames: torch.Tensor, start: torch.Tensor) -> float:
+        """Mean squared error (in [-1, 1] units) of a plan that repeats the start frame.
+
+        Examples:
+            >>> import torch
+            >>> start = torch.zeros(1, 3, 8, 8, dtype=torch.uint8)
+            >>> AVDCVideoModel.copy_error(start[:, None].expand(-1, 2, -1, -1, -1), start)
+            0.0
+        """
+        return (frames.float() - start.float().unsqueeze(1)).div(127.5).pow(2).mean().item()
+
     # -- the VideoModel interface ------------------------------------------------------------------
     @torch.no_grad()
     def generate(

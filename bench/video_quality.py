@@ -1,0 +1,64 @@
+"""How well a trained video model denoises, per noise level, against copying the start frame.
+
+    python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
+        [--demos runs/video_model_door_open/demos] [--clips 16] [--held-out 2] [--grid docs/plans.png]
+
+For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
+predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
+that repeats the start frame (the same clips, the same noise for every model). At t = 99 a model has
+nothing but the start frame and the text: an error above the copy's means it has not yet learned
+the layout its plans start from. With ``--held-out N`` it also records N expert demos from layouts
+the demos did not have (seed 4242) and writes a grid (real frames, then each model's plan from the
+same first frame) to ``--grid``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+
+import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
+from torchrl_vg.data import load_expert_episodes, record_expert_episodes
+from torchrl_vg.media import save_image_grid
+from torchrl_vg.video.training import load_video_model, sample_clips
+
+STEPS = (0, 9, 19, 39, 59, 79, 99)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("checkpoints", nargs="+", type=Path)
+    parser.add_argument("--demos", type=Path, default=None, help="demo folder (default: the first checkpoint's demos/)")
+    parser.add_argument("--task", default="door-open-v3")
+    parser.add_argument("--clips", type=int, default=16)
+    parser.add_argument("--held-out", type=int, default=0)
+    parser.add_argument("--grid", type=Path, default=Path("runs/video_quality.png"))
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
+    models = [load_video_model(path) for path in args.checkpoints]
+    start, frames, tasks = sample_clips(demos, args.clips, models[0].num_frames, shift=0, generator=torch.Generator().manual_seed(0))
+    print(f"{args.clips} clips of {args.task}; x0 MSE per noise level (copying the start frame: {models[0].copy_error(frames, start):.4f})")
+    print(f"{'checkpoint':<72}" + "".join(f"{'t=' + str(t):>9}" for t in STEPS))
+    for path, model in zip(args.checkpoints, models):
+        errors = model.denoising_error(frames, start, tasks, STEPS, generator=torch.Generator().manual_seed(1))
+        name = f"{path.parent.name}/{path.name} ({'residual ' if model.residual else ''}{model.prediction_type})"
+        print(f"{name:<72}" + "".join(f"{errors[t]:>9.4f}" for t in STEPS))
+    if args.held_out:
+        held = record_expert_episodes(args.task, args.held_out, image_size=models[0].image_size, seed=4242, progress=False).episodes
+        rows = []
+        for ep in held:
+            real = ep.frames[torch.linspace(0, ep.frames.shape[0] - 1, models[0].num_frames + 1).round().long()]
+            rows.append(real)
+            for model in models:
+                plan = model.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0))[0]
+                rows.append(torch.cat([real[:1], plan]))
+        print(f"grid (per held-out layout: real, then {', '.join(p.parent.name for p in args.checkpoints)}): "
+              f"{save_image_grid(rows, args.grid, scale=2)}")
+
+
+if __name__ == "__main__":
+    main()
