@@ -22,7 +22,7 @@ import torch
 import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.media import save_image_grid
-from torchrl_vg.video.training import load_video_model, sample_clips
+from torchrl_vg.video.training import episode_keyframes, load_video_model, sample_clips
 
 STEPS = (0, 9, 19, 39, 59, 79, 99)
 
@@ -51,7 +51,7 @@ def main() -> None:
         held = record_expert_episodes(args.task, args.held_out, image_size=models[0].image_size, seed=4242, progress=False).episodes
         rows = []
         for ep in held:
-            real = ep.frames[torch.linspace(0, ep.frames.shape[0] - 1, models[0].num_frames + 1).round().long()]
+            real = episode_keyframes(ep, models[0].num_frames)
             rows.append(real)
             for model in models:
                 plan = model.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0))[0]

@@ -191,6 +191,11 @@ class AVDCVideoModel(nn.Module, VideoModel):
         if frames.dtype != torch.uint8 or frames.shape[-3] != 3 or tuple(frames.shape[-2:]) != self.image_size:
             raise ValueError(f"{name} must be uint8 [..., 3, {self.image_size[0]}, {self.image_size[1]}], got {frames.dtype} {tuple(frames.shape)}")
 
+    def _base(self, start: torch.Tensor, n: int) -> torch.Tensor | float:
+        """What the diffused frames are relative to: the start frame repeated ``n`` times in [-1, 1]
+        (``residual``), else 0."""
+        return start.float().div(127.5).sub(1).repeat(1, n, 1, 1) if self.residual else 0.0
+
     def _denoise(self, noisy: torch.Tensor, start: torch.Tensor, t: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([noisy, start], dim=1), t, text)
 
@@ -199,9 +204,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         self._check_frames(frames, "frames")
         self._check_frames(start, "start")
         b, t = frames.shape[:2]
-        x0 = frames.float().div(127.5).sub(1).reshape(b, 3 * t, *self.image_size)
-        if self.residual:
-            x0 = x0 - start.float().div(127.5).sub(1).repeat(1, t, 1, 1)
+        x0 = frames.float().div(127.5).sub(1).reshape(b, 3 * t, *self.image_size) - self._base(start, t)
         cond = start.float().div(255)
         text = self.embed_text(tasks)
         if self.training and self.cond_drop_prob > 0:
@@ -236,8 +239,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         b, n = frames.shape[:2]
         device = self.loss_weight.device
         full = frames.to(device).float().div(127.5).sub(1).reshape(b, 3 * n, *self.image_size)
-        cond = start.to(device).float().div(255)
-        base = cond.mul(2).sub(1).repeat(1, n, 1, 1) if self.residual else torch.zeros_like(full)
+        cond, base = start.to(device).float().div(255), self._base(start.to(device), n)
         text = self.embed_text(tasks)
         errors = {}
         for t in steps:
@@ -291,9 +293,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
             # AVDC's DDIM re-derives the noise from the clipped x0 prediction; diffusers does that
             # with use_clipped_model_output (its default keeps the unclipped noise)
             sample = self._sampler.step(out, t, sample, generator=generator, use_clipped_model_output=True).prev_sample
-        if self.residual:
-            sample = sample + cond.mul(2).sub(1).repeat(1, n, 1, 1)
-        frames = sample.clamp(-1, 1).add(1).mul(127.5).round().to(torch.uint8)
+        frames = (sample + self._base(pixels.to(device), n)).clamp(-1, 1).add(1).mul(127.5).round().to(torch.uint8)
         return frames.reshape(b, n, 3, *self.image_size).to(pixels.device)
 
     # -- AVDC's released weights ------------------------------------------------------------------

@@ -42,10 +42,8 @@ def sample_clips(
     starts, clips, tasks = [], [], []
     for _ in range(batch_size):
         ep = episodes[int(torch.randint(len(episodes), (1,), generator=generator))]
-        last = ep.frames.shape[0] - 1
-        s = int(torch.randint(max(last, 1), (1,), generator=generator))
-        idx = torch.linspace(s, last, num_frames + 1).round().long()
-        clip = ep.frames[idx]
+        s = int(torch.randint(max(ep.frames.shape[0] - 1, 1), (1,), generator=generator))
+        clip = episode_keyframes(ep, num_frames, s)
         if shift:
             h, w = clip.shape[-2:]
             padded = F.pad(clip.float(), (shift,) * 4, mode="replicate")
@@ -55,6 +53,19 @@ def sample_clips(
         clips.append(clip[1:])
         tasks.append(ep.task_text)
     return torch.stack(starts), torch.stack(clips), tasks
+
+
+def episode_keyframes(episode: ExpertEpisode, num_frames: int, start: int = 0) -> torch.Tensor:
+    """Frame ``start`` of ``episode`` and ``num_frames`` frames spaced uniformly from it to the last
+    (the success frame): uint8 ``[num_frames + 1, 3, H, W]``, a start frame and its real plan.
+
+    Examples:
+        >>> import torch
+        >>> ep = ExpertEpisode(torch.arange(9, dtype=torch.uint8).view(9, 1, 1, 1).expand(9, 3, 2, 2).contiguous(), "t", "task")
+        >>> episode_keyframes(ep, 4)[:, 0, 0, 0].tolist()
+        [0, 2, 4, 6, 8]
+    """
+    return episode.frames[torch.linspace(start, episode.frames.shape[0] - 1, num_frames + 1).round().long()]
 
 
 def train_video_model(
@@ -203,8 +214,7 @@ def write_sample_grid(model: AVDCVideoModel, episode: ExpertEpisode, path: Path,
     """
     was_training = model.training
     model.eval()
-    last = episode.frames.shape[0] - 1
-    real = episode.frames[torch.linspace(0, last, model.num_frames + 1).round().long()]
+    real = episode_keyframes(episode, model.num_frames)
     plan = model.generate(real[:1], [episode.task_text], generator=torch.Generator().manual_seed(seed))[0]
     model.train(was_training)
     return save_image_grid([real, torch.cat([real[:1], plan])], path, scale=2)
