@@ -57,6 +57,32 @@ def test_factorised_conv_is_a_per_frame_conv_then_a_per_pixel_temporal_conv(kern
     torch.testing.assert_close(conv(x), frames, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.parametrize("part", ["noisy", "start"])
+def test_patches_fold_each_frames_pixels_into_channels_and_back(part):
+    """With ``patch_size`` 2 the inner UNet sees [B, 2 * 3 * 4, F, H / 2, W / 2]; an inner UNet that
+    returns its noisy (or start) channels must give back the noisy frames (or the start frame) exactly."""
+    import dataclasses
+
+    net = AVDCUnet(dataclasses.replace(TINY, patch_size=2))
+    assert net.downsampling == 4
+    seen = []
+
+    def inner(h, t, text):
+        seen.append(tuple(h.shape))
+        return h[:, :12] if part == "noisy" else h[:, 12:]
+
+    net.unet.forward = inner
+    x = torch.randn(2, 3 * 5 + 3, 16, 16)
+    out = net(x, torch.tensor([0, 1]), torch.zeros(2, 1, 8))
+    assert seen == [(2, 24, 5, 8, 8)]
+    want = x[:, :15] if part == "noisy" else x[:, 15:].repeat(1, 5, 1, 1)
+    assert torch.equal(out, want)
+    with pytest.raises(ValueError, match="patch_size=0"):
+        AVDCUnet(dataclasses.replace(TINY, patch_size=0))
+    with pytest.raises(ValueError, match="divisible by 4"):
+        AVDCVideoModel(dataclasses.replace(TINY, patch_size=2), image_size=18, num_frames=3, text_encoder=text8)
+
+
 def test_avdc_checkpoint_loader_takes_the_ema_weights(tmp_path):
     online, ema = AVDCUnet(TINY), AVDCUnet(TINY)
     _avdc_format_checkpoint(tmp_path / "model-24.pt", online, ema)

@@ -39,6 +39,11 @@ class AVDCUnetConfig:
     perceiver_dim_head: int = 64
     max_text_len: int = 512
     dropout: float = 0.0
+    # not AVDC's (1 keeps its parameters): fold each p x p pixel patch into channels before the first
+    # convolution and unfold after the last, so that the UNet runs at H / p x W / p. For the same
+    # compute it affords p times wider layers: on a CPU the full-resolution convolutions of a narrow
+    # UNet cost most of a step and learn least.
+    patch_size: int = 1
 
 
 class GainLayerNorm(nn.Module):
@@ -311,16 +316,21 @@ class AVDCUnet(nn.Module):
     def __init__(self, config: AVDCUnetConfig | None = None) -> None:
         super().__init__()
         self.config = config or AVDCUnetConfig()
-        self.unet = _UNetModel(self.config)
-        self.downsampling = 2 ** (len(self.config.channel_mult) - 1)
+        p = self.config.patch_size
+        if not (isinstance(p, int) and p >= 1):
+            raise ValueError(f"patch_size={p!r} must be a positive int (1: AVDC's)")
+        self.unet = _UNetModel(self.config, in_channels=6 * p * p, out_channels=3 * p * p)
+        self.downsampling = p * 2 ** (len(self.config.channel_mult) - 1)
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
         b, c, h, w = x.shape
         frames = c // 3 - 1
-        noisy = x[:, : 3 * frames].reshape(b, frames, 3, h, w).transpose(1, 2)
-        start = x[:, 3 * frames :].unsqueeze(2).expand(-1, -1, frames, -1, -1)
+        p = self.config.patch_size
+        # [B, 3 * F, H, W] -> [B, 3 * p * p, F, H / p, W / p] (an identity for p = 1)
+        noisy = F.pixel_unshuffle(x[:, : 3 * frames], p).reshape(b, frames, 3 * p * p, h // p, w // p).transpose(1, 2)
+        start = F.pixel_unshuffle(x[:, 3 * frames :], p).unsqueeze(2).expand(-1, -1, frames, -1, -1)
         out = self.unet(torch.cat([noisy, start], dim=1), t, text)
-        return out.transpose(1, 2).reshape(b, 3 * frames, h, w)
+        return F.pixel_shuffle(out.transpose(1, 2).reshape(b, frames * 3 * p * p, h // p, w // p), p)
 
 
 def unetmw_keys_and_shapes(module: nn.Module) -> Sequence[tuple[str, tuple[int, ...]]]:

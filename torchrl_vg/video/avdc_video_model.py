@@ -50,6 +50,12 @@ PRESETS: dict[str, AVDCUnetConfig] = {
     ),
 }
 
+# CPU, 64x64: "small" run at 32x32 on 2x2 pixel patches, twice as wide (7.5M parameters) and faster
+# per step than "small" (2.1 vs 2.9 s per step of 8 clips on one core)
+PRESETS["small_p2"] = dataclasses.replace(
+    PRESETS["small"], patch_size=2, model_channels=32, attention_resolutions=(4,), num_head_channels=32,
+)
+
 # tests and examples: the small preset with one level and no attention (1.9M parameters, most in the
 # text projections; a fraction of a second per step at 8x8)
 PRESETS["tiny"] = dataclasses.replace(
@@ -137,7 +143,10 @@ class AVDCVideoModel(nn.Module, VideoModel):
         self.image_size = as_image_size(image_size)
         factor = self.net.downsampling
         if any(s % factor for s in self.image_size):
-            raise ValueError(f"image_size={self.image_size} must be divisible by {factor} (the UNet halves it {len(config.channel_mult) - 1} times)")
+            raise ValueError(
+                f"image_size={self.image_size} must be divisible by {factor} (patches of {config.patch_size}, then the UNet "
+                f"halves it {len(config.channel_mult) - 1} times)"
+            )
         if not (isinstance(num_frames, int) and num_frames >= 1):
             raise ValueError(f"num_frames={num_frames!r} must be a positive int")
         self.num_frames = num_frames
