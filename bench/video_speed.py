@@ -5,13 +5,14 @@ the small preset are timed end to end; for the 201M-parameter avdc preset a 100-
 tens of minutes on this CPU, so its figures are extrapolated from timed denoiser passes
 (steps x pass time; the small preset's two columns show how close that extrapolation is).
 
-    python bench/video_speed.py [--presets small avdc] [--steps 10 25 100] [--batches 1 8] [--threads 2]
+    python bench/video_speed.py [--presets small small_p2 avdc] [--steps 10 25 100] [--batches 1 8] [--threads 2]
     python bench/video_speed.py --train [--threads 1]   # a small-preset train step: ours vs transposing convs
 
 ``--train`` times one training step (loss and backward, 8 clips of 7 frames at 64x64) of the small
 preset with the library's factorised convolution (applied to ``[B, C, F, H, W]`` directly) and with
 the straightforward version that transposes frames into the batch and pixels into the batch around
-its Conv2d and Conv1d, alternating the two in one run; prints both and their ratio.
+its Conv2d and Conv1d, alternating the two in one run; prints both and their ratio; then the same
+step of ``small_p2`` (the UNet on 2x2 pixel patches, twice as wide) and its speed relative to small's.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from torchrl_vg.video import AVDCVideoModel
 from torchrl_vg.video import avdc_unet
 from torchrl_vg.video.avdc_video_model import PRESETS
 
-SIZES = {"small": 64, "avdc": 128}
+SIZES = {"small": 64, "small_p2": 64, "avdc": 128}
 
 
 def transposing_conv_forward(self: avdc_unet.Conv3d, x: torch.Tensor) -> torch.Tensor:
@@ -58,6 +59,10 @@ def bench_train_step(repeats: int) -> None:
         avdc_unet.Conv3d.forward = ours
     a, b = min(times["ours"]), min(times["transposing"])
     print(f"small-preset train step (8 clips x 7 frames, 64x64): ours {a:.3f} s, transposing {b:.3f} s, speed-up {b / a:.2f}x")
+    patched = AVDCVideoModel("small_p2", image_size=64, text_encoder=lambda texts: torch.zeros(len(texts), 1, 384))
+    p = min(median_seconds(lambda: patched.loss(frames, start, ["open the door"] * 8).backward(), 1) for _ in range(repeats))
+    sizes = ", ".join(f"{n} {sum(q.numel() for q in m.parameters()) / 1e6:.1f}M" for n, m in (("small", model), ("small_p2", patched)))
+    print(f"small_p2 train step (2x2 patches, twice as wide; {sizes} parameters): {p:.3f} s, {a / p:.2f}x the speed of small's")
 
 
 def main() -> None:
@@ -67,7 +72,7 @@ def main() -> None:
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 8])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--train", action="store_true", help="time a small-preset train step instead")
+    parser.add_argument("--train", action="store_true", help="time a train step of small (two conv layouts) and small_p2 instead")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     if args.train:

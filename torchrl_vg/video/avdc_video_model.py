@@ -70,7 +70,8 @@ class AVDCVideoModel(nn.Module, VideoModel):
     """Imagines ``num_frames`` future frames from a start frame and a task text.
 
     Args:
-        preset: ``"avdc"`` (AVDC's sizes and parameter names), ``"small"`` (CPU), ``"tiny"`` (tests
+        preset: ``"avdc"`` (AVDC's sizes and parameter names), ``"small"`` (CPU), ``"small_p2"``
+            (CPU: ``small`` on 2x2 pixel patches, twice as wide and faster per step), ``"tiny"`` (tests
             and examples), or a config.
 
     Keyword Args:
