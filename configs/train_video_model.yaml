@@ -27,4 +27,5 @@ train:                      # torchrl_vg.video.training.train_video_model
   lr: 0.0003                # AVDC: 1e-4 over 60k steps; a CPU budget of ~2k steps needs more
   sample_every: 250
   ckpt_every: 500
+  first_frame_prob: 0.0     # share of clips that start at a demo's first frame (plans start there); 0: uniform starts
   resume: false             # continue from run.out_dir/video_model.pt when it is there (steps: the total)

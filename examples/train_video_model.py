@@ -49,6 +49,7 @@ def main(argv: list[str]) -> None:
         sample_every=t["sample_every"],
         ckpt_every=t["ckpt_every"],
         seed=cfg["run"]["seed"],
+        first_frame_prob=t["first_frame_prob"],
         resume=t["resume"],
     )
     log.info("done: %s; checkpoint %s, grid %s", stats, (out / "video_model.pt").resolve(), (out / "generated_vs_real.png").resolve())

@@ -171,6 +171,21 @@ def test_tiny_model_overfits_one_clip():
     assert sample_after < 0.7 * sample_before, (sample_before, sample_after)
 
 
+def test_first_frame_prob_starts_that_share_of_clips_at_the_reset_frame(tmp_path):
+    frames = torch.arange(40, dtype=torch.uint8).view(40, 1, 1, 1).expand(40, 3, 8, 8).contiguous()
+    ep = ExpertEpisode(frames, "door-open-v3", "open the door")
+    g = lambda: torch.Generator().manual_seed(0)  # noqa: E731
+    uniform, _, _ = sample_clips([ep], 400, 3, shift=0, generator=g())
+    assert torch.equal(uniform, sample_clips([ep], 400, 3, shift=0, first_frame_prob=0.0, generator=g())[0])
+    assert (uniform[:, 0, 0, 0] == 0).float().mean() < 0.1  # a uniform start is rarely the first frame
+    always, clips, _ = sample_clips([ep], 50, 3, shift=0, first_frame_prob=1.0, generator=g())
+    assert (always == 0).all() and (clips[:, -1] == 39).all()
+    half, _, _ = sample_clips([ep], 400, 3, shift=0, first_frame_prob=0.5, generator=g())
+    assert 0.4 < (half[:, 0, 0, 0] == 0).float().mean() < 0.65
+    with pytest.raises(ValueError, match="first_frame_prob=1.5"):
+        train_video_model(tiny(), [ep], steps=1, out_dir=tmp_path, first_frame_prob=1.5, progress=False)
+
+
 def test_clips_end_at_the_episode_end_and_training_writes_its_outputs(tmp_path):
     frames = torch.arange(12, dtype=torch.uint8).view(12, 1, 1, 1).expand(12, 3, 16, 16).contiguous()
     ep = ExpertEpisode(frames * 20, "door-open-v3", "open the door")

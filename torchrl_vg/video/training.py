@@ -28,9 +28,20 @@ logger = logging.getLogger(__name__)
 
 
 def sample_clips(
-    episodes: Sequence[ExpertEpisode], batch_size: int, num_frames: int, *, shift: int = 4, generator: torch.Generator | None = None
+    episodes: Sequence[ExpertEpisode],
+    batch_size: int,
+    num_frames: int,
+    *,
+    shift: int = 4,
+    first_frame_prob: float = 0.0,
+    generator: torch.Generator | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
     """``(start [B, 3, H, W], frames [B, T, 3, H, W], tasks)`` uint8 clips from random demos.
+
+    A clip starts at a uniformly drawn frame of its episode, or, with probability
+    ``first_frame_prob``, at the episode's first frame (the reset frame, which every evaluation
+    episode and every video-guided rollout plans from first; a uniform draw starts there once in
+    ~80 clips of a door-open demo).
 
     Examples:
         >>> import torch
@@ -43,6 +54,8 @@ def sample_clips(
     for _ in range(batch_size):
         ep = episodes[int(torch.randint(len(episodes), (1,), generator=generator))]
         s = int(torch.randint(max(ep.frames.shape[0] - 1, 1), (1,), generator=generator))
+        if first_frame_prob and float(torch.rand((), generator=generator)) < first_frame_prob:
+            s = 0  # drawn only when asked, so that the default keeps the clip stream of older runs
         clip = episode_keyframes(ep, num_frames, s)
         if shift:
             h, w = clip.shape[-2:]
@@ -80,6 +93,7 @@ def train_video_model(
     sample_every: int = 250,
     ckpt_every: int = 500,
     seed: int = 0,
+    first_frame_prob: float = 0.0,
     resume: bool = False,
     progress: bool = True,
 ) -> dict:
@@ -91,7 +105,8 @@ def train_video_model(
     EMA model's plan, from the first frame of a demo) every ``sample_every`` steps. With
     ``resume=True``, a ``video_model.pt`` already in ``out_dir`` is continued from its step (weights,
     EMA, optimiser and random states as they were, ``lr`` as given now: the same weights as one
-    uninterrupted run); without one, training starts afresh.
+    uninterrupted run); without one, training starts afresh. ``first_frame_prob``: see
+    :func:`sample_clips` (the share of clips that start at an episode's first frame).
 
     Raises:
         ValueError: no episodes, or ``resume=True`` on a checkpoint of another architecture.
@@ -111,6 +126,8 @@ def train_video_model(
     """
     if not episodes:
         raise ValueError("no demo episodes to train on: record some with record_expert_episodes")
+    if not 0.0 <= first_frame_prob <= 1.0:
+        raise ValueError(f"first_frame_prob={first_frame_prob!r} must be in [0, 1]")
     out = Path(out_dir)
     (out / "samples").mkdir(parents=True, exist_ok=True)
     generator = torch.Generator().manual_seed(seed)
@@ -128,7 +145,7 @@ def train_video_model(
     bar = tqdm(total=steps, initial=step, desc="video model", disable=not progress)
     try:
         while step < steps and (time_budget_s is None or time.perf_counter() - start_time < time_budget_s):
-            start, frames, tasks = sample_clips(episodes, batch_size, model.num_frames, generator=generator)
+            start, frames, tasks = sample_clips(episodes, batch_size, model.num_frames, first_frame_prob=first_frame_prob, generator=generator)
             loss = model.loss(frames, start, tasks)
             opt.zero_grad()
             loss.backward()
