@@ -1,13 +1,14 @@
 """How well a trained video model denoises, per noise level, against copying the start frame.
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
-        [--demos runs/video_model_door_open/demos] [--clips 16] [--held-out 2] [--grid docs/plans.png]
+        [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
 that repeats the start frame (the same clips, the same noise for every model). At t = 99 a model has
 nothing but the start frame and the text: an error above the copy's means it has not yet learned
-the layout its plans start from. With ``--held-out N`` it also records N expert demos from layouts
+the layout its plans start from. Clips start at a random frame of a demo, or with ``--first-frame``
+at its first (the reset frame every evaluation episode plans from). With ``--held-out N`` it also records N expert demos from layouts
 the demos did not have (seed 4242) and writes a grid (real frames, then each model's plan from the
 same first frame) to ``--grid``.
 """
@@ -33,6 +34,7 @@ def main() -> None:
     parser.add_argument("--demos", type=Path, default=None, help="demo folder (default: the first checkpoint's demos/)")
     parser.add_argument("--task", default="door-open-v3")
     parser.add_argument("--clips", type=int, default=16)
+    parser.add_argument("--first-frame", action="store_true", help="clips start at the demos' first frame")
     parser.add_argument("--held-out", type=int, default=0)
     parser.add_argument("--grid", type=Path, default=Path("runs/video_quality.png"))
     parser.add_argument("--threads", type=int, default=1)
@@ -40,8 +42,9 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
     models = [load_video_model(path) for path in args.checkpoints]
-    start, frames, tasks = sample_clips(demos, args.clips, models[0].num_frames, shift=0, generator=torch.Generator().manual_seed(0))
-    print(f"{args.clips} clips of {args.task}; x0 MSE per noise level (copying the start frame: {models[0].copy_error(frames, start):.4f})")
+    start, frames, tasks = sample_clips(demos, args.clips, models[0].num_frames, shift=0, first_frame_prob=float(args.first_frame),
+                                        generator=torch.Generator().manual_seed(0))
+    print(f"{args.clips} clips of {args.task} from {'their first' if args.first_frame else 'a random'} frame; x0 MSE per noise level (copying the start frame: {models[0].copy_error(frames, start):.4f})")
     print(f"{'checkpoint':<72}" + "".join(f"{'t=' + str(t):>9}" for t in STEPS))
     for path, model in zip(args.checkpoints, models):
         errors = model.denoising_error(frames, start, tasks, STEPS, generator=torch.Generator().manual_seed(1))

@@ -25,9 +25,10 @@ demos:                    # torchrl_vg.data.record_expert_episodes (action-free,
 
 video:                    # the video model that plans subgoals
   model: trained          # trained (train one from the demos, cached) | oracle | path to our checkpoint | avdc:<path to AVDC's model-24.pt>
-  preset: avdc            # AVDCVideoModel preset when training one: avdc | small
+  preset: avdc            # AVDCVideoModel preset when training one: avdc | small | small_p2
   residual: false         # diffuse differences from the start frame (AVDCVideoModel residual=)
   prediction_type: v_prediction   # what its network predicts: v_prediction (AVDC) | sample
+  first_frame_prob: 0.0   # share of training clips that start at a demo's first frame (0: AVDC's uniform starts)
   minutes: 600            # training budget when training one
   batch_size: 8
   lr: 0.0001
@@ -85,7 +86,8 @@ presets:
   small:                  # CPU, 2 cores: about 1 h for the video model + 2 h for the policy
     env.image_size: 64
     policy.preset: small
-    video.preset: small
+    video.preset: small_p2          # small on 2x2 pixel patches: x0 error at t = 99 0.016 vs 0.023 after a CPU hour
+    video.first_frame_prob: 0.5     # plans start at the reset frame: its t = 99 error 0.0127 vs 0.0161 (5,650 steps)
     video.minutes: 60
     video.lr: 0.0003
     video.residual: true            # a CPU hour: predicting the differences from the start frame, not v,

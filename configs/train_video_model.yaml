@@ -12,7 +12,7 @@ demos:                      # torchrl_vg.data.record_expert_episodes (frames onl
   dir: null                 # a folder of saved demos to use instead of recording
 
 model:                      # torchrl_vg.video.AVDCVideoModel
-  preset: small
+  preset: small_p2          # small | small_p2 (small on 2x2 pixel patches, twice as wide: faster per step and lower error) | avdc
   num_frames: 7
   num_inference_steps: 10
   # the small preset on a CPU: predict the differences from the start frame, not v (AVDC's: residual
@@ -27,5 +27,5 @@ train:                      # torchrl_vg.video.training.train_video_model
   lr: 0.0003                # AVDC: 1e-4 over 60k steps; a CPU budget of ~2k steps needs more
   sample_every: 250
   ckpt_every: 500
-  first_frame_prob: 0.0     # share of clips that start at a demo's first frame (plans start there); 0: uniform starts
+  first_frame_prob: 0.5     # share of clips that start at a demo's first frame (plans start there); 0: uniform starts (AVDC's)
   resume: false             # continue from run.out_dir/video_model.pt when it is there (steps: the total)

@@ -64,7 +64,8 @@ def make_video_model(cfg: dict, out: Path):
         return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"])
     if choice != "trained":
         return load_video_model(choice, num_inference_steps=v["num_inference_steps"])
-    cached = Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}_{env['image_size']}px_{v['minutes']}min"
+    options = f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}"
+    cached = Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px_{v['minutes']}min"
     if (cached / "video_model.pt").exists():
         log.info("video model: reusing %s", cached / "video_model.pt")
         return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"])
@@ -83,7 +84,7 @@ def make_video_model(cfg: dict, out: Path):
     log.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
     train_video_model(
         model, demos.episodes, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"],
-        time_budget_s=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"],
+        time_budget_s=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"], first_frame_prob=v["first_frame_prob"],
     )
     return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"])
 
