@@ -8,9 +8,9 @@ predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside
 that repeats the start frame (the same clips, the same noise for every model). At t = 99 a model has
 nothing but the start frame and the text: an error above the copy's means it has not yet learned
 the layout its plans start from. Clips start at a random frame of a demo, or with ``--first-frame``
-at its first (the reset frame every evaluation episode plans from). With ``--held-out N`` it also records N expert demos from layouts
-the demos did not have (seed 4242) and writes a grid (real frames, then each model's plan from the
-same first frame) to ``--grid``.
+at its first (the reset frame every evaluation episode plans from). With ``--held-out N`` it also
+records N expert demos from layouts the demos did not have (seed 4242) and writes a grid (real
+frames, then each model's plan from the same first frame) to ``--grid``.
 """
 
 from __future__ import annotations

@@ -87,7 +87,7 @@ presets:
     env.image_size: 64
     policy.preset: small
     video.preset: small_p2          # small on 2x2 pixel patches: x0 error at t = 99 0.016 vs 0.023 after a CPU hour
-    video.first_frame_prob: 0.5     # plans start at the reset frame: its t = 99 error 0.0127 vs 0.0161 (5,650 steps)
+    video.first_frame_prob: 0.5     # plans start at the reset frame: its t = 99 error 0.0127 vs 0.0161 after 2 CPU hours
     video.minutes: 60
     video.lr: 0.0003
     video.residual: true            # a CPU hour: predicting the differences from the start frame, not v,
