@@ -19,6 +19,7 @@ model:                      # torchrl_vg.video.AVDCVideoModel
   # false, v_prediction), which gives clean plans within the hour (see AVDCVideoModel's residual=)
   residual: true            # diffuse differences from the start frame instead of the frames
   prediction_type: sample   # what the network predicts: v_prediction (AVDC's) | sample (the frames / differences)
+  precision: auto           # the UNet's forward: auto (bf16 where the CPU/GPU has it in hardware: ~2x on AMX CPUs) | bf16 | fp32
 
 train:                      # torchrl_vg.video.training.train_video_model
   steps: 100000
@@ -28,4 +29,5 @@ train:                      # torchrl_vg.video.training.train_video_model
   sample_every: 250
   ckpt_every: 500
   first_frame_prob: 0.5     # share of clips that start at a demo's first frame (plans start there); 0: uniform starts (AVDC's)
+  compile: auto             # torch.compile the UNet: auto (when a C++ compiler is there) | true | false; ~3 min once, then ~1.4x
   resume: false             # continue from run.out_dir/video_model.pt when it is there (steps: the total)

@@ -17,6 +17,7 @@ import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.config import load_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.video import AVDCVideoModel
+from torchrl_vg.acceleration import resolve_compile
 from torchrl_vg.video.training import train_video_model
 
 log = logging.getLogger("train_video_model")
@@ -35,7 +36,7 @@ def main(argv: list[str]) -> None:
     log.info("%d demos of %s (%d frames each on average)", len(demos), d["task"], sum(len(e) for e in demos) // max(len(demos), 1))
     m = cfg["model"]
     model = AVDCVideoModel(m["preset"], image_size=d["image_size"], num_frames=m["num_frames"], num_inference_steps=m["num_inference_steps"],
-                           residual=m["residual"], prediction_type=m["prediction_type"])
+                           residual=m["residual"], prediction_type=m["prediction_type"], precision=m["precision"])
     log.info("model %s: %.1fM parameters; training for at most %s min", m["preset"], sum(p.numel() for p in model.parameters()) / 1e6, cfg["train"]["minutes"])
     t = cfg["train"]
     stats = train_video_model(
@@ -51,6 +52,7 @@ def main(argv: list[str]) -> None:
         seed=cfg["run"]["seed"],
         first_frame_prob=t["first_frame_prob"],
         resume=t["resume"],
+        compile=resolve_compile(t["compile"]),
     )
     log.info("done: %s; checkpoint %s, grid %s", stats, (out / "video_model.pt").resolve(), (out / "generated_vs_real.png").resolve())
 

@@ -263,3 +263,29 @@ def test_residual_model_diffuses_the_differences_from_the_start_frame(tmp_path, 
     assert loaded.residual and loaded.prediction_type == prediction_type
     with pytest.raises(ValueError, match=r"another model \(residual differ"):
         train_video_model(tiny(prediction_type=prediction_type), [ep], steps=2, out_dir=tmp_path, resume=True, **kwargs)
+
+
+def test_bf16_precision_matches_fp32_and_keeps_float32_weights_and_outputs():
+    torch.manual_seed(0)
+    model = tiny(precision="fp32").eval()
+    # the zero-initialised output convs would make every output 0 in both precisions
+    for p in model.parameters():
+        p.data.normal_(0, 0.05)
+    noisy, cond = torch.randn(2, 9, 16, 16), torch.rand(2, 3, 16, 16)
+    step, text = torch.tensor([10, 90]), model.embed_text(["a", "b"])
+    with torch.no_grad():
+        ref = model._denoise(noisy, cond, step, text)
+        model.precision = "bf16"
+        out = model._denoise(noisy, cond, step, text)
+    assert out.dtype == torch.float32 and all(p.dtype == torch.float32 for p in model.parameters())
+    assert not torch.equal(out, ref)  # it did run in bf16 ...
+    assert (out - ref).abs().mean() < 0.02 * ref.abs().mean() + 1e-3, (out - ref).abs().mean()  # ... to bf16's precision
+    with pytest.raises(ValueError, match="precision='half' is unknown"):
+        tiny(precision="half")
+
+
+def test_compiling_the_unet_in_place_keeps_the_checkpoint_names():
+    model = tiny()
+    keys = list(model.state_dict())
+    model.net.compile()  # what train_video_model(compile=True) does; lazy: nothing is compiled before a call
+    assert list(model.state_dict()) == keys

@@ -23,6 +23,7 @@ from diffusers import DDIMScheduler, DDPMScheduler
 from torch import nn
 
 from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.acceleration import autocast, resolve_autocast_dtype
 from torchrl_vg.video.avdc_unet import AVDCUnet, AVDCUnetConfig
 from torchrl_vg.video.video_model import VideoModel
 
@@ -103,6 +104,11 @@ class AVDCVideoModel(nn.Module, VideoModel):
             Measured (``small``, door-open, 64x64; x0 error at t = 99 / 39 / 9): v on the frames
             after 2,316 steps 0.041 / 0.014 / 0.005; ``residual`` + ``"sample"`` after 2,800 steps
             0.023 / 0.009 / 0.005, and its plans are free of the v model's pixel noise.
+        precision: the UNet's forward pass: ``"fp32"``, ``"bf16"`` (autocast; the weights, the
+            loss and the sampler's arithmetic stay float32) or ``"auto"`` (default: bf16 where the
+            CPU or GPU runs it in hardware; see :mod:`torchrl_vg.acceleration`). Not stored in
+            checkpoints; settable later (``model.precision = "fp32"``). ``small_p2`` train step of
+            8 clips on one Sapphire Rapids core: 1.40 s in bf16 vs 2.97 s in fp32.
 
     Examples:
         >>> import torch
@@ -132,8 +138,11 @@ class AVDCVideoModel(nn.Module, VideoModel):
         loss_weighting: str = "truncated_min_snr",
         residual: bool = False,
         prediction_type: str = "v_prediction",
+        precision: str = "auto",
     ) -> None:
         super().__init__()
+        resolve_autocast_dtype(precision)  # checks the name
+        self.precision = precision
         if isinstance(preset, str):
             if preset not in PRESETS:
                 raise ValueError(f"preset={preset!r} is unknown; use one of {sorted(PRESETS)} or an AVDCUnetConfig")
@@ -207,7 +216,10 @@ class AVDCVideoModel(nn.Module, VideoModel):
         return start.float().div(127.5).sub(1).repeat(1, n, 1, 1) if self.residual else 0.0
 
     def _denoise(self, noisy: torch.Tensor, start: torch.Tensor, t: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([noisy, start], dim=1), t, text)
+        device = noisy.device
+        with autocast(device, resolve_autocast_dtype(self.precision, device)):
+            out = self.net(torch.cat([noisy, start], dim=1), t, text)
+        return out.float()
 
     def loss(self, frames: torch.Tensor, start: torch.Tensor, tasks: Sequence[str]) -> torch.Tensor:
         """The training loss for uint8 clips: ``frames`` ``[B, T, 3, H, W]`` after ``start`` ``[B, 3, H, W]``."""

@@ -95,6 +95,7 @@ def train_video_model(
     seed: int = 0,
     first_frame_prob: float = 0.0,
     resume: bool = False,
+    compile: bool = False,
     progress: bool = True,
 ) -> dict:
     """Trains ``model`` on the demos' frames; returns the final stats.
@@ -106,7 +107,10 @@ def train_video_model(
     ``resume=True``, a ``video_model.pt`` already in ``out_dir`` is continued from its step (weights,
     EMA, optimiser and random states as they were, ``lr`` as given now: the same weights as one
     uninterrupted run); without one, training starts afresh. ``first_frame_prob``: see
-    :func:`sample_clips` (the share of clips that start at an episode's first frame).
+    :func:`sample_clips` (the share of clips that start at an episode's first frame). ``compile``:
+    ``torch.compile`` the training network in place (state dict names unchanged; the EMA copy that
+    draws the sample grids stays eager): ``small_p2`` in bf16 on 2 cores, 0.54 vs ~0.76 s per step
+    after a compile of ~3 minutes (see :mod:`torchrl_vg.acceleration`).
 
     Raises:
         ValueError: no episodes, or ``resume=True`` on a checkpoint of another architecture.
@@ -141,6 +145,9 @@ def train_video_model(
             group["lr"] = lr
         logger.info("video model: resuming %s at step %d", out / "video_model.pt", step)
     model.train()
+    if compile:
+        logger.info("video model: compiling the UNet (minutes the first time; cached by torch for later runs)")
+        model.net.compile()  # in place, after the EMA copy: checkpoints keep their names, grids stay eager
     start_time, losses = time.perf_counter(), []
     bar = tqdm(total=steps, initial=step, desc="video model", disable=not progress)
     try:
