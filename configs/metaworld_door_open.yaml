@@ -33,6 +33,8 @@ video:                    # the video model that plans subgoals
   batch_size: 8
   lr: 0.0001
   num_inference_steps: 10 # DDIM steps per plan
+  precision: auto         # the UNet's forward: auto (bf16 where the CPU/GPU has it in hardware) | bf16 | fp32
+  compile: auto           # torch.compile the UNet when training one: auto (when a C++ compiler is there) | true | false
   cache_dir: runs/video_models   # trained video models are kept here and reused by later runs
 
 policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalConditionedMLPActor)
@@ -68,6 +70,7 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   ckpt_every: 5000        # updates between checkpoints
   log_every: 100
   minutes: null           # wall-time budget (bootstrap included); null: all the iterations
+  precision: auto         # the updates' forward: auto (bf16 where the CPU/GPU has it in hardware) | bf16 | fp32
 
 eval:                     # torchrl_vg.evaluation.evaluate
   n_episodes: 25

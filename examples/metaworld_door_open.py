@@ -37,6 +37,7 @@ from torchrl_vg.modules import ChunkedDiffusionActor, GoalConditionedMLPActor, P
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
 from torchrl_vg.trainers import VideoGuidedTrainer
 from torchrl_vg.video import AVDCVideoModel, OracleVideoModel
+from torchrl_vg.acceleration import resolve_compile
 from torchrl_vg.video.training import load_video_model, train_video_model
 
 log = logging.getLogger("metaworld_door_open")
@@ -61,14 +62,14 @@ def make_video_model(cfg: dict, out: Path):
     if choice == "oracle":
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
     if choice.startswith("avdc:"):
-        return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"])
+        return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     if choice != "trained":
-        return load_video_model(choice, num_inference_steps=v["num_inference_steps"])
+        return load_video_model(choice, num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     options = f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}"
     cached = Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px_{v['minutes']}min"
     if (cached / "video_model.pt").exists():
         log.info("video model: reusing %s", cached / "video_model.pt")
-        return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"])
+        return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     d = cfg["demos"]
     demo_dir = cached / "demos"
     if any(demo_dir.glob("*.npz")):
@@ -80,13 +81,14 @@ def make_video_model(cfg: dict, out: Path):
             seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"], out_dir=demo_dir,
         )
     model = AVDCVideoModel(v["preset"], image_size=env["image_size"], num_inference_steps=v["num_inference_steps"], residual=v["residual"],
-                           prediction_type=v["prediction_type"])
+                           prediction_type=v["prediction_type"], precision=v["precision"])
     log.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
     train_video_model(
         model, demos.episodes, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"],
         time_budget_s=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"], first_frame_prob=v["first_frame_prob"],
+        compile=resolve_compile(v["compile"]),
     )
-    return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"])
+    return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"], precision=v["precision"])
 
 
 def make_loggers(cfg: dict, out: Path) -> list:
@@ -196,7 +198,7 @@ def main(argv: list[str]) -> dict:
         loss_module, collector, buffer, ema, env_policy=env_policy, warm_start_steps=tr["warm_start_steps"], iterations=tr["iterations"],
         lr=tr["lr"], grad_clip=tr["grad_clip"], evaluate_fn=evaluate_fn, eval_every=tr["eval_every"], ckpt_every=tr["ckpt_every"],
         out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"],
-        time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"],
+        time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"], precision=tr["precision"],
     )
     if run["resume"] or run["eval_only"]:
         trainer.load_checkpoint()

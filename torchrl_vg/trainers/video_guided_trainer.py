@@ -34,6 +34,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.objectives.common import LossModule
 from tqdm.auto import tqdm
 
+from torchrl_vg.acceleration import autocast, resolve_autocast_dtype
 from torchrl_vg.collectors.video_guided_collector import VideoGuidedCollector
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.modules.ema import PolicyEMA
@@ -90,6 +91,11 @@ class VideoGuidedTrainer:
         log_every: updates between logged losses.
         time_budget_s: stop after this much wall time (bootstrap included, over resumes), with a
             last evaluation and checkpoint; ``None``: run all the iterations.
+        precision: the loss's forward pass in the updates: ``"fp32"``, ``"bf16"`` (autocast; the
+            weights, the optimiser and the loss stay float32) or ``"auto"`` (bf16 where the device
+            runs it in hardware; see :mod:`torchrl_vg.acceleration`). Acting in envs stays float32.
+            ``small`` actor, batch 64 at 64x64, one Sapphire Rapids core: 0.22 s per update in
+            bf16 vs 0.29-0.33 s in fp32.
         progress: show a tqdm bar.
 
     Examples:
@@ -138,6 +144,7 @@ class VideoGuidedTrainer:
         loggers: Sequence = (),
         log_every: int = 50,
         time_budget_s: float | None = None,
+        precision: str = "fp32",
         progress: bool = True,
     ) -> None:
         for name, value in (("warm_start_steps", warm_start_steps), ("iterations", iterations), ("eval_every", eval_every), ("ckpt_every", ckpt_every)):
@@ -146,6 +153,7 @@ class VideoGuidedTrainer:
         self.loss_module, self.collector, self.buffer, self.ema = loss_module, collector, buffer, ema
         self.actor = loss_module.actor
         self.device = next(self.actor.parameters()).device
+        self.autocast_dtype = resolve_autocast_dtype(precision, self.device)
         self.optimizer = torch.optim.AdamW(self.actor.parameters(), lr=lr, weight_decay=weight_decay)
         self.grad_clip = grad_clip
         self.warm_start_steps, self.iterations = warm_start_steps, iterations
@@ -185,7 +193,8 @@ class VideoGuidedTrainer:
     def update(self) -> dict[str, float]:
         """One gradient step on a replay batch; returns the losses and the gradient norm."""
         self.actor.train()
-        losses = self.loss_module(self.buffer.sample().to(self.device))
+        with autocast(self.device, self.autocast_dtype):
+            losses = self.loss_module(self.buffer.sample().to(self.device))
         loss = sum(v for k, v in losses.items() if k.startswith("loss"))
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
