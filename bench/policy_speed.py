@@ -2,7 +2,9 @@
 
 For each preset and image size: the train step (loss forward + backward + AdamW step, batch 64)
 and the time to sample one chunk at batch 1 with DDIM 8 steps and with DDPM 100 steps, measured
-in one run; prints a table and the DDPM/DDIM ratio. (bench/replay_sample.py gives the buffer's
+in one run; prints a table and the DDPM/DDIM ratio. The train step is timed in float32 and in
+bfloat16 autocast (``VideoGuidedTrainer(precision="bf16")``), alternating; the table gives both
+and their ratio. (bench/replay_sample.py gives the buffer's
 sample() time to set beside the train step.)
 
     python bench/policy_speed.py [--presets small paper] [--sizes 64 128] [--threads 2]
@@ -18,6 +20,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
 
+from torchrl_vg.acceleration import autocast
 from torchrl_vg.modules import ChunkedDiffusionActor
 from torchrl_vg.objectives import ChunkedDiffusionLoss
 
@@ -35,7 +38,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     spec = Bounded(-1.0, 1.0, shape=(4,))
     print(f"threads={args.threads} batch={args.batch} horizon=16 action_dim=4")
-    print(f"{'preset':>6} {'size':>5} {'params':>8} {'train s':>8} {'DDIM-8 ms':>10} {'DDPM-100 ms':>12} {'DDPM/DDIM':>10}")
+    print(f"{'preset':>6} {'size':>5} {'params':>8} {'train s':>8} {'bf16 s':>7} {'fp32/bf16':>9} {'DDIM-8 ms':>10} {'DDPM-100 ms':>12} {'DDPM/DDIM':>10}")
     for preset in args.presets:
         for size in args.sizes:
             actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, num_inference_steps=8)
@@ -50,20 +53,25 @@ def main() -> None:
                 [args.batch],
             )
 
-            def train_step():
-                loss = loss_fn(batch)["loss_diffusion"]
+            def train_step(dtype=None):
+                with autocast("cpu", dtype):
+                    loss = loss_fn(batch)["loss_diffusion"]
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
 
-            train = median_seconds(train_step, args.repeats)
+            times: dict = {None: [], torch.bfloat16: []}
+            for _ in range(args.repeats):
+                for dtype in times:
+                    times[dtype].append(median_seconds(lambda: train_step(dtype), 1))
+            train, bf16 = min(times[None]), min(times[torch.bfloat16])
             pix, goal = batch["pixels"][:1], batch["goal_pixels"][:1]
             ddim = median_seconds(lambda: actor.sample_chunk(pix, goal, num_inference_steps=8), args.repeats * 4, warmup=3)
             ddpm_actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, scheduler="ddpm", num_inference_steps=100)
             ddpm_actor.load_state_dict(actor.state_dict())
             ddpm = median_seconds(lambda: ddpm_actor.sample_chunk(pix, goal), max(args.repeats // 2, 2))
             params = sum(p.numel() for p in actor.parameters()) / 1e6
-            print(f"{preset:>6} {size:>5} {params:>7.1f}M {train:>8.3f} {ddim * 1e3:>10.1f} {ddpm * 1e3:>12.1f} {ddpm / ddim:>10.1f}")
+            print(f"{preset:>6} {size:>5} {params:>7.1f}M {train:>8.3f} {bf16:>7.3f} {train / bf16:>9.2f} {ddim * 1e3:>10.1f} {ddpm * 1e3:>12.1f} {ddpm / ddim:>10.1f}")
 
 
 if __name__ == "__main__":
