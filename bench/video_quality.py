@@ -2,6 +2,7 @@
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
+        [--precision fp32]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -38,10 +39,11 @@ def main() -> None:
     parser.add_argument("--held-out", type=int, default=0)
     parser.add_argument("--grid", type=Path, default=Path("runs/video_quality.png"))
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--precision", default="fp32", help="the networks' forward: fp32 (default: the figures of earlier runs) | bf16 | auto")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
-    models = [load_video_model(path) for path in args.checkpoints]
+    models = [load_video_model(path, precision=args.precision) for path in args.checkpoints]
     start, frames, tasks = sample_clips(demos, args.clips, models[0].num_frames, shift=0, first_frame_prob=float(args.first_frame),
                                         generator=torch.Generator().manual_seed(0))
     print(f"{args.clips} clips of {args.task} from {'their first' if args.first_frame else 'a random'} frame; x0 MSE per noise level (copying the start frame: {models[0].copy_error(frames, start):.4f})")

@@ -104,3 +104,18 @@ def test_checkpoint_errors(tmp_path):
     with pytest.raises(ValueError, match="not a readable checkpoint"):
         trainer.load_checkpoint()
     trainer.collector.shutdown()
+
+
+def test_bf16_updates_train_float32_weights(tmp_path):
+    trainer = build(tmp_path, precision="bf16")
+    assert trainer.autocast_dtype is torch.bfloat16
+    trainer.collector.bootstrap(progress=False)
+    before = [p.detach().clone() for p in trainer.actor.parameters()]
+    metrics = trainer.update()
+    assert torch.isfinite(torch.tensor(metrics["loss"])) and metrics["grad_norm"] > 0
+    assert all(p.dtype == torch.float32 for p in trainer.actor.parameters())
+    assert any(not torch.equal(a, p) for a, p in zip(before, trainer.actor.parameters()))
+    trainer.collector.shutdown()
+    fp32 = build(tmp_path / "fp32", precision="fp32")
+    assert fp32.autocast_dtype is None
+    fp32.collector.shutdown()
