@@ -113,6 +113,7 @@ presets:
     video.model: oracle
     video.preset: small
     video.minutes: 0.05
+    video.compile: false            # a first torch.compile takes minutes on a fresh machine
     policy.preset: small
     explore.n_random_init: 2
     explore.n_random_extra: 1

@@ -14,6 +14,7 @@ def test_train_video_model_example_runs_with_tiny_overrides(tmp_path):
         sys.executable, str(ROOT / "examples" / "train_video_model.py"),
         f"run.out_dir={out}", "demos.n_episodes=1", "demos.image_size=16", "train.steps=2",
         "train.batch_size=2", "train.sample_every=1", "train.ckpt_every=2", "model.num_inference_steps=2",
+        "train.compile=false",  # a first torch.compile takes minutes on a fresh machine
     ]
     result = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
