@@ -1,5 +1,5 @@
 # python examples/metaworld_door_open.py [word=value ...] [section.key=value ...]
-#   words: preset=paper|small|smoke  video=trained|oracle|<checkpoint.pt>|avdc:<model-24.pt>
+#   words: preset=paper|small|smoke  video=trained|oracle|<checkpoint.pt>|avdc:<model-24.pt>|nearest[:<demo dir>]
 #          task=<meta-world task>  out_dir=<folder>  resume=true  eval_only=true  ablation=<name>  device=cpu|cuda
 # Order: this file, then the preset, then the ablation, then the command line.
 # Sections mirror the torchrl_vg components they feed.
@@ -24,7 +24,7 @@ demos:                    # torchrl_vg.data.record_expert_episodes (action-free,
   max_episode_steps: 200
 
 video:                    # the video model that plans subgoals
-  model: trained          # trained (train one from the demos, cached) | oracle | path to our checkpoint | avdc:<path to AVDC's model-24.pt>
+  model: trained          # trained (train one from the demos, cached) | oracle | path to our checkpoint | avdc:<path to AVDC's model-24.pt> | nearest[:<demo dir>] (retrieval from the demos, no training)
   preset: avdc            # AVDCVideoModel preset when training one: avdc | small | small_p2
   residual: false         # diffuse differences from the start frame (AVDCVideoModel residual=)
   prediction_type: v_prediction   # what its network predicts: v_prediction (AVDC) | sample

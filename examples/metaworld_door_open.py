@@ -8,7 +8,8 @@
 Top to bottom, every part a torchrl_vg component:
   1. the pixel env (make_metaworld_env), one per task text;
   2. the video model: trained here from action-free demos (cached for the next run), loaded from a
-     checkpoint, AVDC's released one, or the oracle (the scripted expert in a copy of the simulator);
+     checkpoint, AVDC's released one, the oracle (the scripted expert in a copy of the simulator), or
+     retrieval from the demos (``video=nearest``: the nearest demo frame's continuation, no training);
   3. the goal-conditioned chunked diffusion policy, its EMA and its denoising loss;
   4. the replay buffer of whole episodes with hindsight relabelling, and the collector that
      alternates random-chunk exploration and video-guided rollouts on the paper's schedule;
@@ -36,7 +37,7 @@ from torchrl_vg.evaluation import evaluate_tasks
 from torchrl_vg.modules import ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
 from torchrl_vg.trainers import VideoGuidedTrainer
-from torchrl_vg.video import AVDCVideoModel, OracleVideoModel
+from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel
 from torchrl_vg.acceleration import resolve_compile
 from torchrl_vg.video.training import load_video_model, train_video_model
 
@@ -55,6 +56,18 @@ SHORTHANDS = {
 }
 
 
+def demo_episodes(cfg: dict, demo_dir: Path) -> list:
+    """The task's action-free demos in ``demo_dir``, recorded there first when it has none."""
+    env, d = cfg["env"], cfg["demos"]
+    if any(demo_dir.glob("*.npz")):
+        return load_expert_episodes(demo_dir, task=env["task"]).episodes
+    log.info("recording %d action-free expert demos in %s (about %.0f s)", d["n_episodes"], demo_dir, 1.5 * d["n_episodes"])
+    return record_expert_episodes(
+        env["task"], d["n_episodes"], image_size=env["image_size"], camera=env["camera"],
+        seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"], out_dir=demo_dir,
+    ).episodes
+
+
 def make_video_model(cfg: dict, out: Path):
     """The video model the config asks for (see ``video.model`` in the config)."""
     v, env = cfg["video"], cfg["env"]
@@ -63,6 +76,9 @@ def make_video_model(cfg: dict, out: Path):
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
     if choice.startswith("avdc:"):
         return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"], precision=v["precision"])
+    if choice.startswith("nearest"):  # retrieval from action-free demos: no training (NearestDemoVideoModel)
+        demo_dir = choice.removeprefix("nearest").removeprefix(":") or Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px"
+        return NearestDemoVideoModel(demo_episodes(cfg, Path(demo_dir)))
     if choice != "trained":
         return load_video_model(choice, num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     options = f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}"
@@ -70,21 +86,12 @@ def make_video_model(cfg: dict, out: Path):
     if (cached / "video_model.pt").exists():
         log.info("video model: reusing %s", cached / "video_model.pt")
         return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"], precision=v["precision"])
-    d = cfg["demos"]
-    demo_dir = cached / "demos"
-    if any(demo_dir.glob("*.npz")):
-        demos = load_expert_episodes(demo_dir, task=env["task"])
-    else:
-        log.info("recording %d action-free expert demos (about %.0f s)", d["n_episodes"], 1.5 * d["n_episodes"])
-        demos = record_expert_episodes(
-            env["task"], d["n_episodes"], image_size=env["image_size"], camera=env["camera"],
-            seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"], out_dir=demo_dir,
-        )
+    demos = demo_episodes(cfg, cached / "demos")
     model = AVDCVideoModel(v["preset"], image_size=env["image_size"], num_inference_steps=v["num_inference_steps"], residual=v["residual"],
                            prediction_type=v["prediction_type"], precision=v["precision"])
     log.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
     train_video_model(
-        model, demos.episodes, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"],
+        model, demos, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"],
         time_budget_s=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"], first_frame_prob=v["first_frame_prob"],
         compile=resolve_compile(v["compile"]),
     )
@@ -205,7 +212,8 @@ def main(argv: list[str]) -> dict:
     if run["eval_only"]:  # score the checkpoint with this command line's eval section, e.g. another protocol or seed
         # the plans' source is part of the name: one checkpoint can be scored with the oracle, then with a trained video model
         choice = str(cfg["video"]["model"])
-        source = choice if choice in ("oracle", "trained") else Path(choice.removeprefix("avdc:")).parent.name or "model"
+        source = choice if choice in ("oracle", "trained") else "nearest" if choice.startswith("nearest") else (
+            Path(choice.removeprefix("avdc:")).parent.name or "model")
         folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}_{source}"
         trainer.actor.eval()
         result = evaluate_into(trainer.env_policy(), folder)

@@ -74,3 +74,15 @@ def test_example_rejects_bad_words(tmp_path):
         example.main(["preset=huge", f"out_dir={tmp_path}"])
     with pytest.raises(Exception, match="'door-opening' is not a Meta-World v3 task"):
         example.main(["preset=smoke", "task=door-opening", f"out_dir={tmp_path}"])
+
+
+def test_nearest_demo_video_model_records_its_demos_once(tmp_path):
+    words = ["preset=smoke", "video=nearest", f"video.cache_dir={tmp_path / 'cache'}", "train.iterations=2", "eval.n_episodes=1"]
+    first = run_example(*words, f"out_dir={tmp_path / 'a'}")
+    assert first.returncode == 0, first.stderr[-3000:]
+    assert "recording" in first.stderr and json.loads((tmp_path / "a" / "results.json").read_text())["history"]
+    demos = list((tmp_path / "cache").rglob("*.npz"))
+    assert demos
+    again = run_example(*words[:-2], "eval_only=true", f"out_dir={tmp_path / 'a'}", f"video=nearest:{demos[0].parent}")
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "recording" not in again.stderr and list((tmp_path / "a" / "eval_only").glob("*_nearest"))

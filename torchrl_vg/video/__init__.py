@@ -1,9 +1,10 @@
-"""Video models: the interface, an AVDC-style diffusion model, the Meta-World oracle, text encoders."""
+"""Video models: the interface, an AVDC-style diffusion model, the Meta-World oracle, retrieval from demos, text encoders."""
 
 from torchrl_vg.video.avdc_unet import AVDCUnet, AVDCUnetConfig
 from torchrl_vg.video.avdc_video_model import AVDCVideoModel
+from torchrl_vg.video.nearest_demo import NearestDemoVideoModel
 from torchrl_vg.video.oracle import OracleVideoModel
 from torchrl_vg.video.text import CLIPTextEncoder, MiniLMTextEncoder
 from torchrl_vg.video.video_model import VideoModel
 
-__all__ = ["AVDCUnet", "AVDCUnetConfig", "AVDCVideoModel", "CLIPTextEncoder", "MiniLMTextEncoder", "OracleVideoModel", "VideoModel"]
+__all__ = ["AVDCUnet", "AVDCUnetConfig", "AVDCVideoModel", "CLIPTextEncoder", "MiniLMTextEncoder", "NearestDemoVideoModel", "OracleVideoModel", "VideoModel"]
