@@ -2,7 +2,7 @@
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
-        [--precision fp32]
+        [--precision fp32] [--nearest]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -10,8 +10,11 @@ that repeats the start frame (the same clips, the same noise for every model). A
 nothing but the start frame and the text: an error above the copy's means it has not yet learned
 the layout its plans start from. Clips start at a random frame of a demo, or with ``--first-frame``
 at its first (the reset frame every evaluation episode plans from). With ``--held-out N`` it also
-records N expert demos from layouts the demos did not have (seed 4242) and writes a grid (real
-frames, then each model's plan from the same first frame) to ``--grid``.
+records N expert demos from layouts the demos did not have (seed 4242), prints each model's plan
+error there (the MSE of its whole sampled plan against the expert's frames from the same first frame,
+beside a plan that repeats the start frame), and writes a grid (real frames, then each model's plan)
+to ``--grid``. ``--nearest`` adds :class:`~torchrl_vg.video.NearestDemoVideoModel` on the demos (the
+nearest demo frame's continuation) to those plans.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import torch
 import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.media import save_image_grid
+from torchrl_vg.video import NearestDemoVideoModel
 from torchrl_vg.video.training import episode_keyframes, load_video_model, sample_clips
 
 STEPS = (0, 9, 19, 39, 59, 79, 99)
@@ -40,6 +44,7 @@ def main() -> None:
     parser.add_argument("--grid", type=Path, default=Path("runs/video_quality.png"))
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--precision", default="fp32", help="the networks' forward: fp32 (default: the figures of earlier runs) | bf16 | auto")
+    parser.add_argument("--nearest", action="store_true", help="also plan by retrieval from the demos (NearestDemoVideoModel)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
@@ -54,16 +59,28 @@ def main() -> None:
         print(f"{name:<72}" + "".join(f"{errors[t]:>9.4f}" for t in STEPS))
     if args.held_out:
         held = record_expert_episodes(args.task, args.held_out, image_size=models[0].image_size, seed=4242, progress=False).episodes
-        rows = []
+        planners = list(zip((p.parent.name for p in args.checkpoints), models))
+        if args.nearest:
+            planners.append(("nearest demo", NearestDemoVideoModel(demos, num_frames=models[0].num_frames)))
+        rows, errors = [], {name: [] for name, _ in [("copy start", None), *planners]}
         for ep in held:
             real = episode_keyframes(ep, models[0].num_frames)
             rows.append(real)
-            for model in models:
-                plan = model.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0))[0]
+            errors["copy start"].append(_mse(real[:1].expand(real.shape[0] - 1, -1, -1, -1), real[1:]))
+            for name, planner in planners:
+                plan = planner.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0))[0]
+                errors[name].append(_mse(plan, real[1:]))
                 rows.append(torch.cat([real[:1], plan]))
-        print(f"grid (per held-out layout: real, then {', '.join(p.parent.name for p in args.checkpoints)}): "
+        print(f"plan MSE on {len(held)} held-out layouts (whole plans from the first frame vs the expert's frames, in [-1, 1]):")
+        for name, values in errors.items():
+            print(f"  {name:<70}{sum(values) / len(values):>9.4f}")
+        print(f"grid (per held-out layout: real, then {', '.join(name for name, _ in planners)}): "
               f"{save_image_grid(rows, args.grid, scale=2)}")
 
+
+def _mse(plan: torch.Tensor, real: torch.Tensor) -> float:
+    """Mean squared error of two uint8 frame stacks, scaled to [-1, 1] like the models' frames."""
+    return float(((plan.float() - real.float()) / 127.5).square().mean())
 
 if __name__ == "__main__":
     main()
