@@ -5,7 +5,10 @@ the small preset are timed end to end; for the 201M-parameter avdc preset a 100-
 tens of minutes on this CPU, so its figures are extrapolated from timed denoiser passes
 (steps x pass time; the small preset's two columns show how close that extrapolation is).
 
-    python bench/video_speed.py [--presets small small_p2 avdc] [--steps 10 25 100] [--batches 1 8] [--threads 2] [--precision auto]
+    python bench/video_speed.py [--presets small small_p2 avdc nearest] [--steps 10 25 100] [--batches 1 8] [--threads 2] [--precision auto]
+
+``nearest`` times :class:`~torchrl_vg.video.NearestDemoVideoModel` (retrieval, no denoising steps)
+over an index the size of the door-open demos of the ``small`` recipe (200 demos of 86 frames, 64x64).
     python bench/video_speed.py --train [--threads 1]   # a small-preset train step: ours vs transposing convs
 
 ``--train`` times one training step (loss and backward, 8 clips of 7 frames at 64x64) of the small
@@ -30,7 +33,8 @@ import time
 import torch
 import torch.nn.functional as F
 
-from torchrl_vg.video import AVDCVideoModel
+from torchrl_vg.data.demos import ExpertEpisode
+from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel
 from torchrl_vg.video import avdc_unet
 from torchrl_vg.video.avdc_video_model import PRESETS
 
@@ -87,6 +91,17 @@ def bench_train_step(repeats: int, compile: bool = False) -> None:
         print(f"small_p2 train step in bf16, compiled (first call {compile_s:.0f} s): {c:.3f} s, {f32 / c:.2f}x fp32's, {b16 / c:.2f}x eager bf16's")
 
 
+def bench_nearest(batches: list[int], n_demos: int = 200, length: int = 86, size: int = 64) -> None:
+    gen = torch.Generator().manual_seed(0)
+    demos = [ExpertEpisode(torch.randint(0, 256, (length, 3, size, size), dtype=torch.uint8, generator=gen), "t", "open the door")
+             for _ in range(n_demos)]
+    model = NearestDemoVideoModel(demos)
+    for batch in batches:
+        start = torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8, generator=gen)
+        seconds = median_seconds(lambda: model.generate(start, ["open the door"] * batch), 3)
+        print(f"{'nearest':>6} {size:>5} {batch:>5} {'-':>5} {seconds / batch:>8.3f} {'':>18} {batch / seconds:>16.3f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--presets", nargs="+", default=["small", "avdc"])
@@ -105,6 +120,9 @@ def main() -> None:
     print(f"threads={args.threads}, precision={args.precision}, 7 frames per plan")
     print(f"{'preset':>6} {'size':>5} {'batch':>5} {'steps':>5} {'pass s':>8} {'plans/s (extrap.)':>18} {'plans/s (timed)':>16}")
     for preset in args.presets:
+        if preset == "nearest":
+            bench_nearest(args.batches)
+            continue
         size = SIZES[preset]
         dim = PRESETS[preset].text_dim
         model = AVDCVideoModel(preset, image_size=size, text_encoder=lambda texts, d=dim: torch.zeros(len(texts), 1, d), precision=args.precision).eval()

@@ -89,19 +89,23 @@ class NearestDemoVideoModel(VideoModel):
         #: the ``(episode index, frame)`` each plan of the last call continues from
         self.last_match: list[tuple[int, int]] = []
 
-    def nearest(self, pixels: torch.Tensor, task: str, *, chunk: int = 4096) -> tuple[int, int]:
-        """``(episode index, frame)`` of the demo frame of ``task`` nearest to one uint8 frame ``[3, H, W]``."""
+    def nearest(self, pixels: torch.Tensor, task: str, *, chunk: int = 4096) -> list[tuple[int, int]]:
+        """``(episode index, frame)`` of the demo frame of ``task`` nearest to each uint8 frame of ``[B, 3, H, W]``."""
         if task not in self.index:
             raise ValueError(f"no demos of task {task!r}: this model has demos of {sorted(self.index)}; record demos of that task")
         keys, where = self.index[task]
-        query = _keys(pixels[None], self.key_size).float()
-        best, best_dist = 0, float("inf")
+        queries = _keys(pixels, self.key_size).float()
+        best_dist = torch.full((queries.shape[0],), float("inf"))
+        best = torch.zeros(queries.shape[0], dtype=torch.long)
         for lo in range(0, keys.shape[0], chunk):  # chunked: never a float copy of the whole index
-            dist = (keys[lo : lo + chunk].float() - query).square_().sum(1)
-            value, arg = dist.min(0)
-            if float(value) < best_dist:
-                best, best_dist = lo + int(arg), float(value)
-        return int(where[best, 0]), int(where[best, 1])
+            block = keys[lo : lo + chunk].float()  # converted once for the whole batch
+            for i, query in enumerate(queries):
+                # the squared differences themselves, not |k|^2 - 2 k.q + |q|^2, whose float32
+                # cancellation would blur the near-ties between neighbouring frames
+                value, arg = (block - query).square_().sum(1).min(0)
+                if value < best_dist[i]:
+                    best_dist[i], best[i] = value, lo + arg
+        return [(int(where[i, 0]), int(where[i, 1])) for i in best]
 
     def generate(
         self,
@@ -119,5 +123,10 @@ class NearestDemoVideoModel(VideoModel):
                 "record the demos at the env's image_size"
             )
         n = num_frames or self.num_frames
-        self.last_match = [self.nearest(frame, task) for frame, task in zip(pixels, tasks)]
+        matches: list[tuple[int, int] | None] = [None] * len(tasks)
+        for task in dict.fromkeys(tasks):  # one search per task text for all its start frames
+            rows = [i for i, t in enumerate(tasks) if t == task]
+            for i, match in zip(rows, self.nearest(pixels[rows], task)):
+                matches[i] = match
+        self.last_match = matches
         return torch.stack([episode_keyframes(self.episodes[e], n, t)[1:] for e, t in self.last_match])
