@@ -82,5 +82,6 @@ def _mse(plan: torch.Tensor, real: torch.Tensor) -> float:
     """Mean squared error of two uint8 frame stacks, scaled to [-1, 1] like the models' frames."""
     return float(((plan.float() - real.float()) / 127.5).square().mean())
 
+
 if __name__ == "__main__":
     main()

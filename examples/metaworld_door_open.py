@@ -76,7 +76,7 @@ def make_video_model(cfg: dict, out: Path):
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
     if choice.startswith("avdc:"):
         return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"], precision=v["precision"])
-    if choice.startswith("nearest"):  # retrieval from action-free demos: no training (NearestDemoVideoModel)
+    if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
         demo_dir = choice.removeprefix("nearest").removeprefix(":") or Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px"
         return NearestDemoVideoModel(demo_episodes(cfg, Path(demo_dir)))
     if choice != "trained":
@@ -212,7 +212,7 @@ def main(argv: list[str]) -> dict:
     if run["eval_only"]:  # score the checkpoint with this command line's eval section, e.g. another protocol or seed
         # the plans' source is part of the name: one checkpoint can be scored with the oracle, then with a trained video model
         choice = str(cfg["video"]["model"])
-        source = choice if choice in ("oracle", "trained") else "nearest" if choice.startswith("nearest") else (
+        source = choice.split(":")[0] if choice.split(":")[0] in ("oracle", "trained", "nearest") else (
             Path(choice.removeprefix("avdc:")).parent.name or "model")
         folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}_{source}"
         trainer.actor.eval()
