@@ -2,7 +2,7 @@
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
-        [--precision fp32] [--nearest]
+        [--precision fp32] [--nearest] [--edit 0.2 0.4]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -14,7 +14,9 @@ records N expert demos from layouts the demos did not have (seed 4242), prints e
 error there (the MSE of its whole sampled plan against the expert's frames from the same first frame,
 beside a plan that repeats the start frame), and writes a grid (real frames, then each model's plan)
 to ``--grid``. ``--nearest`` adds :class:`~torchrl_vg.video.NearestDemoVideoModel` on the demos (the
-nearest demo frame's continuation) to those plans.
+nearest demo frame's continuation) to those plans; ``--edit S [S ...]`` adds, for each checkpoint and
+strength ``S``, :class:`~torchrl_vg.video.RetrievalEditVideoModel` (that retrieved plan noised to ``S`` of
+the schedule and denoised by the checkpoint's model).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import torch
 import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.media import save_image_grid
-from torchrl_vg.video import NearestDemoVideoModel
+from torchrl_vg.video import NearestDemoVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.training import episode_keyframes, load_video_model, sample_clips
 
 STEPS = (0, 9, 19, 39, 59, 79, 99)
@@ -45,6 +47,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--precision", default="fp32", help="the networks' forward: fp32 (default: the figures of earlier runs) | bf16 | auto")
     parser.add_argument("--nearest", action="store_true", help="also plan by retrieval from the demos (NearestDemoVideoModel)")
+    parser.add_argument("--edit", type=float, nargs="*", default=[], metavar="S",
+                        help="also plan by editing the retrieved plans with each checkpoint at these strengths (RetrievalEditVideoModel)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
@@ -60,8 +64,12 @@ def main() -> None:
     if args.held_out:
         held = record_expert_episodes(args.task, args.held_out, image_size=models[0].image_size, seed=4242, progress=False).episodes
         planners = list(zip((p.parent.name for p in args.checkpoints), models))
+        retrieval = NearestDemoVideoModel(demos, num_frames=models[0].num_frames) if args.nearest or args.edit else None
         if args.nearest:
-            planners.append(("nearest demo", NearestDemoVideoModel(demos, num_frames=models[0].num_frames)))
+            planners.append(("nearest demo", retrieval))
+        for strength in args.edit:
+            planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength))
+                         for p, m in zip(args.checkpoints, models)]
         rows, errors = [], {name: [] for name, _ in [("copy start", None), *planners]}
         for ep in held:
             real = episode_keyframes(ep, models[0].num_frames)

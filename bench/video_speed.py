@@ -5,10 +5,13 @@ the small preset are timed end to end; for the 201M-parameter avdc preset a 100-
 tens of minutes on this CPU, so its figures are extrapolated from timed denoiser passes
 (steps x pass time; the small preset's two columns show how close that extrapolation is).
 
-    python bench/video_speed.py [--presets small small_p2 avdc nearest] [--steps 10 25 100] [--batches 1 8] [--threads 2] [--precision auto]
+    python bench/video_speed.py [--presets small small_p2 avdc nearest edit] [--steps 10 25 100] [--batches 1 8] [--threads 2] [--precision auto]
 
 ``nearest`` times :class:`~torchrl_vg.video.NearestDemoVideoModel` (retrieval, no denoising steps)
 over an index the size of the door-open demos of the ``small`` recipe (200 demos of 86 frames, 64x64).
+``edit`` times :class:`~torchrl_vg.video.RetrievalEditVideoModel` (that retrieval, then ``small_p2``
+denoising its plan for ``round(steps * 0.2)`` of ``steps`` DDIM steps) beside ``small_p2`` sampling
+from noise, alternating the two, and prints their ratio.
     python bench/video_speed.py --train [--threads 1]   # a small-preset train step: ours vs transposing convs
 
 ``--train`` times one training step (loss and backward, 8 clips of 7 frames at 64x64) of the small
@@ -34,7 +37,7 @@ import torch
 import torch.nn.functional as F
 
 from torchrl_vg.data.demos import ExpertEpisode
-from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel
+from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video import avdc_unet
 from torchrl_vg.video.avdc_video_model import PRESETS
 
@@ -91,15 +94,37 @@ def bench_train_step(repeats: int, compile: bool = False) -> None:
         print(f"small_p2 train step in bf16, compiled (first call {compile_s:.0f} s): {c:.3f} s, {f32 / c:.2f}x fp32's, {b16 / c:.2f}x eager bf16's")
 
 
-def bench_nearest(batches: list[int], n_demos: int = 200, length: int = 86, size: int = 64) -> None:
+def _random_retrieval(gen: torch.Generator, n_demos: int = 200, length: int = 86, size: int = 64) -> NearestDemoVideoModel:
+    """A retrieval model over an index the size of the ``small`` recipe's door-open demos."""
+    return NearestDemoVideoModel([ExpertEpisode(torch.randint(0, 256, (length, 3, size, size), dtype=torch.uint8, generator=gen), "t", "open the door")
+                                  for _ in range(n_demos)])
+
+
+def bench_nearest(batches: list[int], size: int = 64) -> None:
     gen = torch.Generator().manual_seed(0)
-    demos = [ExpertEpisode(torch.randint(0, 256, (length, 3, size, size), dtype=torch.uint8, generator=gen), "t", "open the door")
-             for _ in range(n_demos)]
-    model = NearestDemoVideoModel(demos)
+    model = _random_retrieval(gen, size=size)
     for batch in batches:
         start = torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8, generator=gen)
         seconds = median_seconds(lambda: model.generate(start, ["open the door"] * batch), 3)
         print(f"{'nearest':>6} {size:>5} {batch:>5} {'-':>5} {seconds / batch:>8.3f} {'':>18} {batch / seconds:>16.3f}")
+
+
+def bench_edit(batches: list[int], steps_list: list[int], precision: str, repeats: int, strength: float = 0.2, size: int = 64) -> None:
+    gen = torch.Generator().manual_seed(0)
+    model = AVDCVideoModel("small_p2", image_size=size, text_encoder=lambda texts: torch.zeros(len(texts), 1, 384), precision=precision).eval()
+    planner = RetrievalEditVideoModel(model, _random_retrieval(gen, size=size), strength=strength)
+    for batch in batches:
+        start = torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8, generator=gen)
+        for steps in steps_list:
+            planner.num_inference_steps = steps
+            times: dict[str, list[float]] = {"edit": [], "noise": []}
+            for _ in range(repeats):
+                times["edit"].append(median_seconds(lambda: planner.generate(start, ["open the door"] * batch), 1))
+                times["noise"].append(median_seconds(lambda: model.generate(start, ["open the door"] * batch, num_inference_steps=steps), 1))
+            edit, noise = min(times["edit"]), min(times["noise"])
+            print(f"{'edit':>6} {size:>5} {batch:>5} {steps:>5} {'-':>8} {'':>18} {batch / edit:>16.3f}"
+                  f"   (strength {strength:g}: {max(1, round(steps * strength))} steps + retrieval; small_p2 from noise {batch / noise:.3f}/s,"
+                  f" edit {noise / edit:.2f}x its speed)")
 
 
 def main() -> None:
@@ -122,6 +147,9 @@ def main() -> None:
     for preset in args.presets:
         if preset == "nearest":
             bench_nearest(args.batches)
+            continue
+        if preset == "edit":
+            bench_edit(args.batches, args.steps, args.precision, args.repeats)
             continue
         size = SIZES[preset]
         dim = PRESETS[preset].text_dim

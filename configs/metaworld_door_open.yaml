@@ -36,6 +36,8 @@ video:                    # the video model that plans subgoals
   precision: auto         # the UNet's forward: auto (bf16 where the CPU/GPU has it in hardware) | bf16 | fp32
   compile: auto           # torch.compile the UNet when training one: auto (when a C++ compiler is there) | true | false
   cache_dir: runs/video_models   # trained video models are kept here and reused by later runs
+  edit: null              # a strength in (0, 1]: the diffusion model edits the nearest demo's plan (RetrievalEditVideoModel) instead of sampling from noise
+  edit_demos: null        # the demos retrieved from for edit (null: <cache_dir>/<task>_demos_<image_size>px, recorded there once)
 
 policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalConditionedMLPActor)
   kind: diffusion         # diffusion | mlp (the single-action ablation)

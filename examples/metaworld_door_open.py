@@ -9,7 +9,8 @@ Top to bottom, every part a torchrl_vg component:
   1. the pixel env (make_metaworld_env), one per task text;
   2. the video model: trained here from action-free demos (cached for the next run), loaded from a
      checkpoint, AVDC's released one, the oracle (the scripted expert in a copy of the simulator), or
-     retrieval from the demos (``video=nearest``: the nearest demo frame's continuation, no training);
+     retrieval from the demos (``video=nearest``: the nearest demo frame's continuation, no training),
+     or a diffusion model editing that retrieved plan (``video.edit=<strength>``);
   3. the goal-conditioned chunked diffusion policy, its EMA and its denoising loss;
   4. the replay buffer of whole episodes with hindsight relabelling, and the collector that
      alternates random-chunk exploration and video-guided rollouts on the paper's schedule;
@@ -37,7 +38,7 @@ from torchrl_vg.evaluation import evaluate_tasks
 from torchrl_vg.modules import ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
 from torchrl_vg.trainers import VideoGuidedTrainer
-from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel
+from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.acceleration import resolve_compile
 from torchrl_vg.video.training import load_video_model, train_video_model
 
@@ -68,8 +69,33 @@ def demo_episodes(cfg: dict, demo_dir: Path) -> list:
     ).episodes
 
 
+def nearest_demo_dir(cfg: dict) -> Path:
+    """Where ``video=nearest`` and ``video.edit`` find (or first record) their demos."""
+    v, env = cfg["video"], cfg["env"]
+    choice = str(v["model"])
+    if choice.startswith("nearest:"):
+        return Path(choice.removeprefix("nearest:"))
+    return Path(v["edit_demos"] or Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px")
+
+
 def make_video_model(cfg: dict, out: Path):
-    """The video model the config asks for (see ``video.model`` in the config)."""
+    """The video model the config asks for (``video.model``), editing retrieved plans when ``video.edit`` is set."""
+    model, strength = make_base_video_model(cfg, out), cfg["video"]["edit"]
+    if strength is None:
+        return model
+    if not isinstance(model, AVDCVideoModel):
+        raise ValueError(
+            f"video.edit={strength} edits retrieved plans with a diffusion video model, but video.model={cfg['video']['model']!r} "
+            "is not one: use trained, a checkpoint or avdc:<model-24.pt>, or leave video.edit=null"
+        )
+    retrieval = NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)), num_frames=model.num_frames)
+    log.info("video model: editing the nearest demo's plan (strength %g: %d of its %d DDIM steps)", strength,
+             max(1, round(model.num_inference_steps * strength)), model.num_inference_steps)
+    return RetrievalEditVideoModel(model, retrieval, strength=strength)
+
+
+def make_base_video_model(cfg: dict, out: Path):
+    """The video model of ``video.model``: trained here (cached), a checkpoint, AVDC's, the oracle or retrieval."""
     v, env = cfg["video"], cfg["env"]
     choice = str(v["model"])
     if choice == "oracle":
@@ -77,8 +103,7 @@ def make_video_model(cfg: dict, out: Path):
     if choice.startswith("avdc:"):
         return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
-        demo_dir = choice.removeprefix("nearest").removeprefix(":") or Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px"
-        return NearestDemoVideoModel(demo_episodes(cfg, Path(demo_dir)))
+        return NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)))
     if choice != "trained":
         return load_video_model(choice, num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     options = f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}"
@@ -213,7 +238,7 @@ def main(argv: list[str]) -> dict:
         # the plans' source is part of the name: one checkpoint can be scored with the oracle, then with a trained video model
         choice = str(cfg["video"]["model"])
         source = choice.split(":")[0] if choice.split(":")[0] in ("oracle", "trained", "nearest") else (
-            Path(choice.removeprefix("avdc:")).parent.name or "model")
+            Path(choice.removeprefix("avdc:")).parent.name or "model") + ("" if cfg["video"]["edit"] is None else f"_edit{cfg['video']['edit']:g}")
         folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}_{source}"
         trainer.actor.eval()
         result = evaluate_into(trainer.env_policy(), folder)

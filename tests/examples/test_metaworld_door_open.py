@@ -56,9 +56,11 @@ def test_trained_video_model_is_trained_once_and_cached(tmp_path):
     assert "training the small video model" in first.stderr
     cached = list((tmp_path / "cache").rglob("video_model.pt"))
     assert len(cached) == 1 and list((tmp_path / "cache").rglob("generated_vs_real.png"))
-    second = run_example(*words, f"out_dir={tmp_path / 'b'}")
+    # the cached model, now editing the plans retrieved from its own training demos
+    second = run_example(*words, f"out_dir={tmp_path / 'b'}", "video.edit=0.5", f"video.edit_demos={cached[0].parent / 'demos'}")
     assert second.returncode == 0, second.stderr[-3000:]
-    assert "video model: reusing" in second.stderr
+    assert "video model: reusing" in second.stderr and "recording" not in second.stderr
+    assert "editing the nearest demo's plan (strength 0.5" in second.stderr and "RetrievalEditVideoModel" in second.stderr
 
 
 def test_example_rejects_bad_words(tmp_path):
@@ -74,6 +76,8 @@ def test_example_rejects_bad_words(tmp_path):
         example.main(["preset=huge", f"out_dir={tmp_path}"])
     with pytest.raises(Exception, match="'door-opening' is not a Meta-World v3 task"):
         example.main(["preset=smoke", "task=door-opening", f"out_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="video.edit=0.5 edits retrieved plans with a diffusion video model, but video.model='oracle'"):
+        example.main(["preset=smoke", "video.edit=0.5", f"out_dir={tmp_path}"])
 
 
 def test_nearest_demo_video_model_records_its_demos_once(tmp_path):

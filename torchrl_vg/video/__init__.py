@@ -1,10 +1,11 @@
-"""Video models: the interface, an AVDC-style diffusion model, the Meta-World oracle, retrieval from demos, text encoders."""
+"""Video models: the interface, an AVDC-style diffusion model, the Meta-World oracle, retrieval from demos and its edit, text encoders."""
 
 from torchrl_vg.video.avdc_unet import AVDCUnet, AVDCUnetConfig
 from torchrl_vg.video.avdc_video_model import AVDCVideoModel
 from torchrl_vg.video.nearest_demo import NearestDemoVideoModel
 from torchrl_vg.video.oracle import OracleVideoModel
+from torchrl_vg.video.retrieval_edit import RetrievalEditVideoModel
 from torchrl_vg.video.text import CLIPTextEncoder, MiniLMTextEncoder
 from torchrl_vg.video.video_model import VideoModel
 
-__all__ = ["AVDCUnet", "AVDCUnetConfig", "AVDCVideoModel", "CLIPTextEncoder", "MiniLMTextEncoder", "NearestDemoVideoModel", "OracleVideoModel", "VideoModel"]
+__all__ = ["AVDCUnet", "AVDCUnetConfig", "AVDCVideoModel", "CLIPTextEncoder", "MiniLMTextEncoder", "NearestDemoVideoModel", "OracleVideoModel", "RetrievalEditVideoModel", "VideoModel"]

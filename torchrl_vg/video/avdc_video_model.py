@@ -296,17 +296,44 @@ class AVDCVideoModel(nn.Module, VideoModel):
         num_frames: int | None = None,
         generator: torch.Generator | None = None,
         num_inference_steps: int | None = None,
+        init: torch.Tensor | None = None,
+        strength: float = 1.0,
     ) -> torch.Tensor:
+        """Samples a plan by DDIM; with ``init``, edits a given plan instead (SDEdit).
+
+        Keyword Args:
+            num_inference_steps: DDIM steps of the whole schedule (default: the model's).
+            init: uint8 ``[B, T, 3, H, W]`` frames to start from (e.g. the plan of a
+                :class:`~torchrl_vg.video.NearestDemoVideoModel`): they are noised to the step
+                ``strength`` of the way up the schedule and denoised from there, conditioned on
+                ``pixels`` and ``tasks``, so that the plan keeps their motion and takes the start
+                frame's layout (SDEdit, Meng et al. 2022). ``strength=1`` noises it to the last
+                step, where the cosine schedule leaves next to no signal (plain sampling).
+            strength: the fraction of the DDIM steps run from ``init`` (in (0, 1]; at least one step).
+        """
         self.check_inputs(pixels, tasks)
         self._check_frames(pixels, "pixels")
         n = num_frames or self.num_frames
         steps = self.num_inference_steps if num_inference_steps is None else self._check_steps(num_inference_steps)
+        if not 0.0 < float(strength) <= 1.0:
+            raise ValueError(f"strength={strength!r} must be in (0, 1]: the fraction of the DDIM steps run from init")
+        if strength != 1.0 and init is None:
+            raise ValueError(f"strength={strength!r} needs init= (the frames to edit); without init, sampling starts from noise")
         b, device = pixels.shape[0], self.loss_weight.device
         cond = pixels.to(device).float().div(255)
         text = self.embed_text(tasks)
         sample = torch.randn(b, 3 * n, *self.image_size, generator=generator).to(device)
         self._sampler.set_timesteps(steps, device=device)
-        for t in self._sampler.timesteps:
+        timesteps = self._sampler.timesteps
+        if init is not None:
+            self._check_frames(init, "init")
+            if tuple(init.shape[:2]) != (b, n):
+                raise ValueError(f"init must hold {n} frames for each of the {b} start frames, got {tuple(init.shape)}")
+            # as diffusers' img2img pipelines: run the last round(steps * strength) steps of the schedule
+            timesteps = timesteps[steps - max(1, round(steps * float(strength))):]
+            x0 = init.to(device).float().div(127.5).sub(1).reshape(b, 3 * n, *self.image_size) - self._base(pixels.to(device), n)
+            sample = self.noise_scheduler.add_noise(x0, sample, timesteps[:1].expand(b))
+        for t in timesteps:
             step = t.expand(b).to(device)
             out = self._denoise(sample, cond, step, text)
             if self.guidance_weight:
