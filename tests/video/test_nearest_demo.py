@@ -80,3 +80,21 @@ def test_plans_from_a_real_door_open_reset_frame():
     # a demo's own frame is found exactly
     model.generate(demo[[len(demo) // 2]], [env.task_text])
     assert model.last_match == [(episode, len(demo) // 2)]
+
+
+def test_exclude_leaves_out_an_episode_per_frame_and_distances_are_exact():
+    episodes = [_layout_episode(c) for c in (0, 2, 12)]  # layouts 0 and 1 overlap by two columns
+    model = NearestDemoVideoModel(episodes, num_frames=2, key_size=16)
+    frames = torch.stack([episodes[1].frames[3], episodes[2].frames[5]])
+    assert model.nearest(frames, "open the door") == [(1, 3), (2, 5)]
+    # each frame's own demo left out: the same frame of the overlapping layout (other rows overlap less)
+    assert model.nearest(frames, "open the door", exclude=[1, -1]) == [(0, 3), (2, 5)]
+    # a one-level difference is found: no cancellation error in the squared distances
+    near = episodes[1].frames[[3]].clone()
+    near[0, 0, 0, 0] = 1
+    assert model.nearest(near, "open the door") == [(1, 3)]
+    with pytest.raises(ValueError, match="exclude has 1 episode indices for 2 frames"):
+        model.nearest(frames, "open the door", exclude=[1])
+    single = NearestDemoVideoModel(episodes[:1])
+    with pytest.raises(ValueError, match="no demo of task 'open the door' is left to match"):
+        single.nearest(frames[:1], "open the door", exclude=[0])

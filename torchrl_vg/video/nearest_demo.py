@@ -8,8 +8,8 @@ own: it sits between the oracle (the exact layout, from the simulator) and a gen
 layout, blurred by too little training), and needs no training. Use it to check that a task can be
 grounded from demo-quality plans before spending GPU hours on a video model, or as a CPU baseline.
 
-Written by hand: neither torchrl nor diffusers has a frame-retrieval planner; the search is a
-chunked squared distance over uint8 keys, so the index stays uint8 (no float copy of the demos).
+Written by hand: neither torchrl nor diffusers has a frame-retrieval planner; the search is an
+exact chunked squared distance over uint8 keys, so the index stays uint8 (no float copy of the demos).
 """
 
 from __future__ import annotations
@@ -86,25 +86,41 @@ class NearestDemoVideoModel(VideoModel):
             where_by_text.setdefault(ep.task_text, []).append(torch.stack([torch.full_like(t, index), t], dim=1))
         #: per task text: uint8 search keys ``[N, 3 * key_size**2]`` and their ``(episode, frame)`` ``[N, 2]``
         self.index = {text: (torch.cat(keys_by_text[text]), torch.cat(where_by_text[text])) for text in keys_by_text}
+        self._key_norms = {text: keys.double().square().sum(1) for text, (keys, _) in self.index.items()}  # |k|^2, float64 [N]
         #: the ``(episode index, frame)`` each plan of the last call continues from
         self.last_match: list[tuple[int, int]] = []
 
-    def nearest(self, pixels: torch.Tensor, task: str, *, chunk: int = 4096) -> list[tuple[int, int]]:
-        """``(episode index, frame)`` of the demo frame of ``task`` nearest to each uint8 frame of ``[B, 3, H, W]``."""
+    def nearest(
+        self, pixels: torch.Tensor, task: str, *, exclude: Sequence[int] | None = None, chunk: int = 2048
+    ) -> list[tuple[int, int]]:
+        """``(episode index, frame)`` of the demo frame of ``task`` nearest to each uint8 frame of ``[B, 3, H, W]``.
+
+        ``exclude``: one episode index per frame whose frames it may not match (e.g. its own demo,
+        for leave-one-out plans); ``-1`` excludes none.
+        """
         if task not in self.index:
             raise ValueError(f"no demos of task {task!r}: this model has demos of {sorted(self.index)}; record demos of that task")
-        keys, where = self.index[task]
-        queries = _keys(pixels, self.key_size).float()
-        best_dist = torch.full((queries.shape[0],), float("inf"))
+        (keys, where), key_norms = self.index[task], self._key_norms[task]
+        if exclude is not None and len(exclude) != pixels.shape[0]:
+            raise ValueError(f"exclude has {len(exclude)} episode indices for {pixels.shape[0]} frames: give one per frame (-1: none)")
+        queries = _keys(pixels, self.key_size).double()
+        query_norms = queries.square().sum(1, keepdim=True)
+        banned = None if exclude is None else torch.as_tensor(list(exclude), dtype=torch.long)[:, None]
+        best_dist = torch.full((queries.shape[0],), float("inf"), dtype=torch.float64)
         best = torch.zeros(queries.shape[0], dtype=torch.long)
         for lo in range(0, keys.shape[0], chunk):  # chunked: never a float copy of the whole index
-            block = keys[lo : lo + chunk].float()  # converted once for the whole batch
-            for i, query in enumerate(queries):
-                # the squared differences themselves, not |k|^2 - 2 k.q + |q|^2, whose float32
-                # cancellation would blur the near-ties between neighbouring frames
-                value, arg = (block - query).square_().sum(1).min(0)
-                if value < best_dist[i]:
-                    best_dist[i], best[i] = value, lo + arg
+            block = keys[lo : lo + chunk].double()
+            # |k - q|^2 as |k|^2 - 2 k.q + |q|^2 in float64: with uint8 keys every term and partial
+            # sum is an integer below 2^53, so the distances are exact (no near-tie blurred by
+            # cancellation) and the search is one matrix product per chunk for the whole batch
+            dist = key_norms[lo : lo + chunk][None] - 2 * queries @ block.T + query_norms
+            if banned is not None:
+                dist.masked_fill_(where[lo : lo + chunk, 0][None] == banned, float("inf"))
+            value, arg = dist.min(1)
+            better = value < best_dist
+            best_dist[better], best[better] = value[better], lo + arg[better]
+        if bool(torch.isinf(best_dist).any()):
+            raise ValueError(f"no demo of task {task!r} is left to match once its excluded episodes are left out: record more demos")
         return [(int(where[i, 0]), int(where[i, 1])) for i in best]
 
     def generate(
