@@ -29,6 +29,7 @@ video:                    # the video model that plans subgoals
   residual: false         # diffuse differences from the start frame (AVDCVideoModel residual=)
   prediction_type: v_prediction   # what its network predicts: v_prediction (AVDC) | sample
   first_frame_prob: 0.0   # share of training clips that start at a demo's first frame (0: AVDC's uniform starts)
+  reference_plan: false   # train one that also sees the nearest other demo's plan and predicts the differences from it (it then plans beside retrieval, as video.edit=1)
   minutes: 600            # training budget when training one
   batch_size: 8
   lr: 0.0001
@@ -36,8 +37,8 @@ video:                    # the video model that plans subgoals
   precision: auto         # the UNet's forward: auto (bf16 where the CPU/GPU has it in hardware) | bf16 | fp32
   compile: auto           # torch.compile the UNet when training one: auto (when a C++ compiler is there) | true | false
   cache_dir: runs/video_models   # trained video models are kept here and reused by later runs
-  edit: null              # a strength in (0, 1]: the diffusion model edits the nearest demo's plan (RetrievalEditVideoModel) instead of sampling from noise
-  edit_demos: null        # the demos retrieved from for edit (null: <cache_dir>/<task>_demos_<image_size>px, recorded there once)
+  edit: null              # a strength in (0, 1]: the diffusion model edits the nearest demo's plan (RetrievalEditVideoModel) instead of sampling from noise (null: off; 1 for reference_plan models)
+  edit_demos: null        # the demos retrieved from for edit (null: the video model's own training demos when beside it, else <cache_dir>/<task>_demos_<image_size>px, recorded there once)
 
 policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalConditionedMLPActor)
   kind: diffusion         # diffusion | mlp (the single-action ablation)

@@ -69,18 +69,35 @@ def demo_episodes(cfg: dict, demo_dir: Path) -> list:
     ).episodes
 
 
+def trained_video_dir(cfg: dict) -> Path:
+    """The cache folder of the video model ``video=trained`` trains (its options are in the name)."""
+    v, env = cfg["video"], cfg["env"]
+    options = (f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_ref' * bool(v['reference_plan'])}"
+               f"{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}")
+    return Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px_{v['minutes']}min"
+
+
 def nearest_demo_dir(cfg: dict) -> Path:
-    """Where ``video=nearest`` and ``video.edit`` find (or first record) their demos."""
+    """Where ``video=nearest`` and ``video.edit`` find (or first record) their demos: ``nearest:<dir>``,
+    else ``video.edit_demos``, else the demos a trained model was trained on, else the task's cache."""
     v, env = cfg["video"], cfg["env"]
     choice = str(v["model"])
     if choice.startswith("nearest:"):
         return Path(choice.removeprefix("nearest:"))
-    return Path(v["edit_demos"] or Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px")
+    if v["edit_demos"]:
+        return Path(v["edit_demos"])
+    if choice not in ("nearest", "oracle"):
+        own = trained_video_dir(cfg) / "demos" if choice == "trained" else Path(choice.removeprefix("avdc:")).parent / "demos"
+        if any(own.glob("*.npz")):
+            return own
+    return Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px"
 
 
 def make_video_model(cfg: dict, out: Path):
     """The video model the config asks for (``video.model``), editing retrieved plans when ``video.edit`` is set."""
     model, strength = make_base_video_model(cfg, out), cfg["video"]["edit"]
+    if strength is None and getattr(model, "reference_plan", False):
+        strength = 1.0  # a model trained beside retrieved plans plans from one: sample from noise beside it
     if strength is None:
         return model
     if not isinstance(model, AVDCVideoModel):
@@ -106,14 +123,13 @@ def make_base_video_model(cfg: dict, out: Path):
         return NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)))
     if choice != "trained":
         return load_video_model(choice, num_inference_steps=v["num_inference_steps"], precision=v["precision"])
-    options = f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}"
-    cached = Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px_{v['minutes']}min"
+    cached = trained_video_dir(cfg)
     if (cached / "video_model.pt").exists():
         log.info("video model: reusing %s", cached / "video_model.pt")
         return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     demos = demo_episodes(cfg, cached / "demos")
     model = AVDCVideoModel(v["preset"], image_size=env["image_size"], num_inference_steps=v["num_inference_steps"], residual=v["residual"],
-                           prediction_type=v["prediction_type"], precision=v["precision"])
+                           prediction_type=v["prediction_type"], reference_plan=v["reference_plan"], precision=v["precision"])
     log.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
     train_video_model(
         model, demos, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"],

@@ -36,7 +36,8 @@ def main(argv: list[str]) -> None:
     log.info("%d demos of %s (%d frames each on average)", len(demos), d["task"], sum(len(e) for e in demos) // max(len(demos), 1))
     m = cfg["model"]
     model = AVDCVideoModel(m["preset"], image_size=d["image_size"], num_frames=m["num_frames"], num_inference_steps=m["num_inference_steps"],
-                           residual=m["residual"], prediction_type=m["prediction_type"], precision=m["precision"])
+                           residual=m["residual"], prediction_type=m["prediction_type"], reference_plan=m["reference_plan"],
+                           precision=m["precision"])
     log.info("model %s: %.1fM parameters; training for at most %s min", m["preset"], sum(p.numel() for p in model.parameters()) / 1e6, cfg["train"]["minutes"])
     t = cfg["train"]
     stats = train_video_model(

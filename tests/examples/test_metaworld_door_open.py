@@ -56,8 +56,8 @@ def test_trained_video_model_is_trained_once_and_cached(tmp_path):
     assert "training the small video model" in first.stderr
     cached = list((tmp_path / "cache").rglob("video_model.pt"))
     assert len(cached) == 1 and list((tmp_path / "cache").rglob("generated_vs_real.png"))
-    # the cached model, now editing the plans retrieved from its own training demos
-    second = run_example(*words, f"out_dir={tmp_path / 'b'}", "video.edit=0.5", f"video.edit_demos={cached[0].parent / 'demos'}")
+    # the cached model, now editing the plans retrieved from its own training demos (the default demos beside it)
+    second = run_example(*words, f"out_dir={tmp_path / 'b'}", "video.edit=0.5")
     assert second.returncode == 0, second.stderr[-3000:]
     assert "video model: reusing" in second.stderr and "recording" not in second.stderr
     assert "editing the nearest demo's plan (strength 0.5" in second.stderr and "RetrievalEditVideoModel" in second.stderr

@@ -231,7 +231,7 @@ def _still_denoiser(model):
     """A denoiser that is exact when the diffused x0 is zero: v = alpha_t / sigma_t * x_t, or x0 = 0."""
     alphas = model.noise_scheduler.alphas_cumprod
 
-    def denoise(noisy, cond, t, text):
+    def denoise(noisy, cond, t, text, reference=None):
         a = alphas[t].view(-1, 1, 1, 1)
         return a.sqrt() / (1 - a).sqrt() * noisy if model.prediction_type == "v_prediction" else torch.zeros_like(noisy)
 

@@ -5,6 +5,7 @@ from torchrl_vg.data import record_expert_episodes
 from torchrl_vg.data.demos import ExpertEpisode
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, RetrievalEditVideoModel
+from torchrl_vg.video.training import LeaveOneOutPlans
 
 
 def _text(texts):
@@ -21,7 +22,7 @@ def _predicts(model, frames, start):
     x0 = frames.float().div(127.5).sub(1).reshape(b, 3 * n, *model.image_size) - model._base(start, n)
     calls = []
 
-    def denoise(noisy, cond, t, text):
+    def denoise(noisy, cond, t, text, reference=None):
         calls.append((int(t[0]), noisy.clone()))
         return x0.clone()
 
@@ -87,3 +88,60 @@ def test_edits_the_nearest_real_demo_plan_from_a_real_door_open_reset_frame():
     assert plan.shape == (1, 3, 3, 32, 32) and plan.dtype == torch.uint8
     assert (plan.int() - retrieved.int()).abs().max() <= 1
     assert planner.last_match == retrieval.last_match and planner.last_match[0][0] in (0, 1)
+
+
+def _square_episode(column: int, length: int = 10) -> ExpertEpisode:
+    """A bright square that moves down one row per frame in its own column (the layout)."""
+    frames = torch.zeros(length, 3, 16, 16, dtype=torch.uint8)
+    for t in range(length):
+        frames[t, :, t : t + 4, column : column + 4] = 255
+    return ExpertEpisode(frames, "door-open-v3", "open the door")
+
+
+def test_a_reference_plan_model_starts_as_its_reference_and_learns_the_layout_correction():
+    torch.manual_seed(0)
+    model = _model(num_inference_steps=5, reference_plan=True, cond_drop_prob=0.0)
+    assert model.reference_plan and not _model().reference_plan
+    episodes = [_square_episode(2), _square_episode(8)]
+    plans = LeaveOneOutPlans(episodes, num_frames=3)
+    reference = plans([(0, 0)])  # the other layout's plan
+    assert plans.retrieval.last_match == [(1, 0)]
+    real = episodes[0].frames[[3, 6, 9]].unsqueeze(0)
+    start = episodes[0].frames[:1]
+    # an untrained model returns its reference exactly: the last convolution starts at zero
+    untrained = model.generate(start, ["open the door"], reference=reference)
+    assert (untrained.int() - reference.int()).abs().max() <= 1
+    opt = torch.optim.Adam(model.parameters(), lr=2e-3)
+    for _ in range(150):
+        loss = model.loss(real.expand(8, -1, -1, -1, -1), start.expand(8, -1, -1, -1), ["open the door"] * 8, reference=reference.expand(8, -1, -1, -1, -1))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    with torch.no_grad():
+        plan = model.generate(start, ["open the door"], reference=reference, generator=torch.Generator().manual_seed(0))
+    error = lambda frames: (frames.float() - real.float()).div(127.5).square().mean().item()  # noqa: E731
+    assert error(plan) < 0.5 * error(reference), (error(plan), error(reference))
+    with pytest.raises(ValueError, match="plans from a reference plan: pass reference="):
+        model.generate(start, ["open the door"])
+    with pytest.raises(ValueError, match="reference= needs a video model built with reference_plan=True"):
+        _model().generate(start, ["open the door"], reference=reference)
+    with pytest.raises(ValueError, match=r"reference must hold 3 frames for each of the 1 start frames"):
+        model.loss(real, start, ["open the door"], reference=reference[:, :2])
+
+
+def test_reference_plan_training_checkpoint_and_planner(tmp_path):
+    from torchrl_vg.video.training import load_video_model, train_video_model
+
+    episodes = [_square_episode(c) for c in (0, 6, 12)]
+    model = _model(num_inference_steps=2, reference_plan=True)
+    stats = train_video_model(model, episodes, steps=3, out_dir=tmp_path, batch_size=2, sample_every=2, ckpt_every=10, progress=False)
+    assert stats["steps"] == 3 and (tmp_path / "samples" / "step_000002.png").exists()
+    loaded = load_video_model(tmp_path / "video_model.pt", text_encoder=_text)
+    assert loaded.reference_plan
+    planner = RetrievalEditVideoModel(loaded, NearestDemoVideoModel(episodes, num_frames=3))
+    assert planner.strength == 1.0  # a reference_plan model samples from noise beside the retrieved plan
+    assert planner.generate(episodes[1].frames[:2], ["open the door"] * 2).shape == (2, 3, 3, 16, 16)
+    assert planner.last_match == [(1, 0), (1, 1)]
+    with pytest.raises(ValueError, match="needs >= 2 demos, got 1"):
+        train_video_model(_model(reference_plan=True), episodes[:1], steps=1, out_dir=tmp_path / "b", progress=False)

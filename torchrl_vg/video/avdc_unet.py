@@ -44,6 +44,11 @@ class AVDCUnetConfig:
     # compute it affords p times wider layers: on a CPU the full-resolution convolutions of a narrow
     # UNet cost most of a step and learn least.
     patch_size: int = 1
+    # not AVDC's (False keeps its parameters): the network also sees a reference plan, 3 more input
+    # channels per frame (e.g. the nearest demo's frames; AVDCVideoModel then diffuses the plan's
+    # differences from it), and its last convolution starts at zero: an untrained network
+    # predicts no difference, so that its plans start as the reference and training corrects them
+    reference_plan: bool = False
 
 
 class GainLayerNorm(nn.Module):
@@ -304,6 +309,7 @@ class AVDCUnet(nn.Module):
 
     Shapes: ``x`` is ``[B, 3 * F + 3, H, W]`` (F noisy frames flattened frame-major, then the start
     frame, as AVDC feeds it); returns ``[B, 3 * F, H, W]``. ``text`` is ``[B, L, text_dim]``.
+    ``reference`` (only and always with ``config.reference_plan``) is ``[B, 3 * F, H, W]``.
 
     Examples:
         >>> cfg = AVDCUnetConfig(model_channels=32, channel_mult=(1, 2), num_res_blocks=1, attention_resolutions=(2,),
@@ -319,17 +325,27 @@ class AVDCUnet(nn.Module):
         p = self.config.patch_size
         if not (isinstance(p, int) and p >= 1):
             raise ValueError(f"patch_size={p!r} must be a positive int (1: AVDC's)")
-        self.unet = _UNetModel(self.config, in_channels=6 * p * p, out_channels=3 * p * p)
+        self.unet = _UNetModel(self.config, in_channels=(9 if self.config.reference_plan else 6) * p * p, out_channels=3 * p * p)
+        if self.config.reference_plan:
+            zero_init(self.unet.out[-1].spatial_conv)  # the temporal conv after it stays the identity: gradients flow
         self.downsampling = p * 2 ** (len(self.config.channel_mult) - 1)
 
-    def forward(self, x: torch.Tensor, t: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, t: torch.Tensor, text: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        if self.config.reference_plan != (reference is not None):
+            raise ValueError(
+                "this network takes a reference plan: pass reference=" if self.config.reference_plan
+                else "reference= needs a network built with reference_plan=True"
+            )
         b, c, h, w = x.shape
         frames = c // 3 - 1
         p = self.config.patch_size
-        # [B, 3 * F, H, W] -> [B, 3 * p * p, F, H / p, W / p] (an identity for p = 1)
-        noisy = F.pixel_unshuffle(x[:, : 3 * frames], p).reshape(b, frames, 3 * p * p, h // p, w // p).transpose(1, 2)
+
+        def per_frame(v: torch.Tensor) -> torch.Tensor:  # [B, 3 * F, H, W] -> [B, 3 * p * p, F, H / p, W / p]
+            return F.pixel_unshuffle(v, p).reshape(b, frames, 3 * p * p, h // p, w // p).transpose(1, 2)
+
         start = F.pixel_unshuffle(x[:, 3 * frames :], p).unsqueeze(2).expand(-1, -1, frames, -1, -1)
-        out = self.unet(torch.cat([noisy, start], dim=1), t, text)
+        parts = [per_frame(x[:, : 3 * frames]), start] + ([] if reference is None else [per_frame(reference)])
+        out = self.unet(torch.cat(parts, dim=1), t, text)
         return F.pixel_shuffle(out.transpose(1, 2).reshape(b, frames * 3 * p * p, h // p, w // p), p)
 
 

@@ -104,6 +104,15 @@ class AVDCVideoModel(nn.Module, VideoModel):
             Measured (``small``, door-open, 64x64; x0 error at t = 99 / 39 / 9): v on the frames
             after 2,316 steps 0.041 / 0.014 / 0.005; ``residual`` + ``"sample"`` after 2,800 steps
             0.023 / 0.009 / 0.005, and its plans are free of the v model's pixel noise.
+        reference_plan: give the network a reference plan beside the start frame (``True``; not AVDC's;
+            ``None``: the config's ``reference_plan``): :meth:`loss`, :meth:`generate` and
+            :meth:`denoising_error` then take ``reference=`` frames (e.g. the nearest demo's plan,
+            :class:`~torchrl_vg.video.NearestDemoVideoModel`; :class:`~torchrl_vg.video.RetrievalEditVideoModel`
+            passes it), and the model diffuses the plan's differences from the reference (whatever
+            ``residual`` says). Its last convolution starts at zero, so that an untrained model
+            returns the reference, and training (on leave-one-out references, see
+            :func:`~torchrl_vg.video.training.train_video_model`) learns to correct it toward the
+            start frame's layout.
         precision: the UNet's forward pass: ``"fp32"``, ``"bf16"`` (autocast; the weights, the
             loss and the sampler's arithmetic stay float32) or ``"auto"`` (default: bf16 where the
             CPU or GPU runs it in hardware; see :mod:`torchrl_vg.acceleration`). Not stored in
@@ -138,6 +147,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         loss_weighting: str = "truncated_min_snr",
         residual: bool = False,
         prediction_type: str = "v_prediction",
+        reference_plan: bool | None = None,
         precision: str = "auto",
     ) -> None:
         super().__init__()
@@ -149,6 +159,8 @@ class AVDCVideoModel(nn.Module, VideoModel):
             self.preset_name, config = preset, PRESETS[preset]
         else:
             self.preset_name, config = "custom", preset
+        if reference_plan is not None and bool(reference_plan) != config.reference_plan:
+            config = dataclasses.replace(config, reference_plan=bool(reference_plan))
         self.net = AVDCUnet(config)
         self.image_size = as_image_size(image_size)
         factor = self.net.downsampling
@@ -169,7 +181,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         # differences of two frames in [-1, 1] lie in [-2, 2]
         self.noise_scheduler = DDPMScheduler(
             num_train_timesteps=num_train_timesteps, beta_schedule="squaredcos_cap_v2", prediction_type=prediction_type, clip_sample=True,
-            clip_sample_range=2.0 if self.residual else 1.0,
+            clip_sample_range=2.0 if self.residual or self.net.config.reference_plan else 1.0,
         )
         # "trailing" spacing starts sampling at the last training step (t = 99), where the cosine
         # schedule has no signal left, as AVDC's DDIM does; "leading" would start at t = 90.
@@ -210,23 +222,51 @@ class AVDCVideoModel(nn.Module, VideoModel):
         if frames.dtype != torch.uint8 or frames.shape[-3] != 3 or tuple(frames.shape[-2:]) != self.image_size:
             raise ValueError(f"{name} must be uint8 [..., 3, {self.image_size[0]}, {self.image_size[1]}], got {frames.dtype} {tuple(frames.shape)}")
 
-    def _base(self, start: torch.Tensor, n: int) -> torch.Tensor | float:
-        """What the diffused frames are relative to: the start frame repeated ``n`` times in [-1, 1]
+    @property
+    def reference_plan(self) -> bool:
+        """Whether the model plans from a reference plan (``reference=``) beside the start frame."""
+        return self.net.config.reference_plan
+
+    def _reference(self, reference: torch.Tensor | None, b: int, n: int, device: torch.device) -> torch.Tensor | None:
+        """The checked reference plan in [-1, 1], ``[B, 3 * n, H, W]`` (``None`` for models without one)."""
+        if reference is None:
+            if self.reference_plan:
+                raise ValueError(
+                    "this video model plans from a reference plan: pass reference= (uint8 [B, T, 3, H, W], e.g. a "
+                    "NearestDemoVideoModel plan) or wrap it in RetrievalEditVideoModel"
+                )
+            return None
+        if not self.reference_plan:
+            raise ValueError("reference= needs a video model built with reference_plan=True; this one plans from the start frame alone")
+        self._check_frames(reference, "reference")
+        if tuple(reference.shape[:2]) != (b, n):
+            raise ValueError(f"reference must hold {n} frames for each of the {b} start frames, got {tuple(reference.shape)}")
+        return reference.to(device).float().div(127.5).sub(1).reshape(b, 3 * n, *self.image_size)
+
+    def _base(self, start: torch.Tensor, n: int, reference: torch.Tensor | None = None) -> torch.Tensor | float:
+        """What the diffused frames are relative to: the reference plan (in [-1, 1], from
+        :meth:`_reference`) when there is one, else the start frame repeated ``n`` times in [-1, 1]
         (``residual``), else 0."""
+        if reference is not None:
+            return reference
         return start.float().div(127.5).sub(1).repeat(1, n, 1, 1) if self.residual else 0.0
 
-    def _denoise(self, noisy: torch.Tensor, start: torch.Tensor, t: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+    def _denoise(
+        self, noisy: torch.Tensor, start: torch.Tensor, t: torch.Tensor, text: torch.Tensor, reference: torch.Tensor | None = None
+    ) -> torch.Tensor:
         device = noisy.device
         with autocast(device, resolve_autocast_dtype(self.precision, device)):
-            out = self.net(torch.cat([noisy, start], dim=1), t, text)
+            out = self.net(torch.cat([noisy, start], dim=1), t, text, reference)
         return out.float()
 
-    def loss(self, frames: torch.Tensor, start: torch.Tensor, tasks: Sequence[str]) -> torch.Tensor:
-        """The training loss for uint8 clips: ``frames`` ``[B, T, 3, H, W]`` after ``start`` ``[B, 3, H, W]``."""
+    def loss(self, frames: torch.Tensor, start: torch.Tensor, tasks: Sequence[str], *, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """The training loss for uint8 clips: ``frames`` ``[B, T, 3, H, W]`` after ``start`` ``[B, 3, H, W]``
+        (and, for ``reference_plan`` models, their ``reference`` plans ``[B, T, 3, H, W]``)."""
         self._check_frames(frames, "frames")
         self._check_frames(start, "start")
         b, t = frames.shape[:2]
-        x0 = frames.float().div(127.5).sub(1).reshape(b, 3 * t, *self.image_size) - self._base(start, t)
+        ref = self._reference(reference, b, t, frames.device)
+        x0 = frames.float().div(127.5).sub(1).reshape(b, 3 * t, *self.image_size) - self._base(start, t, ref)
         cond = start.float().div(255)
         text = self.embed_text(tasks)
         if self.training and self.cond_drop_prob > 0:
@@ -236,12 +276,19 @@ class AVDCVideoModel(nn.Module, VideoModel):
         steps = torch.randint(0, self.noise_scheduler.config.num_train_timesteps, (b,), device=x0.device)
         noisy = self.noise_scheduler.add_noise(x0, noise, steps)
         target = self.noise_scheduler.get_velocity(x0, noise, steps) if self.prediction_type == "v_prediction" else x0
-        error = (self._denoise(noisy, cond, steps, text) - target).pow(2).mean(dim=(1, 2, 3))
+        error = (self._denoise(noisy, cond, steps, text, ref) - target).pow(2).mean(dim=(1, 2, 3))
         return (error * self.loss_weight[steps]).mean()
 
     @torch.no_grad()
     def denoising_error(
-        self, frames: torch.Tensor, start: torch.Tensor, tasks: Sequence[str], steps: Sequence[int], *, generator: torch.Generator | None = None
+        self,
+        frames: torch.Tensor,
+        start: torch.Tensor,
+        tasks: Sequence[str],
+        steps: Sequence[int],
+        *,
+        generator: torch.Generator | None = None,
+        reference: torch.Tensor | None = None,
     ) -> dict[int, float]:
         """Mean squared error (in [-1, 1] units) of the frames the network predicts from ``frames``
         noised to each of ``steps``, whatever it predicts (v or the sample, frames or differences).
@@ -261,14 +308,15 @@ class AVDCVideoModel(nn.Module, VideoModel):
         b, n = frames.shape[:2]
         device = self.loss_weight.device
         full = frames.to(device).float().div(127.5).sub(1).reshape(b, 3 * n, *self.image_size)
-        cond, base = start.to(device).float().div(255), self._base(start.to(device), n)
+        ref = self._reference(reference, b, n, device)
+        cond, base = start.to(device).float().div(255), self._base(start.to(device), n, ref)
         text = self.embed_text(tasks)
         errors = {}
         for t in steps:
             step = torch.full((b,), int(t), device=device)
             noise = torch.randn(full.shape, generator=generator).to(device)
             noisy = self.noise_scheduler.add_noise(full - base, noise, step)
-            out = self._denoise(noisy, cond, step, text)
+            out = self._denoise(noisy, cond, step, text, ref)
             alpha = self.noise_scheduler.alphas_cumprod[int(t)]
             x0 = out if self.prediction_type == "sample" else alpha.sqrt() * noisy - (1 - alpha).sqrt() * out
             errors[int(t)] = (x0 + base).clamp(-1, 1).sub(full).pow(2).mean().item()
@@ -298,6 +346,7 @@ class AVDCVideoModel(nn.Module, VideoModel):
         num_inference_steps: int | None = None,
         init: torch.Tensor | None = None,
         strength: float = 1.0,
+        reference: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Samples a plan by DDIM; with ``init``, edits a given plan instead (SDEdit).
 
@@ -310,6 +359,8 @@ class AVDCVideoModel(nn.Module, VideoModel):
                 frame's layout (SDEdit, Meng et al. 2022). ``strength=1`` noises it to the last
                 step, where the cosine schedule leaves next to no signal (plain sampling).
             strength: the fraction of the DDIM steps run from ``init`` (in (0, 1]; at least one step).
+            reference: the reference plan, uint8 ``[B, T, 3, H, W]``, of a ``reference_plan`` model
+                (required there, refused elsewhere).
         """
         self.check_inputs(pixels, tasks)
         self._check_frames(pixels, "pixels")
@@ -321,6 +372,8 @@ class AVDCVideoModel(nn.Module, VideoModel):
             raise ValueError(f"strength={strength!r} needs init= (the frames to edit); without init, sampling starts from noise")
         b, device = pixels.shape[0], self.loss_weight.device
         cond = pixels.to(device).float().div(255)
+        ref = self._reference(reference, b, n, device)
+        base = self._base(pixels.to(device), n, ref)
         text = self.embed_text(tasks)
         sample = torch.randn(b, 3 * n, *self.image_size, generator=generator).to(device)
         self._sampler.set_timesteps(steps, device=device)
@@ -331,18 +384,18 @@ class AVDCVideoModel(nn.Module, VideoModel):
                 raise ValueError(f"init must hold {n} frames for each of the {b} start frames, got {tuple(init.shape)}")
             # as diffusers' img2img pipelines: run the last round(steps * strength) steps of the schedule
             timesteps = timesteps[steps - max(1, round(steps * float(strength))):]
-            x0 = init.to(device).float().div(127.5).sub(1).reshape(b, 3 * n, *self.image_size) - self._base(pixels.to(device), n)
+            x0 = init.to(device).float().div(127.5).sub(1).reshape(b, 3 * n, *self.image_size) - base
             sample = self.noise_scheduler.add_noise(x0, sample, timesteps[:1].expand(b))
         for t in timesteps:
             step = t.expand(b).to(device)
-            out = self._denoise(sample, cond, step, text)
+            out = self._denoise(sample, cond, step, text, ref)
             if self.guidance_weight:
-                uncond = self._denoise(sample, cond, step, text * 0)
+                uncond = self._denoise(sample, cond, step, text * 0, ref)
                 out = (1 + self.guidance_weight) * out - self.guidance_weight * uncond
             # AVDC's DDIM re-derives the noise from the clipped x0 prediction; diffusers does that
             # with use_clipped_model_output (its default keeps the unclipped noise)
             sample = self._sampler.step(out, t, sample, generator=generator, use_clipped_model_output=True).prev_sample
-        frames = (sample + self._base(pixels.to(device), n)).clamp(-1, 1).add(1).mul(127.5).round().to(torch.uint8)
+        frames = (sample + base).clamp(-1, 1).add(1).mul(127.5).round().to(torch.uint8)
         return frames.reshape(b, n, 3, *self.image_size).to(pixels.device)
 
     # -- AVDC's released weights ------------------------------------------------------------------

@@ -8,7 +8,9 @@ takes the retrieved plan (:class:`~torchrl_vg.video.NearestDemoVideoModel`), noi
 way up the diffusion schedule and lets the trained model denoise it from there, conditioned on the
 actual start frame and the task (SDEdit, Meng et al. 2022, via ``AVDCVideoModel.generate(init=...,
 strength=...)``): the plan keeps the demo's motion and sharpness and moves toward the start
-frame's layout.
+frame's layout. A model trained for this (``AVDCVideoModel(reference_plan=True)``, on leave-one-out
+retrieved plans) also sees the retrieved plan at every step and predicts its differences from it;
+it is given the plan as ``reference=`` and samples from noise unless told a ``strength``.
 
 Written by hand: a composition of two video models; diffusers' img2img pipelines are for its
 image UNets, not for a user's video network, so the truncated DDIM schedule lives in
@@ -34,8 +36,9 @@ class RetrievalEditVideoModel(VideoModel):
         retrieval: the retrieval model whose plans are edited (built on the same kind of demos).
 
     Keyword Args:
-        strength: the fraction of ``model``'s DDIM schedule run from the noised retrieved plan
-            (0.3 default; in (0, 1]): small keeps the demo's frames, 1 ignores them (plain sampling).
+        strength: the fraction of ``model``'s DDIM schedule run from the noised retrieved plan (in
+            (0, 1]): small keeps the demo's frames, 1 starts from noise (which ignores them, unless
+            the model is a ``reference_plan`` one). Default: 1 for a ``reference_plan`` model, else 0.3.
         num_inference_steps: DDIM steps of the whole schedule (default: ``model``'s); the edit
             runs ``round(num_inference_steps * strength)`` of them (at least one).
 
@@ -55,8 +58,10 @@ class RetrievalEditVideoModel(VideoModel):
     """
 
     def __init__(
-        self, model: AVDCVideoModel, retrieval: NearestDemoVideoModel, *, strength: float = 0.3, num_inference_steps: int | None = None
+        self, model: AVDCVideoModel, retrieval: NearestDemoVideoModel, *, strength: float | None = None, num_inference_steps: int | None = None
     ) -> None:
+        if strength is None:
+            strength = 1.0 if model.reference_plan else 0.3
         if not 0.0 < float(strength) <= 1.0:
             raise ValueError(f"strength={strength!r} must be in (0, 1]: the fraction of the DDIM steps run from the retrieved plan")
         if tuple(retrieval.image_size) != tuple(model.image_size):
@@ -85,5 +90,6 @@ class RetrievalEditVideoModel(VideoModel):
         n = num_frames or self.num_frames
         plan = self.retrieval.generate(pixels, tasks, num_frames=n)
         return self.model.generate(
-            pixels, tasks, num_frames=n, generator=generator, num_inference_steps=self.num_inference_steps, init=plan, strength=self.strength
+            pixels, tasks, num_frames=n, generator=generator, num_inference_steps=self.num_inference_steps,
+            init=None if self.strength == 1.0 else plan, strength=self.strength, reference=plan if self.model.reference_plan else None,
         )

@@ -35,8 +35,10 @@ def sample_clips(
     shift: int = 4,
     first_frame_prob: float = 0.0,
     generator: torch.Generator | None = None,
-) -> tuple[torch.Tensor, torch.Tensor, list[str]]:
-    """``(start [B, 3, H, W], frames [B, T, 3, H, W], tasks)`` uint8 clips from random demos.
+    return_index: bool = False,
+) -> tuple:
+    """``(start [B, 3, H, W], frames [B, T, 3, H, W], tasks)`` uint8 clips from random demos (and,
+    with ``return_index``, the ``(episode index, start frame)`` of each clip as a fourth item).
 
     A clip starts at a uniformly drawn frame of its episode, or, with probability
     ``first_frame_prob``, at the episode's first frame (the reset frame, which every evaluation
@@ -50,9 +52,10 @@ def sample_clips(
         >>> frames.shape, bool((frames[:, -1] == 9).all())
         (torch.Size([2, 3, 3, 8, 8]), True)
     """
-    starts, clips, tasks = [], [], []
+    starts, clips, tasks, index = [], [], [], []
     for _ in range(batch_size):
-        ep = episodes[int(torch.randint(len(episodes), (1,), generator=generator))]
+        e = int(torch.randint(len(episodes), (1,), generator=generator))
+        ep = episodes[e]
         s = int(torch.randint(max(ep.frames.shape[0] - 1, 1), (1,), generator=generator))
         if first_frame_prob and float(torch.rand((), generator=generator)) < first_frame_prob:
             s = 0  # drawn only when asked, so that the default keeps the clip stream of older runs
@@ -65,7 +68,48 @@ def sample_clips(
         starts.append(clip[0])
         clips.append(clip[1:])
         tasks.append(ep.task_text)
-    return torch.stack(starts), torch.stack(clips), tasks
+        index.append((e, s))
+    out = (torch.stack(starts), torch.stack(clips), tasks)
+    return (*out, index) if return_index else out
+
+
+class LeaveOneOutPlans:
+    """Reference plans for training a ``reference_plan`` video model: for a clip starting at frame
+    ``s`` of demo ``e``, the plan of the nearest frame of any *other* demo of its task
+    (:class:`~torchrl_vg.video.NearestDemoVideoModel` with ``exclude``), as a new layout's start
+    frame gets at planning time. Matches are cached per ``(e, s)``.
+
+    Written by hand: a training-time view of the retrieval model, which neither torchrl nor
+    diffusers has.
+
+    Examples:
+        >>> import torch
+        >>> ramp = lambda v: torch.full((6, 3, 8, 8), v, dtype=torch.uint8) + torch.arange(6, dtype=torch.uint8).view(6, 1, 1, 1)
+        >>> demos = [ExpertEpisode(ramp(0), "t", "task"), ExpertEpisode(ramp(100), "t", "task"), ExpertEpisode(ramp(10), "t", "task")]
+        >>> plans = LeaveOneOutPlans(demos, num_frames=2)
+        >>> plans([(0, 0)]).shape, plans.retrieval.last_match
+        (torch.Size([1, 2, 3, 8, 8]), [(2, 0)])
+    """
+
+    def __init__(self, episodes: Sequence[ExpertEpisode], num_frames: int) -> None:
+        from torchrl_vg.video.nearest_demo import NearestDemoVideoModel  # it imports this module
+
+        if len(episodes) < 2:
+            raise ValueError(f"a reference_plan video model trains on leave-one-out plans: it needs >= 2 demos, got {len(episodes)}")
+        self.episodes, self.num_frames = list(episodes), num_frames
+        self.retrieval = NearestDemoVideoModel(self.episodes, num_frames=num_frames)
+        self._matches: dict[tuple[int, int], tuple[int, int]] = {}
+
+    def __call__(self, index: Sequence[tuple[int, int]]) -> torch.Tensor:
+        """uint8 ``[B, T, 3, H, W]`` reference plans of the clips starting at ``index`` (``(episode, frame)`` each)."""
+        todo = [i for i in dict.fromkeys(index) if i not in self._matches]
+        for task in dict.fromkeys(self.episodes[e].task_text for e, _ in todo):
+            rows = [(e, s) for e, s in todo if self.episodes[e].task_text == task]
+            frames = torch.stack([self.episodes[e].frames[s] for e, s in rows])
+            for row, match in zip(rows, self.retrieval.nearest(frames, task, exclude=[e for e, _ in rows])):
+                self._matches[row] = match
+        self.retrieval.last_match = [self._matches[i] for i in index]
+        return torch.stack([episode_keyframes(self.episodes[e], self.num_frames, s)[1:] for e, s in self.retrieval.last_match])
 
 
 def episode_keyframes(episode: ExpertEpisode, num_frames: int, start: int = 0) -> torch.Tensor:
@@ -107,7 +151,9 @@ def train_video_model(
     ``resume=True``, a ``video_model.pt`` already in ``out_dir`` is continued from its step (weights,
     EMA, optimiser and random states as they were, ``lr`` as given now: the same weights as one
     uninterrupted run); without one, training starts afresh. ``first_frame_prob``: see
-    :func:`sample_clips` (the share of clips that start at an episode's first frame). ``compile``:
+    :func:`sample_clips` (the share of clips that start at an episode's first frame). A
+    ``reference_plan`` model trains with :class:`LeaveOneOutPlans` references (it needs two demos or
+    more; the grids then show the reference too). ``compile``:
     ``torch.compile`` the training network in place (state dict names unchanged; the EMA copy that
     draws the sample grids stays eager): ``small_p2`` in bf16 on 2 cores, 0.54 vs ~0.76 s per step
     after a compile of ~3 minutes (see :mod:`torchrl_vg.acceleration`).
@@ -144,6 +190,7 @@ def train_video_model(
         for group in opt.param_groups:
             group["lr"] = lr
         logger.info("video model: resuming %s at step %d", out / "video_model.pt", step)
+    references = LeaveOneOutPlans(episodes, model.num_frames) if model.reference_plan else None
     model.train()
     if compile:
         logger.info("video model: compiling the UNet (minutes the first time; cached by torch for later runs)")
@@ -152,8 +199,10 @@ def train_video_model(
     bar = tqdm(total=steps, initial=step, desc="video model", disable=not progress)
     try:
         while step < steps and (time_budget_s is None or time.perf_counter() - start_time < time_budget_s):
-            start, frames, tasks = sample_clips(episodes, batch_size, model.num_frames, first_frame_prob=first_frame_prob, generator=generator)
-            loss = model.loss(frames, start, tasks)
+            start, frames, tasks, index = sample_clips(
+                episodes, batch_size, model.num_frames, first_frame_prob=first_frame_prob, generator=generator, return_index=True
+            )
+            loss = model.loss(frames, start, tasks, reference=None if references is None else references(index))
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -164,13 +213,13 @@ def train_video_model(
             bar.update(1)
             bar.set_postfix(loss=f"{sum(losses[-50:]) / len(losses[-50:]):.4f}")
             if step % sample_every == 0:
-                write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png")
+                write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png", references=references)
             if step % ckpt_every == 0:
                 save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator)
     finally:
         bar.close()
     save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator)
-    grid = write_sample_grid(ema.module, episodes[-1], out / "generated_vs_real.png")
+    grid = write_sample_grid(ema.module, episodes[-1], out / "generated_vs_real.png", references=references)
     stats = {"steps": step, "seconds": time.perf_counter() - start_time, "final_loss": sum(losses[-50:]) / max(len(losses[-50:]), 1)}
     logger.info("video model: %d steps in %.0f s, loss %.4f; grid %s", step, stats["seconds"], stats["final_loss"], grid)
     return stats
@@ -223,9 +272,12 @@ def _read_checkpoint(file: Path) -> tuple[dict, AVDCUnetConfig]:
 
 
 @torch.no_grad()
-def write_sample_grid(model: AVDCVideoModel, episode: ExpertEpisode, path: Path, *, seed: int = 0) -> Path:
+def write_sample_grid(
+    model: AVDCVideoModel, episode: ExpertEpisode, path: Path, *, seed: int = 0, references: LeaveOneOutPlans | None = None
+) -> Path:
     """Real frames of ``episode`` (top) and the model's plan from its first frame (bottom), saved
-    as an image at ``path`` (returned).
+    as an image at ``path`` (returned). A ``reference_plan`` model plans from the
+    ``references`` plan of ``episode`` (one of ``references.episodes``), drawn between the two.
 
     Examples:
         >>> import tempfile, torch
@@ -239,9 +291,14 @@ def write_sample_grid(model: AVDCVideoModel, episode: ExpertEpisode, path: Path,
     was_training = model.training
     model.eval()
     real = episode_keyframes(episode, model.num_frames)
-    plan = model.generate(real[:1], [episode.task_text], generator=torch.Generator().manual_seed(seed))[0]
+    rows = [real]
+    reference = None
+    if references is not None:
+        reference = references([(next(i for i, e in enumerate(references.episodes) if e is episode), 0)])
+        rows.append(torch.cat([real[:1], reference[0]]))
+    plan = model.generate(real[:1], [episode.task_text], generator=torch.Generator().manual_seed(seed), reference=reference)[0]
     model.train(was_training)
-    return save_image_grid([real, torch.cat([real[:1], plan])], path, scale=2)
+    return save_image_grid([*rows, torch.cat([real[:1], plan])], path, scale=2)
 
 
 def save_video_model(
