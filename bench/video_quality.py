@@ -16,7 +16,8 @@ beside a plan that repeats the start frame), and writes a grid (real frames, the
 to ``--grid``. ``--nearest`` adds :class:`~torchrl_vg.video.NearestDemoVideoModel` on the demos (the
 nearest demo frame's continuation) to those plans; ``--edit S [S ...]`` adds, for each checkpoint and
 strength ``S``, :class:`~torchrl_vg.video.RetrievalEditVideoModel` (that retrieved plan noised to ``S`` of
-the schedule and denoised by the checkpoint's model).
+the schedule and denoised by the checkpoint's model). A ``reference_plan`` checkpoint denoises its clips
+beside their leave-one-out retrieved plans, and plans beside the retrieved plan (RetrievalEditVideoModel).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.media import save_image_grid
 from torchrl_vg.video import NearestDemoVideoModel, RetrievalEditVideoModel
-from torchrl_vg.video.training import episode_keyframes, load_video_model, sample_clips
+from torchrl_vg.video.training import LeaveOneOutPlans, episode_keyframes, load_video_model, sample_clips
 
 STEPS = (0, 9, 19, 39, 59, 79, 99)
 
@@ -53,23 +54,27 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
     models = [load_video_model(path, precision=args.precision) for path in args.checkpoints]
-    start, frames, tasks = sample_clips(demos, args.clips, models[0].num_frames, shift=0, first_frame_prob=float(args.first_frame),
-                                        generator=torch.Generator().manual_seed(0))
+    start, frames, tasks, index = sample_clips(demos, args.clips, models[0].num_frames, shift=0, first_frame_prob=float(args.first_frame),
+                                               generator=torch.Generator().manual_seed(0), return_index=True)
+    references = LeaveOneOutPlans(demos, models[0].num_frames)(index) if any(m.reference_plan for m in models) else None
+    if references is not None:
+        print(f"the reference_plan models denoise beside the nearest other demo's plan (copying it: {_mse(references, frames):.4f})")
     print(f"{args.clips} clips of {args.task} from {'their first' if args.first_frame else 'a random'} frame; x0 MSE per noise level (copying the start frame: {models[0].copy_error(frames, start):.4f})")
     print(f"{'checkpoint':<72}" + "".join(f"{'t=' + str(t):>9}" for t in STEPS))
     for path, model in zip(args.checkpoints, models):
-        errors = model.denoising_error(frames, start, tasks, STEPS, generator=torch.Generator().manual_seed(1))
-        name = f"{path.parent.name}/{path.name} ({'residual ' if model.residual else ''}{model.prediction_type})"
+        errors = model.denoising_error(frames, start, tasks, STEPS, generator=torch.Generator().manual_seed(1),
+                                       reference=references if model.reference_plan else None)
+        name = f"{path.parent.name}/{path.name} ({'reference ' if model.reference_plan else 'residual ' if model.residual else ''}{model.prediction_type})"
         print(f"{name:<72}" + "".join(f"{errors[t]:>9.4f}" for t in STEPS))
     if args.held_out:
         held = record_expert_episodes(args.task, args.held_out, image_size=models[0].image_size, seed=4242, progress=False).episodes
-        planners = list(zip((p.parent.name for p in args.checkpoints), models))
-        retrieval = NearestDemoVideoModel(demos, num_frames=models[0].num_frames) if args.nearest or args.edit else None
+        retrieval = NearestDemoVideoModel(demos, num_frames=models[0].num_frames)
+        planners = [(p.parent.name, RetrievalEditVideoModel(m, retrieval) if m.reference_plan else m) for p, m in zip(args.checkpoints, models)]
         if args.nearest:
             planners.append(("nearest demo", retrieval))
         for strength in args.edit:
             planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength))
-                         for p, m in zip(args.checkpoints, models)]
+                         for p, m in zip(args.checkpoints, models) if not m.reference_plan]
         rows, errors = [], {name: [] for name, _ in [("copy start", None), *planners]}
         for ep in held:
             real = episode_keyframes(ep, models[0].num_frames)
