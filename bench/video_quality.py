@@ -74,7 +74,7 @@ def main() -> None:
             planners.append(("nearest demo", retrieval))
         for strength in args.edit:
             planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength))
-                         for p, m in zip(args.checkpoints, models) if not m.reference_plan]
+                         for p, m in zip(args.checkpoints, models)]
         rows, errors = [], {name: [] for name, _ in [("copy start", None), *planners]}
         for ep in held:
             real = episode_keyframes(ep, models[0].num_frames)
