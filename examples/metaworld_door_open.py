@@ -106,8 +106,11 @@ def make_video_model(cfg: dict, out: Path):
             "is not one: use trained, a checkpoint or avdc:<model-24.pt>, or leave video.edit=null"
         )
     retrieval = NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)), num_frames=model.num_frames)
-    log.info("video model: editing the nearest demo's plan (strength %g: %d of its %d DDIM steps)", strength,
-             max(1, round(model.num_inference_steps * strength)), model.num_inference_steps)
+    if model.reference_plan and strength == 1.0:
+        log.info("video model: sampling beside the nearest demo's plan (a reference_plan model, %d DDIM steps)", model.num_inference_steps)
+    else:
+        log.info("video model: editing the nearest demo's plan (strength %g: %d of its %d DDIM steps)", strength,
+                 max(1, round(model.num_inference_steps * strength)), model.num_inference_steps)
     return RetrievalEditVideoModel(model, retrieval, strength=strength)
 
 
@@ -254,7 +257,8 @@ def main(argv: list[str]) -> dict:
         # the plans' source is part of the name: one checkpoint can be scored with the oracle, then with a trained video model
         choice = str(cfg["video"]["model"])
         source = choice.split(":")[0] if choice.split(":")[0] in ("oracle", "trained", "nearest") else (
-            Path(choice.removeprefix("avdc:")).parent.name or "model") + ("" if cfg["video"]["edit"] is None else f"_edit{cfg['video']['edit']:g}")
+            Path(choice.removeprefix("avdc:")).parent.name or "model")
+        source += "" if cfg["video"]["edit"] is None else f"_edit{cfg['video']['edit']:g}"
         folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}_{source}"
         trainer.actor.eval()
         result = evaluate_into(trainer.env_policy(), folder)

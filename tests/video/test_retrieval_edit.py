@@ -143,5 +143,5 @@ def test_reference_plan_training_checkpoint_and_planner(tmp_path):
     assert planner.strength == 1.0  # a reference_plan model samples from noise beside the retrieved plan
     assert planner.generate(episodes[1].frames[:2], ["open the door"] * 2).shape == (2, 3, 3, 16, 16)
     assert planner.last_match == [(1, 0), (1, 1)]
-    with pytest.raises(ValueError, match="needs >= 2 demos, got 1"):
+    with pytest.raises(ValueError, match="needs >= 2 demos of each task, got {.open the door.: 1}"):
         train_video_model(_model(reference_plan=True), episodes[:1], steps=1, out_dir=tmp_path / "b", progress=False)

@@ -47,7 +47,8 @@ class AVDCUnetConfig:
     # not AVDC's (False keeps its parameters): the network also sees a reference plan, 3 more input
     # channels per frame (e.g. the nearest demo's frames; AVDCVideoModel then diffuses the plan's
     # differences from it), and its last convolution starts at zero: an untrained network
-    # predicts no difference, so that its plans start as the reference and training corrects them
+    # predicts no difference, so that (with prediction_type="sample") its plans start as the
+    # reference and training corrects them
     reference_plan: bool = False
 
 

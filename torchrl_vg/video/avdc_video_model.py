@@ -110,7 +110,8 @@ class AVDCVideoModel(nn.Module, VideoModel):
             :class:`~torchrl_vg.video.NearestDemoVideoModel`; :class:`~torchrl_vg.video.RetrievalEditVideoModel`
             passes it), and the model diffuses the plan's differences from the reference (whatever
             ``residual`` says). Its last convolution starts at zero, so that an untrained model
-            returns the reference, and training (on leave-one-out references, see
+            with ``prediction_type="sample"`` returns the reference (a v-predicting one does not:
+            v = 0 leaves the noise in), and training (on leave-one-out references, see
             :func:`~torchrl_vg.video.training.train_video_model`) learns to correct it toward the
             start frame's layout.
         precision: the UNet's forward pass: ``"fp32"``, ``"bf16"`` (autocast; the weights, the

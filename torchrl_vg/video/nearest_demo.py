@@ -103,7 +103,7 @@ class NearestDemoVideoModel(VideoModel):
         (keys, where), key_norms = self.index[task], self._key_norms[task]
         if exclude is not None and len(exclude) != pixels.shape[0]:
             raise ValueError(f"exclude has {len(exclude)} episode indices for {pixels.shape[0]} frames: give one per frame (-1: none)")
-        queries = _keys(pixels, self.key_size).double()
+        queries = _keys(pixels.cpu(), self.key_size).double()  # the index lives on the CPU
         query_norms = queries.square().sum(1, keepdim=True)
         banned = None if exclude is None else torch.as_tensor(list(exclude), dtype=torch.long)[:, None]
         best_dist = torch.full((queries.shape[0],), float("inf"), dtype=torch.float64)

@@ -8,6 +8,7 @@ written to the run folder as training goes.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import logging
 import time
@@ -76,8 +77,9 @@ def sample_clips(
 class LeaveOneOutPlans:
     """Reference plans for training a ``reference_plan`` video model: for a clip starting at frame
     ``s`` of demo ``e``, the plan of the nearest frame of any *other* demo of its task
-    (:class:`~torchrl_vg.video.NearestDemoVideoModel` with ``exclude``), as a new layout's start
-    frame gets at planning time. Matches are cached per ``(e, s)``.
+    (:class:`~torchrl_vg.video.NearestDemoVideoModel` with ``exclude``): a layout the demos do not
+    have, as at planning time. Matches are cached per ``(e, s)`` and made on the unshifted frame,
+    so that the clip's shift augmentation is one more difference the model learns to correct.
 
     Written by hand: a training-time view of the retrieval model, which neither torchrl nor
     diffusers has.
@@ -94,8 +96,11 @@ class LeaveOneOutPlans:
     def __init__(self, episodes: Sequence[ExpertEpisode], num_frames: int) -> None:
         from torchrl_vg.video.nearest_demo import NearestDemoVideoModel  # it imports this module
 
-        if len(episodes) < 2:
-            raise ValueError(f"a reference_plan video model trains on leave-one-out plans: it needs >= 2 demos, got {len(episodes)}")
+        counts = collections.Counter(ep.task_text for ep in episodes)
+        if not counts or min(counts.values()) < 2:
+            raise ValueError(
+                f"a reference_plan video model trains on leave-one-out plans: it needs >= 2 demos of each task, got {dict(counts)}"
+            )
         self.episodes, self.num_frames = list(episodes), num_frames
         self.retrieval = NearestDemoVideoModel(self.episodes, num_frames=num_frames)
         self._matches: dict[tuple[int, int], tuple[int, int]] = {}
@@ -294,7 +299,10 @@ def write_sample_grid(
     rows = [real]
     reference = None
     if references is not None:
-        reference = references([(next(i for i, e in enumerate(references.episodes) if e is episode), 0)])
+        found = next((i for i, e in enumerate(references.episodes) if e is episode), None)
+        if found is None:
+            raise ValueError("the grid's episode is not one of references.episodes: draw it from the demos the references index")
+        reference = references([(found, 0)])
         rows.append(torch.cat([real[:1], reference[0]]))
     plan = model.generate(real[:1], [episode.task_text], generator=torch.Generator().manual_seed(seed), reference=reference)[0]
     model.train(was_training)
