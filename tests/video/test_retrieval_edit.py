@@ -105,7 +105,7 @@ def test_a_reference_plan_model_starts_as_its_reference_and_learns_the_layout_co
     episodes = [_square_episode(2), _square_episode(8)]
     plans = LeaveOneOutPlans(episodes, num_frames=3)
     reference = plans([(0, 0)])  # the other layout's plan
-    assert plans.retrieval.last_match == [(1, 0)]
+    assert plans.last_match == [(1, 0)]
     real = episodes[0].frames[[3, 6, 9]].unsqueeze(0)
     start = episodes[0].frames[:1]
     # an untrained model returns its reference exactly: the last convolution starts at zero

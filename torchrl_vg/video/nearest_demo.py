@@ -72,6 +72,7 @@ class NearestDemoVideoModel(VideoModel):
         self.image_size = tuple(self.episodes[0].frames.shape[-2:])
         self.num_frames, self.key_size = num_frames, key_size
         keys_by_text: dict[str, list[torch.Tensor]] = {}
+        norms_by_text: dict[str, list[torch.Tensor]] = {}
         where_by_text: dict[str, list[torch.Tensor]] = {}
         for index, ep in enumerate(self.episodes):
             if tuple(ep.frames.shape[-2:]) != self.image_size:
@@ -82,11 +83,13 @@ class NearestDemoVideoModel(VideoModel):
             t = torch.arange(0, len(ep), frame_stride)
             if t[-1] != len(ep) - 1:
                 t = torch.cat([t, torch.tensor([len(ep) - 1])])
-            keys_by_text.setdefault(ep.task_text, []).append(_keys(ep.frames[t], key_size))
+            keys = _keys(ep.frames[t], key_size)
+            keys_by_text.setdefault(ep.task_text, []).append(keys)
+            norms_by_text.setdefault(ep.task_text, []).append(keys.double().square().sum(1))  # per demo: no float copy of the index
             where_by_text.setdefault(ep.task_text, []).append(torch.stack([torch.full_like(t, index), t], dim=1))
         #: per task text: uint8 search keys ``[N, 3 * key_size**2]`` and their ``(episode, frame)`` ``[N, 2]``
         self.index = {text: (torch.cat(keys_by_text[text]), torch.cat(where_by_text[text])) for text in keys_by_text}
-        self._key_norms = {text: keys.double().square().sum(1) for text, (keys, _) in self.index.items()}  # |k|^2, float64 [N]
+        self._key_norms = {text: torch.cat(norms) for text, norms in norms_by_text.items()}  # |k|^2, float64 [N]
         #: the ``(episode index, frame)`` each plan of the last call continues from
         self.last_match: list[tuple[int, int]] = []
 

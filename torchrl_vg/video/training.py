@@ -89,7 +89,7 @@ class LeaveOneOutPlans:
         >>> ramp = lambda v: torch.full((6, 3, 8, 8), v, dtype=torch.uint8) + torch.arange(6, dtype=torch.uint8).view(6, 1, 1, 1)
         >>> demos = [ExpertEpisode(ramp(0), "t", "task"), ExpertEpisode(ramp(100), "t", "task"), ExpertEpisode(ramp(10), "t", "task")]
         >>> plans = LeaveOneOutPlans(demos, num_frames=2)
-        >>> plans([(0, 0)]).shape, plans.retrieval.last_match
+        >>> plans([(0, 0)]).shape, plans.last_match
         (torch.Size([1, 2, 3, 8, 8]), [(2, 0)])
     """
 
@@ -104,6 +104,8 @@ class LeaveOneOutPlans:
         self.episodes, self.num_frames = list(episodes), num_frames
         self.retrieval = NearestDemoVideoModel(self.episodes, num_frames=num_frames)
         self._matches: dict[tuple[int, int], tuple[int, int]] = {}
+        #: the ``(episode index, frame)`` each reference plan of the last call continues from
+        self.last_match: list[tuple[int, int]] = []
 
     def __call__(self, index: Sequence[tuple[int, int]]) -> torch.Tensor:
         """uint8 ``[B, T, 3, H, W]`` reference plans of the clips starting at ``index`` (``(episode, frame)`` each)."""
@@ -113,8 +115,8 @@ class LeaveOneOutPlans:
             frames = torch.stack([self.episodes[e].frames[s] for e, s in rows])
             for row, match in zip(rows, self.retrieval.nearest(frames, task, exclude=[e for e, _ in rows])):
                 self._matches[row] = match
-        self.retrieval.last_match = [self._matches[i] for i in index]
-        return torch.stack([episode_keyframes(self.episodes[e], self.num_frames, s)[1:] for e, s in self.retrieval.last_match])
+        self.last_match = [self._matches[i] for i in index]
+        return torch.stack([episode_keyframes(self.episodes[e], self.num_frames, s)[1:] for e, s in self.last_match])
 
 
 def episode_keyframes(episode: ExpertEpisode, num_frames: int, start: int = 0) -> torch.Tensor:
@@ -196,6 +198,7 @@ def train_video_model(
             group["lr"] = lr
         logger.info("video model: resuming %s at step %d", out / "video_model.pt", step)
     references = LeaveOneOutPlans(episodes, model.num_frames) if model.reference_plan else None
+    grid_reference = None if references is None else references([(len(episodes) - 1, 0)])  # the grids' episode: the last
     model.train()
     if compile:
         logger.info("video model: compiling the UNet (minutes the first time; cached by torch for later runs)")
@@ -218,13 +221,13 @@ def train_video_model(
             bar.update(1)
             bar.set_postfix(loss=f"{sum(losses[-50:]) / len(losses[-50:]):.4f}")
             if step % sample_every == 0:
-                write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png", references=references)
+                write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png", reference=grid_reference)
             if step % ckpt_every == 0:
                 save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator)
     finally:
         bar.close()
     save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator)
-    grid = write_sample_grid(ema.module, episodes[-1], out / "generated_vs_real.png", references=references)
+    grid = write_sample_grid(ema.module, episodes[-1], out / "generated_vs_real.png", reference=grid_reference)
     stats = {"steps": step, "seconds": time.perf_counter() - start_time, "final_loss": sum(losses[-50:]) / max(len(losses[-50:]), 1)}
     logger.info("video model: %d steps in %.0f s, loss %.4f; grid %s", step, stats["seconds"], stats["final_loss"], grid)
     return stats
@@ -278,11 +281,12 @@ def _read_checkpoint(file: Path) -> tuple[dict, AVDCUnetConfig]:
 
 @torch.no_grad()
 def write_sample_grid(
-    model: AVDCVideoModel, episode: ExpertEpisode, path: Path, *, seed: int = 0, references: LeaveOneOutPlans | None = None
+    model: AVDCVideoModel, episode: ExpertEpisode, path: Path, *, seed: int = 0, reference: torch.Tensor | None = None
 ) -> Path:
     """Real frames of ``episode`` (top) and the model's plan from its first frame (bottom), saved
-    as an image at ``path`` (returned). A ``reference_plan`` model plans from the
-    ``references`` plan of ``episode`` (one of ``references.episodes``), drawn between the two.
+    as an image at ``path`` (returned). A ``reference_plan`` model plans beside ``reference``
+    (uint8 ``[1, T, 3, H, W]``, e.g. :class:`LeaveOneOutPlans` of the episode's first frame),
+    drawn between the two.
 
     Examples:
         >>> import tempfile, torch
@@ -296,14 +300,7 @@ def write_sample_grid(
     was_training = model.training
     model.eval()
     real = episode_keyframes(episode, model.num_frames)
-    rows = [real]
-    reference = None
-    if references is not None:
-        found = next((i for i, e in enumerate(references.episodes) if e is episode), None)
-        if found is None:
-            raise ValueError("the grid's episode is not one of references.episodes: draw it from the demos the references index")
-        reference = references([(found, 0)])
-        rows.append(torch.cat([real[:1], reference[0]]))
+    rows = [real] if reference is None else [real, torch.cat([real[:1], reference[0]])]
     plan = model.generate(real[:1], [episode.task_text], generator=torch.Generator().manual_seed(seed), reference=reference)[0]
     model.train(was_training)
     return save_image_grid([*rows, torch.cat([real[:1], plan])], path, scale=2)
