@@ -9,7 +9,8 @@ Runs ``examples/metaworld_door_open.py`` (preset ``small`` unless told otherwise
 budget and an evaluation of 25 episodes every ``train.eval_every`` iterations (a few minutes on 2
 cores), then prints the curve as a table and writes it as ``learning_curve.png`` (success rate vs
 wall time and vs env frames) in the run folder. Every word is passed on to the example, so any of
-its options works here. ``--print RUN_DIR`` prints the table of a finished (or running) run.
+its options works here; with ``resume=true`` (or ``eval_only=true``) only the run's own
+``config.json`` and the words given count. ``--print RUN_DIR`` prints the table of a finished (or running) run.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+AGAIN = ("resume", "run.resume", "eval_only", "run.eval_only")
 DEFAULTS = ["preset=small", "video=oracle", "train.minutes=120", "train.eval_every=2000", "out_dir=runs/learning/door_open_oracle"]
 
 
@@ -54,8 +56,11 @@ def main(argv: list[str]) -> None:
         run = Path(argv[1])
         print_table(json.loads((run / "history.json").read_text()))
         return
-    words = {w.split("=", 1)[0]: w for w in DEFAULTS}
-    words.update({w.split("=", 1)[0]: w for w in argv})
+    given = {w.split("=", 1)[0]: w for w in argv}
+    # A resumed or re-scored run keeps its own config.json: the defaults here would overwrite it (video=oracle, ...).
+    again = any(k in given and given[k].split("=", 1)[1].lower() in ("true", "1", "yes") for k in AGAIN)
+    words = {w.split("=", 1)[0]: w for w in DEFAULTS if not again or w.startswith("out_dir=")}
+    words.update(given)
     spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
@@ -63,7 +68,8 @@ def main(argv: list[str]) -> None:
     out = Path(words["out_dir"].split("=", 1)[1])
     history = summary["history"]
     print_table(history)
-    title = " ".join(w for k, w in words.items() if k in ("task", "video", "ablation", "preset"))
+    cfg = json.loads((out / "config.json").read_text())  # the run's own settings, also when resumed
+    title = f"task={cfg['env']['task']} video={cfg['video']['model']} ablation={cfg['run']['ablation']} preset={cfg['run']['preset']}"
     plot(history, out / "learning_curve.png", title)
     print(f"curve: {(out / 'learning_curve.png').resolve()}")
 
