@@ -20,8 +20,10 @@ import json
 import sys
 from pathlib import Path
 
+import yaml
+
 ROOT = Path(__file__).resolve().parent.parent
-AGAIN = ("resume", "run.resume", "eval_only", "run.eval_only")
+AGAIN = ("run.resume", "run.eval_only")
 DEFAULTS = ["preset=small", "video=oracle", "train.minutes=120", "train.eval_every=2000", "out_dir=runs/learning/door_open_oracle"]
 
 
@@ -56,16 +58,26 @@ def main(argv: list[str]) -> None:
         run = Path(argv[1])
         print_table(json.loads((run / "history.json").read_text()))
         return
-    given = {w.split("=", 1)[0]: w for w in argv}
-    # A resumed or re-scored run keeps its own config.json: the defaults here would overwrite it (video=oracle, ...).
-    again = any(k in given and given[k].split("=", 1)[1].lower() in ("true", "1", "yes") for k in AGAIN)
-    words = {w.split("=", 1)[0]: w for w in DEFAULTS if not again or w.startswith("out_dir=")}
-    words.update(given)
     spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
+
+    def key(word: str) -> str:  # one name per option: out_dir and run.out_dir are the same word
+        if "=" not in word:
+            raise SystemExit(f"bench/learning.py: {word!r} is not a key=value word (e.g. video=oracle, train.minutes=60)")
+        name = word.split("=", 1)[0]
+        return example.SHORTHANDS.get(name, name)
+
+    given = {key(w): w for w in argv}
+    # A resumed or re-scored run keeps its own config.json: the defaults here would overwrite it (video=oracle, ...).
+    again = any(yaml.safe_load(given[k].split("=", 1)[1]) is True for k in AGAIN if k in given)
+    words = {key(w): w for w in DEFAULTS if not again or key(w) == "run.out_dir"}
+    words.update(given)
     summary = example.main(list(words.values()))
-    out = Path(words["out_dir"].split("=", 1)[1])
+    out = Path(words["run.out_dir"].split("=", 1)[1])
+    if "result" in summary:  # eval_only: one evaluation, no curve
+        print(f"iteration {summary['iteration']}: success {100 * summary['result']['success_rate']:.0f}% ({summary['eval']['n_episodes']} episodes)")
+        return
     history = summary["history"]
     print_table(history)
     cfg = json.loads((out / "config.json").read_text())  # the run's own settings, also when resumed

@@ -23,6 +23,7 @@ from __future__ import annotations
 import functools
 import json
 import logging
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -34,11 +35,14 @@ from torchrl_vg.collectors import VideoGuidedCollector
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import HindsightReplayBuffer, load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import TASK_TEXTS, make_metaworld_env
+from torchrl_vg.envs.rendering import as_image_size
 from torchrl_vg.evaluation import evaluate_tasks
 from torchrl_vg.modules import ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
 from torchrl_vg.trainers import VideoGuidedTrainer
 from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
+from torchrl_vg.video.avdc_video_model import preset_config
+from torchrl_vg.video.text import CLIPTextEncoder
 from torchrl_vg.acceleration import resolve_compile
 from torchrl_vg.video.training import load_video_model, train_video_model
 
@@ -61,19 +65,33 @@ def demo_episodes(cfg: dict, demo_dir: Path) -> list:
     """The task's action-free demos in ``demo_dir``, recorded there first when it has none."""
     env, d = cfg["env"], cfg["demos"]
     if any(demo_dir.glob("*.npz")):
-        return load_expert_episodes(demo_dir, task=env["task"]).episodes
+        episodes = load_expert_episodes(demo_dir, task=env["task"]).episodes
+        if len(episodes) < d["n_episodes"]:
+            log.warning("demos.n_episodes=%d but %s holds %d of %s: using those (delete the folder to record %d)",
+                        d["n_episodes"], demo_dir, len(episodes), env["task"], d["n_episodes"])
+        return episodes
     log.info("recording %d action-free expert demos in %s (about %.0f s)", d["n_episodes"], demo_dir, 1.5 * d["n_episodes"])
-    return record_expert_episodes(
+    partial = demo_dir.with_name(demo_dir.name + ".partial")  # renamed when complete: a killed recording is not reused
+    shutil.rmtree(partial, ignore_errors=True)
+    episodes = record_expert_episodes(
         env["task"], d["n_episodes"], image_size=env["image_size"], camera=env["camera"],
-        seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"], out_dir=demo_dir,
+        seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"], out_dir=partial,
     ).episodes
+    if demo_dir.exists() and any(demo_dir.iterdir()):  # a folder with other files: move the demos in
+        for file in sorted(partial.iterdir()):
+            file.rename(demo_dir / file.name)
+        partial.rmdir()
+    else:
+        shutil.rmtree(demo_dir, ignore_errors=True)
+        partial.rename(demo_dir)
+    return episodes
 
 
 def trained_video_dir(cfg: dict) -> Path:
     """The cache folder of the video model ``video=trained`` trains (its options are in the name)."""
     v, env = cfg["video"], cfg["env"]
     options = (f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_ref' * bool(v['reference_plan'])}"
-               f"{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}")
+               f"{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}{'_clip' * (v['text_encoder'] != 'minilm')}")
     return Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px_{v['minutes']}min"
 
 
@@ -120,26 +138,58 @@ def make_base_video_model(cfg: dict, out: Path):
     choice = str(v["model"])
     if choice == "oracle":
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
-    if choice.startswith("avdc:"):
-        return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
         return NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)))
+    text = make_text_encoder(cfg)
+    steps = dict(num_inference_steps=v["num_inference_steps"], precision=v["precision"])
+    if choice.startswith("avdc:"):
+        if text is None:
+            raise ValueError(f"video={choice} reads CLIP ViT-B/32 text embeddings: set video.text_encoder=<a folder with "
+                             "openai/clip-vit-base-patch32 saved by save_pretrained> (nothing is downloaded)")
+        return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), text_encoder=text, **steps)
     if choice != "trained":
-        return load_video_model(choice, num_inference_steps=v["num_inference_steps"], precision=v["precision"])
+        return _check_text(load_video_model(choice, text_encoder=text, **steps), choice)
     cached = trained_video_dir(cfg)
-    if (cached / "video_model.pt").exists():
+    done = cached / "trained.json"  # written when the training has used its whole budget
+    options = {k: v[k] for k in ("preset", "residual", "prediction_type", "reference_plan", "first_frame_prob", "minutes", "batch_size",
+                                 "lr", "text_encoder")} | {"image_size": env["image_size"], "seed": cfg["run"]["seed"]}
+    if done.exists():
+        trained = json.loads(done.read_text())
+        changed = sorted(k for k in options if trained.get(k) != options[k])
+        if changed:
+            raise ValueError(f"{cached} holds a video model trained with other {', '.join(f'{k}={trained.get(k)!r}' for k in changed)}: "
+                             f"delete the folder to train one with these, or set video.cache_dir=<another folder>")
         log.info("video model: reusing %s", cached / "video_model.pt")
-        return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"], precision=v["precision"])
+        return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
     demos = demo_episodes(cfg, cached / "demos")
-    model = AVDCVideoModel(v["preset"], image_size=env["image_size"], num_inference_steps=v["num_inference_steps"], residual=v["residual"],
-                           prediction_type=v["prediction_type"], reference_plan=v["reference_plan"], precision=v["precision"])
+    # the preset's UNet with the text encoder's width: MiniLM's 384 (the default) or CLIP's
+    model = AVDCVideoModel(preset_config(v["preset"], text), image_size=env["image_size"], residual=v["residual"], prediction_type=v["prediction_type"],
+                           reference_plan=v["reference_plan"], text_encoder=text, **steps)
+    if (cached / "video_model.pt").exists():
+        log.info("video model: %s was not finished (killed?): training it on to its %s min", cached / "video_model.pt", v["minutes"])
     log.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
     train_video_model(
-        model, demos, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"],
-        time_budget_s=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"], first_frame_prob=v["first_frame_prob"],
+        model, demos, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"], resume=True,
+        max_total_seconds=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"], first_frame_prob=v["first_frame_prob"],
         compile=resolve_compile(v["compile"]),
     )
-    return load_video_model(cached / "video_model.pt", num_inference_steps=v["num_inference_steps"], precision=v["precision"])
+    done.write_text(json.dumps(options, indent=2))
+    return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
+
+
+def make_text_encoder(cfg: dict):
+    """The task-text encoder of ``video.text_encoder``: ``None`` for ``minilm`` (the models' default, offline), else
+    CLIP's text tower from that local folder (AVDC's; nothing is downloaded)."""
+    name = cfg["video"]["text_encoder"]
+    return None if name == "minilm" else CLIPTextEncoder(name)
+
+
+def _check_text(model: AVDCVideoModel, choice: str) -> AVDCVideoModel:
+    """Fails now, not at the first plan, when a checkpoint wants text embeddings the config does not give."""
+    if model.text_encoder is None and model.net.config.text_dim != 384:
+        raise ValueError(f"video={choice} reads {model.net.config.text_dim}-d text embeddings, not MiniLM's 384: set "
+                         "video.text_encoder=<the folder of the CLIP text model it was trained with>")
+    return model
 
 
 def make_loggers(cfg: dict, out: Path) -> list:
@@ -163,6 +213,11 @@ def make_loggers(cfg: dict, out: Path) -> list:
     return loggers
 
 
+def save_config(cfg: dict, path: Path) -> None:
+    """Writes the run's config.json, without the one-call words (resume, eval_only) that a later call gives again."""
+    path.write_text(json.dumps({**cfg, "run": {**cfg["run"], "resume": False, "eval_only": False}}, indent=2))
+
+
 def _budget(value) -> int | tuple[int, int]:
     """A config's steps per plan frame: an int or a [low, high] range."""
     return tuple(value) if isinstance(value, list) else value
@@ -178,16 +233,28 @@ def main(argv: list[str]) -> dict:
         cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose, saved=json.loads(saved.read_text()))
     run, env_cfg, ex, tr = cfg["run"], cfg["env"], cfg["explore"], cfg["train"]
     out, seed = Path(run["out_dir"]), run["seed"]
+    if env_cfg["task"] not in TASK_TEXTS and f"{env_cfg['task']}-v3" in TASK_TEXTS:
+        env_cfg["task"] += "-v3"  # one name for the caches and the demos' files
+    if env_cfg["task"] not in TASK_TEXTS:
+        raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3")
+    # checked before any long phase: a run to continue needs its checkpoint, a new one an unused folder
+    has_checkpoint = any((out / name / "trainer.pt").exists() for name in ("checkpoints", "checkpoints.old"))
+    again = "eval_only=true" if run["eval_only"] else "resume=true" if run["resume"] else None
+    if again and not has_checkpoint:
+        raise FileNotFoundError(f"{again}: out_dir={out} has no checkpoint (checkpoints/trainer.pt); drop {again} to start a run there")
+    if again and not saved.is_file():
+        log.warning("%s: %s is missing, so this command line's config is used as it is", again, saved)
+    if not again and has_checkpoint:
+        raise FileExistsError(f"out_dir={out} already holds a run: add resume=true to continue it, eval_only=true to score it, "
+                              "or give another out_dir")
     out.mkdir(parents=True, exist_ok=True)
-    if not run["eval_only"]:  # the run's own config stays the one it trained with
-        (out / "config.json").write_text(json.dumps(cfg, indent=2))
+    if not again:  # a resumed run's config.json is rewritten once its checkpoint has loaded; eval_only keeps the run's own
+        save_config(cfg, saved)
     device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if run["device"] == "auto" else run["device"])
     log.info("preset %s, ablation %s, video %s, task %s, device %s -> %s", run["preset"], run["ablation"], cfg["video"]["model"], env_cfg["task"], device, out.resolve())
     torch.manual_seed(seed)
 
     # 1. The env of each task (a dict: the collector is multi-task), keyed by the text the video model reads.
-    if env_cfg["task"] not in TASK_TEXTS and f"{env_cfg['task']}-v3" not in TASK_TEXTS:
-        raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3")
     oracle = cfg["video"]["model"] == "oracle"
     # Random episodes last env.max_episode_steps; video-guided and evaluation episodes follow a whole plan, so they are longer.
     e = cfg["eval"]
@@ -204,6 +271,10 @@ def main(argv: list[str]) -> dict:
     # 2. The video model (frozen from here on).
     tic = time.perf_counter()
     video_model = make_video_model(cfg, out)
+    size = getattr(getattr(video_model, "model", video_model), "image_size", None)  # an edit wrapper's diffusion model
+    if size is not None and as_image_size(size) != as_image_size(env_cfg["image_size"]):
+        raise ValueError(f"the video model plans {as_image_size(size)} frames but env.image_size={env_cfg['image_size']}: give "
+                         f"env.image_size={as_image_size(size)[0]} (or preset=...) or a video model of that size")
     log.info("video model ready (%.0f s): %s", time.perf_counter() - tic, type(video_model).__name__)
 
     # 3. The policy, its EMA (acts in envs) and its loss.
@@ -251,15 +322,24 @@ def main(argv: list[str]) -> dict:
         out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"],
         time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"], precision=tr["precision"],
     )
-    if run["resume"] or run["eval_only"]:
-        trainer.load_checkpoint()
+    if again:
+        trainer.load_checkpoint(replay=not run["eval_only"])  # evaluating needs no replay buffer (gigabytes for paper)
+    if again == "resume=true":  # loaded: the config it goes on with
+        save_config(cfg, saved)
     if run["eval_only"]:  # score the checkpoint with this command line's eval section, e.g. another protocol or seed
         # the plans' source is part of the name: one checkpoint can be scored with the oracle, then with a trained video model
         choice = str(cfg["video"]["model"])
-        source = choice.split(":")[0] if choice.split(":")[0] in ("oracle", "trained", "nearest") else (
-            Path(choice.removeprefix("avdc:")).parent.name or "model")
+        if choice in ("oracle", "trained", "nearest"):
+            source = choice
+        elif choice.startswith("nearest:"):
+            source = f"nearest-{Path(choice.removeprefix('nearest:')).name}"
+        else:  # a checkpoint: its folder (and its name when not the default)
+            file = Path(choice.removeprefix("avdc:"))
+            source = "-".join(n for n in (file.parent.name, "" if file.stem == "video_model" else file.stem) if n) or "model"
         source += "" if cfg["video"]["edit"] is None else f"_edit{cfg['video']['edit']:g}"
-        folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{e['steps_per_subgoal']}x{e['max_episode_steps']}_seed{e['seed']}_{source}"
+        budget = "-".join(map(str, e["steps_per_subgoal"])) if isinstance(e["steps_per_subgoal"], list) else e["steps_per_subgoal"]
+        folder = out / "eval_only" / f"iter_{trainer.iteration:06d}_{budget}x{e['max_episode_steps']}_{e['n_episodes']}ep_seed{e['seed']}_{source}"
+        shutil.rmtree(folder, ignore_errors=True)  # the same evaluation again: no videos left from the last one
         trainer.actor.eval()
         result = evaluate_into(trainer.env_policy(), folder)
         collector.shutdown()

@@ -26,6 +26,8 @@ def test_episodes_end_at_success_and_round_trip(tmp_path):
     for a, b in zip(demos, loaded):
         assert torch.equal(a.frames, b.frames) and torch.equal(a.actions, b.actions)
         assert a.task_text == b.task_text
+    with pytest.raises(ValueError, match=r"no episodes of task='door-open' in .* \(it has \['handle-press-v3'\]\)"):
+        load_expert_episodes(tmp_path, task="door-open")  # a filter that matches nothing is an error, not an empty set
     # reproducible from the seed, and actions are only kept when asked
     again = record_expert_episodes("handle-press", 1, image_size=32, seed=0, progress=False)
     assert torch.equal(again[0].frames, demos[0].frames) and again[0].actions is None

@@ -63,13 +63,18 @@ def test_trained_video_model_is_trained_once_and_cached(tmp_path):
     assert "editing the nearest demo's plan (strength 0.5" in second.stderr and "RetrievalEditVideoModel" in second.stderr
 
 
-def test_example_rejects_bad_words(tmp_path):
-    # In-process (the same main() the command line calls): three interpreters cost ~30 s of suite time.
+def load_example():
+    """The example as a module: in-process calls of the main() the command line calls (an interpreter costs ~10 s)."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
+    return example
+
+
+def test_example_rejects_bad_words(tmp_path):
+    example = load_example()
     with pytest.raises(Exception, match="unknown key 'imagesize'"):
         example.main(["env.imagesize=32", f"out_dir={tmp_path}"])
     with pytest.raises(Exception, match="preset='huge' is unknown"):
@@ -78,6 +83,15 @@ def test_example_rejects_bad_words(tmp_path):
         example.main(["preset=smoke", "task=door-opening", f"out_dir={tmp_path}"])
     with pytest.raises(ValueError, match="video.edit=0.5 edits retrieved plans with a diffusion video model, but video.model='oracle'"):
         example.main(["preset=smoke", "video.edit=0.5", f"out_dir={tmp_path}"])
+    with pytest.raises(ValueError, match=r"video=avdc:model-24.pt reads CLIP ViT-B/32 text embeddings: set video.text_encoder="):
+        example.main(["preset=smoke", "video=avdc:model-24.pt", f"out_dir={tmp_path}"])
+    # before any long phase: resume needs a checkpoint, a new run an unused folder
+    with pytest.raises(FileNotFoundError, match=r"resume=true: out_dir=.* has no checkpoint"):
+        example.main(["preset=smoke", "resume=true", f"out_dir={tmp_path}"])
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "trainer.pt").write_bytes(b"")
+    with pytest.raises(FileExistsError, match="already holds a run: add resume=true"):
+        example.main(["preset=smoke", f"out_dir={tmp_path}"])
 
 
 def test_nearest_demo_video_model_records_its_demos_once(tmp_path):
@@ -89,4 +103,7 @@ def test_nearest_demo_video_model_records_its_demos_once(tmp_path):
     assert demos
     again = run_example(*words[:-2], "eval_only=true", f"out_dir={tmp_path / 'a'}", f"video=nearest:{demos[0].parent}")
     assert again.returncode == 0, again.stderr[-3000:]
-    assert "recording" not in again.stderr and list((tmp_path / "a" / "eval_only").glob("*_nearest"))
+    assert "recording" not in again.stderr and list((tmp_path / "a" / "eval_only").glob("*_1ep_seed1000_nearest-*"))
+    # demos of another size than the env's: one clear error before training, not at the first plan
+    with pytest.raises(ValueError, match=r"the video model plans \(32, 32\) frames but env.image_size=64"):
+        load_example().main(["preset=smoke", "env.image_size=64", f"video=nearest:{demos[0].parent}", f"out_dir={tmp_path / 'c'}"])

@@ -97,13 +97,29 @@ def test_resume_after_a_kill_matches_an_uninterrupted_run(tmp_path):
 
 def test_checkpoint_errors(tmp_path):
     trainer = build(tmp_path)
-    with pytest.raises(FileNotFoundError, match="nothing to resume"):
+    with pytest.raises(FileNotFoundError, match="nothing to resume or evaluate"):
         trainer.load_checkpoint()
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "trainer.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="not a readable checkpoint"):
         trainer.load_checkpoint()
     trainer.collector.shutdown()
+
+
+def test_used_up_budget_interrupted_write_and_eval_only_load(tmp_path):
+    first = build(tmp_path, time_budget_s=1e-6, ckpt_every=50)
+    first.train()  # one update, then the budget is used up: evaluation and checkpoint of the last step
+    first.collector.shutdown()
+    assert first.step == 1 and (tmp_path / "checkpoints" / "trainer.pt").exists()
+    # a kill between save_checkpoint's two renames leaves the only checkpoint in checkpoints.old
+    (tmp_path / "checkpoints").rename(tmp_path / "checkpoints.old")
+    again = build(tmp_path, time_budget_s=1e-6, ckpt_every=50)
+    again.load_checkpoint(replay=False)  # evaluation only: the replay buffer stays on disk
+    assert again.step == 1 and all(len(pool.episodes) == 0 for pool in again.buffer.pools.values())
+    assert again.train() == first.history and again.step == 1  # nothing more to do: no extra update or evaluation
+    again.save_checkpoint()
+    assert (tmp_path / "checkpoints" / "trainer.pt").exists() and not (tmp_path / "checkpoints.old").exists()
+    again.collector.shutdown()
 
 
 def test_bf16_updates_train_float32_weights(tmp_path):

@@ -225,6 +225,11 @@ def test_a_resumed_training_ends_with_the_weights_of_an_uninterrupted_one(tmp_pa
     other = AVDCVideoModel(TINY, image_size=16, num_frames=2, text_encoder=text8)
     with pytest.raises(ValueError, match="another model"):
         train_video_model(other, [ep], steps=5, out_dir=tmp_path / "resumed", resume=True, **kwargs)
+    # the training time adds up over resumes; a run that has used its total budget trains no more
+    seconds = torch.load(tmp_path / "resumed" / "video_model.pt", weights_only=True)["train_seconds"]
+    assert 0 < seconds <= stats["total_seconds"] and stats["seconds"] < stats["total_seconds"]
+    again = train_video_model(tiny(), [ep], steps=8, out_dir=tmp_path / "resumed", resume=True, max_total_seconds=seconds, **kwargs)
+    assert again["steps"] == 4 and again["total_seconds"] >= seconds
 
 
 def _still_denoiser(model):

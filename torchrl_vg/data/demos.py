@@ -243,13 +243,13 @@ def load_expert_episodes(path: str | Path, *, task: str | None = None) -> Expert
 
     Raises:
         FileNotFoundError: the folder holds no episode files.
-        ValueError: a file is not a valid episode (the message names it).
+        ValueError: a file is not a valid episode (the message names it), or none is of ``task``.
     """
     folder = Path(path)
     files = sorted(folder.glob("*.npz"))
     if not files:
         raise FileNotFoundError(f"no expert episodes (*.npz) in {folder}; record them with record_expert_episodes")
-    demos = ExpertDemos()
+    demos, seen = ExpertDemos(), set()
     for file in files:
         try:
             with np.load(file, allow_pickle=False) as data:
@@ -262,4 +262,7 @@ def load_expert_episodes(path: str | Path, *, task: str | None = None) -> Expert
             raise ValueError(f"{file}: frames must be uint8 [T, 3, H, W], got {frames.dtype} {tuple(frames.shape)}")
         if task is None or name == task:
             demos.episodes.append(ExpertEpisode(frames, name, text, actions))
+        seen.add(name)
+    if not demos.episodes:  # a filter that matches nothing is a mistake, not an empty data set
+        raise ValueError(f"no episodes of task={task!r} in {folder} (it has {sorted(seen)}); give one of those, e.g. door-open-v3")
     return demos

@@ -479,7 +479,7 @@ class HindsightReplayBuffer:
         """Loads a folder written by :meth:`dumps` (``weights_only=True``)."""
         file = Path(path) / "replay_buffer.pt"
         try:
-            state = torch.load(file, weights_only=True)
+            state = torch.load(file, map_location="cpu", weights_only=True)  # the storages live on the CPU
         except FileNotFoundError:
             raise
         except Exception as err:  # noqa: BLE001 - any unreadable file gets the same message

@@ -48,6 +48,8 @@ def _rng_state() -> dict:
     np_state = np.random.get_state()
     return {
         "torch": torch.get_rng_state(),
+        # the GPUs' generators too (diffusion noise, dropout): a resumed GPU run draws what it would have
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
         "python": [list(random.getstate()[1]), random.getstate()[0], random.getstate()[2]],
         "numpy": [np_state[0], torch.from_numpy(np_state[1].astype(np.int64)), *map(float, np_state[2:])],
     }
@@ -55,6 +57,9 @@ def _rng_state() -> dict:
 
 def _set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
+    cuda = state.get("cuda", [])  # older checkpoints and CPU runs have none
+    if cuda and torch.cuda.is_available() and len(cuda) == torch.cuda.device_count():
+        torch.cuda.set_rng_state_all(cuda)
     ints, version, gauss = state["python"]
     random.setstate((version, tuple(ints), gauss))
     name, keys_, pos, has_gauss, cached = state["numpy"]
@@ -232,6 +237,11 @@ class VideoGuidedTrainer:
             the evaluation history.
         """
         stop = self.total_steps if max_steps is None else min(max_steps, self.total_steps)
+        if self.time_budget_s is not None and self.wall_time >= self.time_budget_s:
+            # a run resumed after it used up its budget: no extra update, evaluation or checkpoint
+            logger.info("the time budget of %.0f s is used up (%.0f s trained): nothing to do; give a larger one to go on",
+                        self.time_budget_s, self.wall_time)
+            return self.history
         start_time = time.perf_counter() - self.wall_time
         if not self.bootstrapped and self.collector is not None:
             logger.info("bootstrapping: %d random episodes per task", self.collector.n_random_init)
@@ -316,6 +326,10 @@ class VideoGuidedTrainer:
         """Writes ``checkpoints/`` (trainer state + replay buffer) atomically: a kill during the
         write leaves the previous checkpoint intact."""
         final, tmp = self.checkpoint_dir, self.out_dir / "checkpoints.tmp"
+        if not (final / CHECKPOINT_FILE).exists() and (self.out_dir / "checkpoints.old" / CHECKPOINT_FILE).exists():
+            # a kill between the two renames below left the only checkpoint in checkpoints.old: keep it
+            shutil.rmtree(final, ignore_errors=True)
+            (self.out_dir / "checkpoints.old").rename(final)
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
         torch.save(self.state_dict(), tmp / CHECKPOINT_FILE)
@@ -329,21 +343,27 @@ class VideoGuidedTrainer:
         logger.info("checkpoint at step %d written to %s", self.step, final)
         return final
 
-    def load_checkpoint(self, path: str | Path | None = None) -> None:
-        """Restores a folder written by :meth:`save_checkpoint` (default: this run's).
+    def load_checkpoint(self, path: str | Path | None = None, *, replay: bool = True) -> None:
+        """Restores a folder written by :meth:`save_checkpoint` (default: this run's; when a kill
+        during its last write left only ``checkpoints.old``, that one). Tensors load on the CPU and
+        then move to the trainer's devices, so a GPU run's checkpoint resumes on a CPU and back.
+        ``replay=False`` skips the replay buffer (to evaluate only: it can be gigabytes).
 
         Raises:
             FileNotFoundError: no checkpoint there.
             ValueError: the file is not a readable checkpoint.
         """
         folder = Path(path) if path is not None else self.checkpoint_dir
+        if path is None and not (folder / CHECKPOINT_FILE).exists() and (self.out_dir / "checkpoints.old" / CHECKPOINT_FILE).exists():
+            folder = self.out_dir / "checkpoints.old"
         file = folder / CHECKPOINT_FILE
         if not file.exists():
-            raise FileNotFoundError(f"no checkpoint at {file}: nothing to resume (drop --resume / resume=true to start fresh)")
+            raise FileNotFoundError(f"no checkpoint at {file}: nothing to resume or evaluate (drop resume=true / eval_only=true to start fresh)")
         try:
-            state = torch.load(file, weights_only=True)
+            state = torch.load(file, map_location="cpu", weights_only=True)
         except Exception as err:  # noqa: BLE001 - a damaged file of any kind gets one message
             raise ValueError(f"{file} is not a readable checkpoint ({type(err).__name__}: {err}); delete it to start fresh") from err
-        self.buffer.loads(folder / "replay")
+        if replay:
+            self.buffer.loads(folder / "replay")
         self.load_state_dict(state)
         logger.info("resumed from %s at step %d (iteration %d)", folder, self.step, self.iteration)

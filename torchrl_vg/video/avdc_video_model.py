@@ -64,6 +64,23 @@ PRESETS["tiny"] = dataclasses.replace(
     perceiver_heads=1, perceiver_dim_head=8, max_text_len=8,
 )
 
+
+
+def preset_config(preset: str, text_encoder: TextEncoder | None = None) -> AVDCUnetConfig:
+    """The UNet config of ``preset`` with the text width of ``text_encoder`` (``None``: MiniLM's 384,
+    the models' offline default): e.g. the ``avdc`` sizes trained here without CLIP's weights.
+    The width of an encoder is its ``dim``.
+
+    Examples:
+        >>> preset_config("avdc").text_dim, PRESETS["avdc"].text_dim, preset_config("small").text_dim
+        (384, 512, 384)
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"preset={preset!r} is unknown; use one of {sorted(PRESETS)}")
+    width = 384 if text_encoder is None else int(text_encoder.dim)
+    return dataclasses.replace(PRESETS[preset], text_dim=width)
+
+
 _EMA_PREFIX = "ema_model.model."  # AVDC checkpoint: ckpt["ema"] (ema_pytorch) -> GoalGaussianDiffusion.model
 
 

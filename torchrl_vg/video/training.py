@@ -148,6 +148,7 @@ def train_video_model(
     resume: bool = False,
     compile: bool = False,
     progress: bool = True,
+    max_total_seconds: float | None = None,
 ) -> dict:
     """Trains ``model`` on the demos' frames; returns the final stats.
 
@@ -157,7 +158,9 @@ def train_video_model(
     EMA model's plan, from the first frame of a demo) every ``sample_every`` steps. With
     ``resume=True``, a ``video_model.pt`` already in ``out_dir`` is continued from its step (weights,
     EMA, optimiser and random states as they were, ``lr`` as given now: the same weights as one
-    uninterrupted run); without one, training starts afresh. ``first_frame_prob``: see
+    uninterrupted run); without one, training starts afresh. ``max_total_seconds``: also stop once
+    the training time summed over resumes (kept in the checkpoint) reaches it, e.g. to finish a
+    killed run within its original budget. ``first_frame_prob``: see
     :func:`sample_clips` (the share of clips that start at an episode's first frame). A
     ``reference_plan`` model trains with :class:`LeaveOneOutPlans` references (it needs two demos or
     more; the grids then show the reference too). ``compile``:
@@ -191,9 +194,9 @@ def train_video_model(
     torch.manual_seed(seed)
     opt = torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.99))
     ema = PolicyEMA(model, max_decay=0.999)
-    step = 0
+    step, before = 0, 0.0  # steps and training seconds of earlier calls
     if resume and (out / "video_model.pt").is_file():
-        step = _resume(out / "video_model.pt", model, ema, opt, generator, seed=seed)
+        step, before = _resume(out / "video_model.pt", model, ema, opt, generator, seed=seed)
         for group in opt.param_groups:
             group["lr"] = lr
         logger.info("video model: resuming %s at step %d", out / "video_model.pt", step)
@@ -204,9 +207,12 @@ def train_video_model(
         logger.info("video model: compiling the UNet (minutes the first time; cached by torch for later runs)")
         model.net.compile()  # in place, after the EMA copy: checkpoints keep their names, grids stay eager
     start_time, losses = time.perf_counter(), []
+    left = None if max_total_seconds is None else max_total_seconds - before
+    budget = min((b for b in (time_budget_s, left) if b is not None), default=float("inf"))  # seconds for this call
+    total = lambda: before + time.perf_counter() - start_time  # noqa: E731
     bar = tqdm(total=steps, initial=step, desc="video model", disable=not progress)
     try:
-        while step < steps and (time_budget_s is None or time.perf_counter() - start_time < time_budget_s):
+        while step < steps and time.perf_counter() - start_time < budget:
             start, frames, tasks, index = sample_clips(
                 episodes, batch_size, model.num_frames, first_frame_prob=first_frame_prob, generator=generator, return_index=True
             )
@@ -223,19 +229,21 @@ def train_video_model(
             if step % sample_every == 0:
                 write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png", reference=grid_reference)
             if step % ckpt_every == 0:
-                save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator)
+                save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator, seconds=total())
     finally:
         bar.close()
-    save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator)
+    save_video_model(model, ema, opt, step, out / "video_model.pt", generator=generator, seconds=total())
     grid = write_sample_grid(ema.module, episodes[-1], out / "generated_vs_real.png", reference=grid_reference)
-    stats = {"steps": step, "seconds": time.perf_counter() - start_time, "final_loss": sum(losses[-50:]) / max(len(losses[-50:]), 1)}
+    stats = {"steps": step, "seconds": time.perf_counter() - start_time, "total_seconds": total(),
+             "final_loss": sum(losses[-50:]) / max(len(losses[-50:]), 1)}
     logger.info("video model: %d steps in %.0f s, loss %.4f; grid %s", step, stats["seconds"], stats["final_loss"], grid)
     return stats
 
 
 def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, generator: torch.Generator,
-            *, seed: int) -> int:
-    """Loads a :func:`save_video_model` checkpoint into the training state; returns its step."""
+            *, seed: int) -> tuple[int, float]:
+    """Loads a :func:`save_video_model` checkpoint into the training state; returns its step and
+    training seconds (0 for checkpoints written before they were recorded)."""
     ckpt, config = _read_checkpoint(path)
     step = int(ckpt["step"])
     if (config != model.net.config or tuple(ckpt["image_size"]) != tuple(model.image_size) or ckpt["num_frames"] != model.num_frames
@@ -259,7 +267,7 @@ def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.
         torch.set_rng_state(ckpt["torch_rng"])
     else:
         torch.manual_seed(seed + step)
-    return step
+    return step, float(ckpt.get("train_seconds", 0.0))
 
 
 def _options(source: AVDCVideoModel | dict) -> dict:
@@ -307,10 +315,12 @@ def write_sample_grid(
 
 
 def save_video_model(
-    model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, step: int, path: Path, *, generator: torch.Generator | None = None
+    model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, step: int, path: Path, *, generator: torch.Generator | None = None,
+    seconds: float = 0.0,
 ) -> None:
     """Writes the training state of :func:`train_video_model` to ``path`` (loaded with
-    ``weights_only=True`` by :func:`load_video_model` and by ``train_video_model(..., resume=True)``).
+    ``weights_only=True`` by :func:`load_video_model` and by ``train_video_model(..., resume=True)``);
+    ``seconds``: the training time so far, over resumes.
 
     Examples:
         >>> import tempfile, torch
@@ -332,6 +342,7 @@ def save_video_model(
             "num_frames": model.num_frames,
             **_options(model),
             "step": step,
+            "train_seconds": float(seconds),
             "model": model.state_dict(),
             "ema": ema.module.state_dict(),
             "optimizer": opt.state_dict(),
