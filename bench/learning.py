@@ -10,7 +10,7 @@ budget and an evaluation of 25 episodes every ``train.eval_every`` iterations (a
 cores), then prints the curve as a table and writes it as ``learning_curve.png`` (success rate vs
 wall time and vs env frames) in the run folder. Every word is passed on to the example, so any of
 its options works here; with ``resume=true`` (or ``eval_only=true``) only the run's own
-``config.json`` and the words given count. ``--print RUN_DIR`` prints the table of a finished (or running) run.
+``config.json`` and the words given count. A new run needs an unused ``out_dir`` (give one per run). ``--print RUN_DIR`` prints the table of a finished (or running) run.
 """
 
 from __future__ import annotations

@@ -60,6 +60,10 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
         check_reusable(out / "config.json", expected, "a finished run of ours with another config")
         log.info("ours on %s (seed %d): reusing %s", task, seed, finished)
         return float(json.loads(finished.read_text())["final"]["success_rate"])
+    if (out / "checkpoints" / "trainer.pt").exists():  # a run a killed call left: go on from its checkpoint
+        expected = json.loads(json.dumps(load_experiment_config(example.CONFIG, words, shorthands=example.SHORTHANDS)))
+        check_reusable(out / "config.json", expected, "a stopped run of ours with another config")
+        words.append("resume=true")
     summary = example.main(words)
     return float(summary["final"]["success_rate"])
 

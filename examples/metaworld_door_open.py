@@ -152,7 +152,11 @@ def make_base_video_model(cfg: dict, out: Path):
     cached = trained_video_dir(cfg)
     done = cached / "trained.json"  # written when the training has used its whole budget
     options = {k: v[k] for k in ("preset", "residual", "prediction_type", "reference_plan", "first_frame_prob", "minutes", "batch_size",
-                                 "lr", "text_encoder")} | {"image_size": env["image_size"], "seed": cfg["run"]["seed"]}
+                                 "lr", "text_encoder")} | {"image_size": env["image_size"]}
+    if not done.exists() and (cached / "video_model.pt").exists() and "train_seconds" not in torch.load(
+            cached / "video_model.pt", map_location="cpu", weights_only=True):
+        log.info("video model: %s predates trained.json (its options are in the folder's name): taken as finished", cached)
+        done.write_text(json.dumps(options, indent=2))
     if done.exists():
         trained = json.loads(done.read_text())
         changed = sorted(k for k in options if trained.get(k) != options[k])
@@ -168,11 +172,17 @@ def make_base_video_model(cfg: dict, out: Path):
     if (cached / "video_model.pt").exists():
         log.info("video model: %s was not finished (killed?): training it on to its %s min", cached / "video_model.pt", v["minutes"])
     log.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
-    train_video_model(
-        model, demos, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"], resume=True,
-        max_total_seconds=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"], first_frame_prob=v["first_frame_prob"],
-        compile=resolve_compile(v["compile"]),
-    )
+    try:
+        train_video_model(
+            model, demos, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"], resume=True,
+            max_total_seconds=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"],
+            first_frame_prob=v["first_frame_prob"], compile=resolve_compile(v["compile"]),
+        )
+    except ValueError as err:
+        if "cannot resume" not in str(err):
+            raise
+        raise ValueError(f"{cached / 'video_model.pt'} is an unfinished video model of another architecture: delete the folder "
+                         "or set video.cache_dir=<another folder>") from err
     done.write_text(json.dumps(options, indent=2))
     return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
 

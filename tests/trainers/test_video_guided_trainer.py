@@ -117,9 +117,15 @@ def test_used_up_budget_interrupted_write_and_eval_only_load(tmp_path):
     again.load_checkpoint(replay=False)  # evaluation only: the replay buffer stays on disk
     assert again.step == 1 and all(len(pool.episodes) == 0 for pool in again.buffer.pools.values())
     assert again.train() == first.history and again.step == 1  # nothing more to do: no extra update or evaluation
-    again.save_checkpoint()
-    assert (tmp_path / "checkpoints" / "trainer.pt").exists() and not (tmp_path / "checkpoints.old").exists()
+    with pytest.raises(RuntimeError, match="loaded its checkpoint with replay=False"):
+        again.save_checkpoint()  # it would replace the saved buffer with an empty one
     again.collector.shutdown()
+    full = build(tmp_path, ckpt_every=50)
+    full.load_checkpoint()
+    assert sum(len(pool.episodes) for pool in full.buffer.pools.values()) > 0
+    full.save_checkpoint()
+    assert (tmp_path / "checkpoints" / "trainer.pt").exists() and not (tmp_path / "checkpoints.old").exists()
+    full.collector.shutdown()
 
 
 def test_bf16_updates_train_float32_weights(tmp_path):

@@ -243,7 +243,8 @@ def load_expert_episodes(path: str | Path, *, task: str | None = None) -> Expert
 
     Raises:
         FileNotFoundError: the folder holds no episode files.
-        ValueError: a file is not a valid episode (the message names it), or none is of ``task``.
+        ValueError: a file is not a valid episode (the message names it), or none is of ``task``
+            (``door-open`` or ``door-open-v3``).
     """
     folder = Path(path)
     files = sorted(folder.glob("*.npz"))
@@ -260,7 +261,7 @@ def load_expert_episodes(path: str | Path, *, task: str | None = None) -> Expert
             raise ValueError(f"{file} is not a valid expert episode file ({err}); record it again") from err
         if frames.dtype != torch.uint8 or frames.ndim != 4 or frames.shape[1] != 3:
             raise ValueError(f"{file}: frames must be uint8 [T, 3, H, W], got {frames.dtype} {tuple(frames.shape)}")
-        if task is None or name == task:
+        if task is None or name in (task, f"{task}-v3"):  # door-open names door-open-v3's files
             demos.episodes.append(ExpertEpisode(frames, name, text, actions))
         seen.add(name)
     if not demos.episodes:  # a filter that matches nothing is a mistake, not an empty data set

@@ -101,4 +101,6 @@ class PolicyEMA:
 
     def load_state_dict(self, state: Mapping) -> None:
         self._ema.load_state_dict(dict(state))
+        # checkpoints load on the CPU: the averages go where the policy is (diffusers keeps them as loaded)
+        self._ema.to(device=next(self._module.parameters()).device)
         self._stale = True

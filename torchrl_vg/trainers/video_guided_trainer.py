@@ -325,6 +325,9 @@ class VideoGuidedTrainer:
     def save_checkpoint(self) -> Path:
         """Writes ``checkpoints/`` (trainer state + replay buffer) atomically: a kill during the
         write leaves the previous checkpoint intact."""
+        if getattr(self, "_replay_missing", False):
+            raise RuntimeError("this trainer loaded its checkpoint with replay=False: saving would replace the saved replay buffer "
+                               "with an empty one; load_checkpoint() with the replay to train on")
         final, tmp = self.checkpoint_dir, self.out_dir / "checkpoints.tmp"
         if not (final / CHECKPOINT_FILE).exists() and (self.out_dir / "checkpoints.old" / CHECKPOINT_FILE).exists():
             # a kill between the two renames below left the only checkpoint in checkpoints.old: keep it
@@ -347,7 +350,8 @@ class VideoGuidedTrainer:
         """Restores a folder written by :meth:`save_checkpoint` (default: this run's; when a kill
         during its last write left only ``checkpoints.old``, that one). Tensors load on the CPU and
         then move to the trainer's devices, so a GPU run's checkpoint resumes on a CPU and back.
-        ``replay=False`` skips the replay buffer (to evaluate only: it can be gigabytes).
+        ``replay=False`` skips the replay buffer (to evaluate only: it can be gigabytes); such a
+        trainer then refuses :meth:`save_checkpoint`.
 
         Raises:
             FileNotFoundError: no checkpoint there.
@@ -365,5 +369,6 @@ class VideoGuidedTrainer:
             raise ValueError(f"{file} is not a readable checkpoint ({type(err).__name__}: {err}); delete it to start fresh") from err
         if replay:
             self.buffer.loads(folder / "replay")
+        self._replay_missing = not replay  # save_checkpoint refuses to overwrite the saved buffer with this empty one
         self.load_state_dict(state)
         logger.info("resumed from %s at step %d (iteration %d)", folder, self.step, self.iteration)
