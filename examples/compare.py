@@ -31,6 +31,7 @@ from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.evaluation import evaluate, write_comparison_table
+from torchrl_vg.trainers import checkpoint_folder
 from torchrl_vg.video import OracleVideoModel
 from torchrl_vg.video.training import load_video_model
 
@@ -54,15 +55,14 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
     words = [f"preset={r['preset']}", f"task={task}", f"video={r['video']}", f"seed={seed}", f"out_dir={out}",
              f"train.minutes={r['minutes']}", f"env.image_size={cfg['env']['image_size']}", f"eval.n_episodes={e['n_episodes']}",
              f"eval.seed={e['seed']}", *cfg["ours"]["words"]]
-    finished = out / "results.json"
-    if finished.exists():  # a finished run of an earlier call: reused only if it was made with the same config
+    finished, stopped = out / "results.json", checkpoint_folder(out) is not None
+    if finished.exists() or stopped:  # a run of an earlier call: reused only if it was made with the same config
         expected = json.loads(json.dumps(load_experiment_config(example.CONFIG, words, shorthands=example.SHORTHANDS)))
-        check_reusable(out / "config.json", expected, "a finished run of ours with another config")
+        check_reusable(out / "config.json", expected, f"a {'finished' if finished.exists() else 'stopped'} run of ours with another config")
+    if finished.exists():
         log.info("ours on %s (seed %d): reusing %s", task, seed, finished)
         return float(json.loads(finished.read_text())["final"]["success_rate"])
-    if (out / "checkpoints" / "trainer.pt").exists():  # a run a killed call left: go on from its checkpoint
-        expected = json.loads(json.dumps(load_experiment_config(example.CONFIG, words, shorthands=example.SHORTHANDS)))
-        check_reusable(out / "config.json", expected, "a stopped run of ours with another config")
+    if stopped:  # a run a killed call left: go on from its checkpoint
         words.append("resume=true")
     summary = example.main(words)
     return float(summary["final"]["success_rate"])

@@ -34,15 +34,15 @@ import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.collectors import VideoGuidedCollector
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import HindsightReplayBuffer, load_expert_episodes, record_expert_episodes
-from torchrl_vg.envs import TASK_TEXTS, make_metaworld_env
+from torchrl_vg.envs import make_metaworld_env, resolve_task
 from torchrl_vg.envs.rendering import as_image_size
 from torchrl_vg.evaluation import evaluate_tasks
 from torchrl_vg.modules import ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
-from torchrl_vg.trainers import VideoGuidedTrainer
+from torchrl_vg.trainers import VideoGuidedTrainer, checkpoint_folder
 from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
-from torchrl_vg.video.text import CLIPTextEncoder
+from torchrl_vg.video.text import make_text_encoder
 from torchrl_vg.acceleration import resolve_compile
 from torchrl_vg.video.training import load_video_model, train_video_model
 
@@ -140,7 +140,7 @@ def make_base_video_model(cfg: dict, out: Path):
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
     if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
         return NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)))
-    text = make_text_encoder(cfg)
+    text = make_text_encoder(v["text_encoder"])
     steps = dict(num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     if choice.startswith("avdc:"):
         if text is None:
@@ -185,13 +185,6 @@ def make_base_video_model(cfg: dict, out: Path):
                          "or set video.cache_dir=<another folder>") from err
     done.write_text(json.dumps(options, indent=2))
     return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
-
-
-def make_text_encoder(cfg: dict):
-    """The task-text encoder of ``video.text_encoder``: ``None`` for ``minilm`` (the models' default, offline), else
-    CLIP's text tower from that local folder (AVDC's; nothing is downloaded)."""
-    name = cfg["video"]["text_encoder"]
-    return None if name == "minilm" else CLIPTextEncoder(name)
 
 
 def _check_text(model: AVDCVideoModel, choice: str) -> AVDCVideoModel:
@@ -243,12 +236,12 @@ def main(argv: list[str]) -> dict:
         cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose, saved=json.loads(saved.read_text()))
     run, env_cfg, ex, tr = cfg["run"], cfg["env"], cfg["explore"], cfg["train"]
     out, seed = Path(run["out_dir"]), run["seed"]
-    if env_cfg["task"] not in TASK_TEXTS and f"{env_cfg['task']}-v3" in TASK_TEXTS:
-        env_cfg["task"] += "-v3"  # one name for the caches and the demos' files
-    if env_cfg["task"] not in TASK_TEXTS:
-        raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3")
+    try:
+        env_cfg["task"] = resolve_task(env_cfg["task"])  # one name (door-open-v3) for the caches and the demos' files
+    except ValueError:
+        raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3") from None
     # checked before any long phase: a run to continue needs its checkpoint, a new one an unused folder
-    has_checkpoint = any((out / name / "trainer.pt").exists() for name in ("checkpoints", "checkpoints.old"))
+    has_checkpoint = checkpoint_folder(out) is not None
     again = "eval_only=true" if run["eval_only"] else "resume=true" if run["resume"] else None
     if again and not has_checkpoint:
         raise FileNotFoundError(f"{again}: out_dir={out} has no checkpoint (checkpoints/trainer.pt); drop {again} to start a run there")

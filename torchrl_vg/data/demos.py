@@ -243,13 +243,16 @@ def load_expert_episodes(path: str | Path, *, task: str | None = None) -> Expert
 
     Raises:
         FileNotFoundError: the folder holds no episode files.
-        ValueError: a file is not a valid episode (the message names it), or none is of ``task``
-            (``door-open`` or ``door-open-v3``).
+        ValueError: a file is not a valid episode (the message names it), ``task`` is not a
+            Meta-World task, or none is of ``task`` (``door-open`` or ``door-open-v3``).
     """
     folder = Path(path)
     files = sorted(folder.glob("*.npz"))
     if not files:
         raise FileNotFoundError(f"no expert episodes (*.npz) in {folder}; record them with record_expert_episodes")
+    from torchrl_vg.envs.metaworld import resolve_task  # the envs import this module
+
+    wanted = None if task is None else resolve_task(task)  # door-open names door-open-v3's files
     demos, seen = ExpertDemos(), set()
     for file in files:
         try:
@@ -261,7 +264,7 @@ def load_expert_episodes(path: str | Path, *, task: str | None = None) -> Expert
             raise ValueError(f"{file} is not a valid expert episode file ({err}); record it again") from err
         if frames.dtype != torch.uint8 or frames.ndim != 4 or frames.shape[1] != 3:
             raise ValueError(f"{file}: frames must be uint8 [T, 3, H, W], got {frames.dtype} {tuple(frames.shape)}")
-        if task is None or name in (task, f"{task}-v3"):  # door-open names door-open-v3's files
+        if wanted is None or name == wanted:
             demos.episodes.append(ExpertEpisode(frames, name, text, actions))
         seen.add(name)
     if not demos.episodes:  # a filter that matches nothing is a mistake, not an empty data set

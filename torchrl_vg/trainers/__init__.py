@@ -1,5 +1,5 @@
 """The training loop of Algorithm 1."""
 
-from torchrl_vg.trainers.video_guided_trainer import VideoGuidedTrainer
+from torchrl_vg.trainers.video_guided_trainer import VideoGuidedTrainer, checkpoint_folder
 
-__all__ = ["VideoGuidedTrainer"]
+__all__ = ["VideoGuidedTrainer", "checkpoint_folder"]

@@ -44,6 +44,24 @@ logger = logging.getLogger(__name__)
 CHECKPOINT_FILE = "trainer.pt"
 
 
+def checkpoint_folder(out_dir: str | Path) -> Path | None:
+    """The folder of the trainer checkpoint of the run in ``out_dir`` (``checkpoints/``), or ``None``
+    when it has none. A kill between the two renames of :meth:`VideoGuidedTrainer.save_checkpoint`
+    leaves the only checkpoint in ``checkpoints.old``: it is put back first.
+
+    Examples:
+        >>> import tempfile
+        >>> checkpoint_folder(tempfile.mkdtemp()) is None
+        True
+    """
+    out = Path(out_dir)
+    final, old = out / "checkpoints", out / "checkpoints.old"
+    if not (final / CHECKPOINT_FILE).exists() and (old / CHECKPOINT_FILE).exists():
+        shutil.rmtree(final, ignore_errors=True)
+        old.rename(final)
+    return final if (final / CHECKPOINT_FILE).exists() else None
+
+
 def _rng_state() -> dict:
     np_state = np.random.get_state()
     return {
@@ -164,6 +182,7 @@ class VideoGuidedTrainer:
         self.warm_start_steps, self.iterations = warm_start_steps, iterations
         self.evaluate_fn, self.eval_every, self.ckpt_every = evaluate_fn, eval_every, ckpt_every
         self.out_dir = Path(out_dir)
+        self._replay_missing = False  # set by load_checkpoint(replay=False): save_checkpoint then refuses
         self.loggers, self.log_every, self.progress = list(loggers), log_every, progress
         self.time_budget_s = time_budget_s
         self._env_policy = env_policy
@@ -325,14 +344,11 @@ class VideoGuidedTrainer:
     def save_checkpoint(self) -> Path:
         """Writes ``checkpoints/`` (trainer state + replay buffer) atomically: a kill during the
         write leaves the previous checkpoint intact."""
-        if getattr(self, "_replay_missing", False):
+        if self._replay_missing:
             raise RuntimeError("this trainer loaded its checkpoint with replay=False: saving would replace the saved replay buffer "
                                "with an empty one; load_checkpoint() with the replay to train on")
+        checkpoint_folder(self.out_dir)  # an interrupted write's checkpoints.old back in place, so that it is kept
         final, tmp = self.checkpoint_dir, self.out_dir / "checkpoints.tmp"
-        if not (final / CHECKPOINT_FILE).exists() and (self.out_dir / "checkpoints.old" / CHECKPOINT_FILE).exists():
-            # a kill between the two renames below left the only checkpoint in checkpoints.old: keep it
-            shutil.rmtree(final, ignore_errors=True)
-            (self.out_dir / "checkpoints.old").rename(final)
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
         torch.save(self.state_dict(), tmp / CHECKPOINT_FILE)
@@ -347,8 +363,8 @@ class VideoGuidedTrainer:
         return final
 
     def load_checkpoint(self, path: str | Path | None = None, *, replay: bool = True) -> None:
-        """Restores a folder written by :meth:`save_checkpoint` (default: this run's; when a kill
-        during its last write left only ``checkpoints.old``, that one). Tensors load on the CPU and
+        """Restores a folder written by :meth:`save_checkpoint` (default: this run's, see
+        :func:`checkpoint_folder`). Tensors load on the CPU and
         then move to the trainer's devices, so a GPU run's checkpoint resumes on a CPU and back.
         ``replay=False`` skips the replay buffer (to evaluate only: it can be gigabytes); such a
         trainer then refuses :meth:`save_checkpoint`.
@@ -357,9 +373,7 @@ class VideoGuidedTrainer:
             FileNotFoundError: no checkpoint there.
             ValueError: the file is not a readable checkpoint.
         """
-        folder = Path(path) if path is not None else self.checkpoint_dir
-        if path is None and not (folder / CHECKPOINT_FILE).exists() and (self.out_dir / "checkpoints.old" / CHECKPOINT_FILE).exists():
-            folder = self.out_dir / "checkpoints.old"
+        folder = Path(path) if path is not None else checkpoint_folder(self.out_dir) or self.checkpoint_dir
         file = folder / CHECKPOINT_FILE
         if not file.exists():
             raise FileNotFoundError(f"no checkpoint at {file}: nothing to resume or evaluate (drop resume=true / eval_only=true to start fresh)")

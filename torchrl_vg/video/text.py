@@ -67,6 +67,18 @@ class MiniLMTextEncoder(CachedTextEncoder):
         return self._model.encode([text], convert_to_tensor=True, show_progress_bar=False)
 
 
+def make_text_encoder(name: str) -> "CLIPTextEncoder | None":
+    """The text encoder a config names: ``None`` for ``"minilm"`` (the models build
+    :class:`MiniLMTextEncoder` themselves, offline), else :class:`CLIPTextEncoder` from the local
+    folder ``name`` (nothing is downloaded).
+
+    Examples:
+        >>> make_text_encoder("minilm") is None
+        True
+    """
+    return None if name == "minilm" else CLIPTextEncoder(name)
+
+
 class CLIPTextEncoder(CachedTextEncoder):
     """CLIP's text tower from a local folder (e.g. a saved ``openai/clip-vit-base-patch32``).
 
