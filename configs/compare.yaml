@@ -1,7 +1,8 @@
 # python examples/compare.py [word=value ...] [section.key=value ...]
 #   words: preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3]
-#          methods=[bc,gcbc,dp_bc,dp_gcbc,ours]  minutes=<budget per method and task>  out_dir=<folder>
-# Ours runs examples/metaworld_door_open.py with the same preset, video model and wall-time budget
+#          methods=[bc,gcbc,dp_bc,dp_gcbc,ours]  seeds=[0,1]  minutes=<budget per method and task>  out_dir=<folder>
+# Ours runs examples/metaworld_door_open.py with the same preset, video model, wall-time budget and the
+# env, policy and eval keys below
 # (or reuses finished runs: ours.results); the baselines train on expert demos with actions.
 
 run:
@@ -17,7 +18,7 @@ run:
 env:
   image_size: 64
   camera: corner
-  max_episode_steps: 120
+  max_episode_steps: 120   # ours' random exploration episodes (the baselines learn from demos)
 
 demos:                     # record_expert_episodes(..., keep_actions=True): the baselines' data
   n_episodes: 20           # 15-20 per task in the paper

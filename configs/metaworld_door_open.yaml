@@ -1,6 +1,6 @@
 # python examples/metaworld_door_open.py [word=value ...] [section.key=value ...]
 #   words: preset=paper|small|smoke  video=trained|oracle|<checkpoint.pt>|avdc:<model-24.pt>|nearest[:<demo dir>]
-#          task=<meta-world task>  out_dir=<folder>  resume=true  eval_only=true  ablation=<name>  device=cpu|cuda
+#          task=<meta-world task>  seed=<int>  out_dir=<folder>  resume=true  eval_only=true  ablation=<name>  device=cpu|cuda
 # Order: this file, then the preset, then the ablation, then the command line.
 # Sections mirror the torchrl_vg components they feed.
 

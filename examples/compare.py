@@ -51,10 +51,13 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
     spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
-    r, e = cfg["run"], cfg["eval"]
-    words = [f"preset={r['preset']}", f"task={task}", f"video={r['video']}", f"seed={seed}", f"out_dir={out}",
-             f"train.minutes={r['minutes']}", f"env.image_size={cfg['env']['image_size']}", f"eval.n_episodes={e['n_episodes']}",
-             f"eval.seed={e['seed']}", *cfg["ours"]["words"]]
+    r = cfg["run"]
+    words = [f"preset={r['preset']}", f"task={task}", f"video={r['video']}", f"seed={seed}", f"out_dir={out}", f"train.minutes={r['minutes']}"]
+    # the sections every method shares, so that ours is built and scored as the baselines are
+    shared = {"env": ("image_size", "camera", "max_episode_steps"), "policy": ("preset", "horizon", "n_action_steps"),
+              "eval": ("n_episodes", "seed", "steps_per_subgoal", "max_episode_steps", "n_videos")}
+    words += [f"{section}.{key}={json.dumps(cfg[section][key])}" for section, keys in shared.items() for key in keys]
+    words += cfg["ours"]["words"]
     finished, stopped = out / "results.json", checkpoint_folder(out) is not None
     if finished.exists() or stopped:  # a run of an earlier call: reused only if it was made with the same config
         expected = json.loads(json.dumps(load_experiment_config(example.CONFIG, words, shorthands=example.SHORTHANDS)))

@@ -57,6 +57,8 @@ def test_compare_smoke_writes_the_table(tmp_path, caplog):
     assert table[2].startswith("| BC* |") and table[4].startswith("| Ours |")
     assert (tmp_path / "comparison.png").stat().st_size > 1000
     assert json.loads((tmp_path / "results.json").read_text())["results"]["ours"]["handle-press-v3"][0] >= 0.0
+    ours = json.loads((tmp_path / "handle-press-v3" / "ours" / "seed_0" / "config.json").read_text())
+    assert (ours["eval"]["n_videos"], ours["eval"]["max_episode_steps"], ours["env"]["camera"], ours["policy"]["n_action_steps"]) == (0, 30, "corner", 8)
     # a second call finds the baseline's finished evaluation and does not train it again
     with caplog.at_level("INFO", logger="compare"):
         again = compare.main(["preset=smoke", "methods=[bc,ours]", f"out_dir={tmp_path}"])

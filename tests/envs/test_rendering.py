@@ -79,6 +79,7 @@ def test_simplified_renderer_follows_the_live_model_and_data():
         simple.close()
 
 
+@pytest.mark.metaworld
 def test_simplified_metaworld_frames_are_close_to_the_exact_ones():
     from torchrl_vg.envs.metaworld import make_metaworld_gym_env
 

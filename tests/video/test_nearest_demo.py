@@ -62,6 +62,7 @@ def test_bad_input_errors_name_the_value_and_the_fix():
         model.generate(ep.frames[:1].float(), ["open the door"])
 
 
+@pytest.mark.metaworld
 def test_plans_from_a_real_door_open_reset_frame():
     demos = record_expert_episodes("door-open-v3", 2, image_size=32, seed=0, progress=False)
     model = NearestDemoVideoModel(demos)

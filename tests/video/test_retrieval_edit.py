@@ -69,6 +69,7 @@ def test_edit_errors_name_the_value_and_the_fix():
         RetrievalEditVideoModel(_model(8), NearestDemoVideoModel([demo]), strength=1.5)
 
 
+@pytest.mark.metaworld
 def test_edits_the_nearest_real_demo_plan_from_a_real_door_open_reset_frame():
     demos = record_expert_episodes("door-open-v3", 2, image_size=32, seed=0, progress=False)
     retrieval = NearestDemoVideoModel(demos, num_frames=3)

@@ -43,7 +43,14 @@ BASELINES = ("bc", "gcbc", "dp_bc", "dp_gcbc")
 
 @dataclass
 class Baseline:
-    """A baseline's pieces: the network trained, its loss, its EMA and the policy acting in envs."""
+    """A baseline's pieces: the network trained, its loss, its EMA and the policy acting in envs.
+
+    Examples:
+        >>> from torchrl.data import Bounded
+        >>> b = make_baseline("dp_bc", Bounded(-1.0, 1.0, shape=(4,)), image_size=32)
+        >>> b.name, type(b.loss).__name__, type(b.env_policy).__name__
+        ('dp_bc', 'ChunkedDiffusionLoss', 'ChunkExecutor')
+    """
 
     name: str
     actor: nn.Module

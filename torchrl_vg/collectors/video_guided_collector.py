@@ -61,7 +61,13 @@ def episode_seed(seed: int, task_index: int, mode: str, episode: int) -> int:
 
 @dataclass
 class ModeStats:
-    """Counts of one collection mode for one task."""
+    """Counts of one collection mode for one task (``VideoGuidedCollector.stats[task][mode]``).
+
+    Examples:
+        >>> s = ModeStats(episodes=4, frames=480, successes=1)
+        >>> s.success_rate
+        0.25
+    """
 
     episodes: int = 0
     frames: int = 0

@@ -76,6 +76,12 @@ class ExpertEpisode:
         task: the task name; ``task_text`` its description.
         actions: float32 ``[T, A]`` (``actions[t]`` leads from ``frames[t]`` to ``frames[t + 1]``),
             or ``None`` when actions were not kept.
+
+    Examples:
+        >>> import torch
+        >>> ep = ExpertEpisode(torch.zeros(6, 3, 8, 8, dtype=torch.uint8), "door-open-v3", "open the door")
+        >>> len(ep), ep.actions is None
+        (6, True)
     """
 
     frames: torch.Tensor
@@ -109,7 +115,15 @@ class ExpertEpisode:
 
 @dataclass
 class ExpertDemos:
-    """The episodes of :func:`record_expert_episodes` and how many attempts failed."""
+    """The episodes of :func:`record_expert_episodes` and how many attempts failed.
+
+    Examples:
+        >>> import torch
+        >>> ep = ExpertEpisode(torch.zeros(6, 3, 8, 8, dtype=torch.uint8), "door-open-v3", "open the door")
+        >>> demos = ExpertDemos([ep, ep], n_failed=1)
+        >>> len(demos), demos[0].task, [len(e) for e in demos]
+        (2, 'door-open-v3', [6, 6])
+    """
 
     episodes: list[ExpertEpisode] = field(default_factory=list)
     n_failed: int = 0
@@ -245,6 +259,15 @@ def load_expert_episodes(path: str | Path, *, task: str | None = None) -> Expert
         FileNotFoundError: the folder holds no episode files.
         ValueError: a file is not a valid episode (the message names it), ``task`` is not a
             Meta-World task, or none is of ``task`` (``door-open`` or ``door-open-v3``).
+
+    Examples:
+        >>> import tempfile, torch
+        >>> ep = ExpertEpisode(torch.zeros(3, 3, 8, 8, dtype=torch.uint8), "door-open-v3", "open the door")
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     save_expert_episode(ep, f"{d}/000.npz")
+        ...     demos = load_expert_episodes(d, task="door-open")
+        >>> len(demos), demos[0].task_text
+        (1, 'open the door')
     """
     folder = Path(path)
     files = sorted(folder.glob("*.npz"))

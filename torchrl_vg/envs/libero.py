@@ -13,7 +13,10 @@ The paper's Libero tasks are the 8 LIBERO-90 tasks of two living-room scenes (:d
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import logging
 import re
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +27,8 @@ import torch
 
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
 from torchrl_vg.envs.rendering import MujocoPixelRenderer, as_image_size
+
+logger = logging.getLogger(__name__)
 
 #: the paper's 8 tasks (LIBERO-90, living-room scenes 5 and 6)
 PAPER_TASKS = (
@@ -43,14 +48,25 @@ def _benchmark(suite: str):
         from libero.libero import benchmark
     except ImportError as err:
         raise ImportError(f"LIBERO is not installed: pip install 'torchrl_vg[libero]' (or the official LIBERO) ({err})") from err
-    suites = benchmark.get_benchmark_dict()
-    if suite not in suites:
-        raise ValueError(f"unknown LIBERO suite {suite!r}; use one of {sorted(suites)}")
-    return suites[suite]()
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):  # LIBERO prints "[info] Using default task order ..." on every call
+        suites = benchmark.get_benchmark_dict()
+        if suite not in suites:
+            raise ValueError(f"unknown LIBERO suite {suite!r}; use one of {sorted(suites)}")
+        tasks = suites[suite]()
+    if printed.getvalue().strip():
+        logger.debug("LIBERO: %s", printed.getvalue().strip())
+    return tasks
 
 
 def libero_task_names(suite: str = "libero_90") -> list[str]:
-    """The task names of a LIBERO suite."""
+    """The task names of a LIBERO suite.
+
+    Examples:
+        >>> names = libero_task_names("libero_90")
+        >>> len(names), PAPER_TASKS[0] in names
+        (90, True)
+    """
     return list(_benchmark(suite).get_task_names())
 
 
@@ -172,6 +188,13 @@ def make_libero_env(
             textured room and table dominate).
         terminate_on_success: end the episode at the first success.
         seed: seeds which initial state each reset starts from.
+
+    Examples:
+        >>> env = make_libero_env(PAPER_TASKS[6], image_size=32, max_episode_steps=6, seed=0)
+        >>> td = env.rollout(3)
+        >>> td["pixels"].shape, td["pixels"].dtype, td["next", "success"].dtype, env.task_text
+        (torch.Size([3, 3, 32, 32]), torch.uint8, torch.bool, 'put the red mug on the plate')
+        >>> env.close()
     """
     base = LiberoGymEnv(task, suite=suite, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, max_mesh_faces=max_mesh_faces)
     wrapped = PixelTaskWrapper(
@@ -182,7 +205,13 @@ def make_libero_env(
 
 
 def make_libero_envs(tasks: Sequence[str] = PAPER_TASKS, **kwargs) -> dict:
-    """Task text -> env factory for several tasks (e.g. a scene's four), for the multi-task collector."""
+    """Task text -> env factory for several tasks (e.g. a scene's four), for the multi-task collector.
+
+    Examples:
+        >>> envs = make_libero_envs(PAPER_TASKS[4:6], image_size=64)  # builds nothing yet
+        >>> list(envs)
+        ['put the chocolate pudding to the left of the plate', 'put the chocolate pudding to the right of the plate']
+    """
     import functools
 
     return {task_text(t): functools.partial(make_libero_env, t, **kwargs) for t in tasks}

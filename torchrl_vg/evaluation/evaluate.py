@@ -53,8 +53,11 @@ def evaluate(
     Keyword Args:
         task_text: the text given to the video model.
         n_episodes: episodes (25 in the paper), each a fresh layout.
-        max_steps: the step limit of an episode.
-        steps_per_subgoal: env steps per plan frame.
+        max_steps: the step limit of an episode (the env's own limit still applies: build it with
+            ``max_episode_steps >= max_steps``). 120 is the paper's episode length; the release
+            (and ``configs/metaworld_door_open.yaml``) follows the whole plan, ``max_steps=336``
+            with ``steps_per_subgoal=40``, 5 policy calls per frame.
+        steps_per_subgoal: env steps per plan frame (a ``(low, high)`` range: drawn per frame).
         seed: the same seed gives the same layouts and plans' budgets.
         n_videos: episodes written as side-by-side videos (plan frame | rollout).
         out_dir: where ``eval.json`` and the videos go (nothing written if ``None``).
@@ -125,8 +128,22 @@ def evaluate_tasks(
     """:func:`evaluate` on every task of ``make_envs`` (task text -> env factory, as the collector's).
 
     Returns:
-        ``{"success_rate": overall, "<task text>": its rate, ...}``; each task's full result goes
-        to ``out_dir/<task>/eval.json`` with its videos.
+        ``{"success_rate": overall, "<task text>": its rate, ...}``; the ``i``-th task's full result
+        goes to ``out_dir/task_<i:02d>/eval.json`` with its videos.
+
+    Examples:
+        >>> import functools, pathlib, tempfile
+        >>> from torchrl_vg.data import ScriptedExpertPolicy
+        >>> from torchrl_vg.envs import make_metaworld_env
+        >>> from torchrl_vg.video import OracleVideoModel
+        >>> make = functools.partial(make_metaworld_env, "handle-press", image_size=32, state="full", sim_state=True)
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     rates = evaluate_tasks(ScriptedExpertPolicy("handle-press"), {"press the handle down": make},
+        ...         OracleVideoModel(image_size=32), n_episodes=1, n_videos=0, out_dir=d, progress=False)
+        ...     sorted(p.name for p in pathlib.Path(d, "task_00").iterdir())
+        ['eval.json']
+        >>> rates
+        {'success_rate': 1.0, 'press the handle down': 1.0}
     """
     rates = {}
     for i, (task, make_env) in enumerate(make_envs.items()):
@@ -152,6 +169,16 @@ def plot_success_curves(history: Sequence[dict], path: str | Path) -> Path:
 
     Args:
         history: dicts with ``"iteration"``, ``"frames"`` and ``"success_rate"`` (one per evaluation).
+
+    Returns:
+        ``path`` (a PNG; its folder is made).
+
+    Examples:
+        >>> import tempfile
+        >>> history = [{"iteration": 0, "frames": 12000, "success_rate": 0.0}, {"iteration": 1500, "frames": 20640, "success_rate": 0.28}]
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     plot_success_curves(history, f"{d}/plots/success_curve.png").stat().st_size > 0
+        True
     """
     import matplotlib
 

@@ -38,7 +38,16 @@ from torchrl_vg.modules.image_encoder import ImageEncoder
 
 @dataclass(frozen=True)
 class PolicyPreset:
-    """Network sizes of the chunked diffusion actor."""
+    """Network sizes of the chunked diffusion actor (``preset=`` takes one, or a name of :data:`PRESETS`).
+
+    Examples:
+        >>> import dataclasses
+        >>> from torchrl.data import Bounded
+        >>> tiny = dataclasses.replace(PRESETS["small"], down_dims=(32, 64), feature_dim=16)
+        >>> actor = ChunkedDiffusionActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, preset=tiny)
+        >>> actor.preset.down_dims
+        (32, 64)
+    """
 
     encoder: str
     feature_dim: int

@@ -24,7 +24,14 @@ from torch import nn
 
 @dataclass(frozen=True)
 class AVDCUnetConfig:
-    """Sizes of the 3D UNet. The defaults are AVDC's Meta-World ``UnetMW`` (201,087,649 parameters)."""
+    """Sizes of the 3D UNet. The defaults are AVDC's Meta-World ``UnetMW`` (201,087,649 parameters).
+
+    Examples:
+        >>> import dataclasses
+        >>> cfg = dataclasses.replace(AVDCUnetConfig(), model_channels=32, patch_size=2)
+        >>> cfg.model_channels, cfg.channel_mult, cfg.text_dim
+        (32, (1, 2, 3, 4, 5), 512)
+    """
 
     model_channels: int = 128
     channel_mult: tuple[int, ...] = (1, 2, 3, 4, 5)

@@ -87,6 +87,16 @@ class CLIPTextEncoder(CachedTextEncoder):
 
     Raises:
         FileNotFoundError: the folder does not exist (nothing is downloaded).
+
+    Examples:
+        >>> CLIPTextEncoder("/no/clip/here")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+            ...
+        FileNotFoundError: no CLIP weights at /no/clip/here: save openai/clip-vit-base-patch32 there ...
+
+        With the weights saved (``CLIPTokenizer`` and ``CLIPTextModel.save_pretrained(folder)`` on a
+        machine with network access), ``CLIPTextEncoder(folder)(["open the door"])`` gives the
+        ``[1, L, 512]`` token embeddings AVDC's model reads.
     """
 
     def __init__(self, path: str | Path) -> None:
