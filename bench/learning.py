@@ -10,7 +10,14 @@ budget and an evaluation of 25 episodes every ``train.eval_every`` iterations (a
 cores), then prints the curve as a table and writes it as ``learning_curve.png`` (success rate vs
 wall time and vs env frames) in the run folder. Every word is passed on to the example, so any of
 its options works here; with ``resume=true`` (or ``eval_only=true``) only the run's own
-``config.json`` and the words given count. A new run needs an unused ``out_dir`` (give one per run). ``--print RUN_DIR`` prints the table of a finished (or running) run.
+``config.json`` and the words given count. A new run needs an unused ``out_dir`` (give one per run).
+
+    python bench/learning.py --print RUN_DIR                   # the table of a finished (or running) run
+    python bench/learning.py --print RUN_A RUN_B [--plot P.png]   # runs side by side (e.g. seeds), mean +- std
+
+With several runs, the evaluations are lined up by iteration (the same ``train.eval_every`` gives the
+same iterations; a budget's end has a row of its own) and each row ends with the mean +- std over the
+runs evaluated there; the last lines give each run's best and final success and their mean +- std.
 """
 
 from __future__ import annotations
@@ -22,6 +29,8 @@ from pathlib import Path
 
 import yaml
 
+from torchrl_vg.evaluation import mean_std
+
 ROOT = Path(__file__).resolve().parent.parent
 AGAIN = ("run.resume", "run.eval_only")
 DEFAULTS = ["preset=small", "video=oracle", "train.minutes=120", "train.eval_every=2000", "out_dir=runs/learning/door_open_oracle"]
@@ -31,6 +40,50 @@ def print_table(history: list[dict]) -> None:
     print(f"{'iteration':>9} {'env frames':>10} {'wall min':>8} {'success %':>9}")
     for h in history:
         print(f"{h['iteration']:>9} {h['frames']:>10} {h['wall_time'] / 60:>8.1f} {100 * h['success_rate']:>9.0f}")
+
+
+def print_runs(runs: list[Path]) -> None:
+    """Several runs' evaluations side by side (by order), with the mean +- std of each row."""
+    histories = [json.loads((run / "history.json").read_text()) for run in runs]
+    for i, run in enumerate(runs):
+        print(f"run {i}: {run}")
+    print(f"{'iteration':>9} " + " ".join(f"{f'run {i} % (min)':>14}" for i in range(len(runs))) + f" {'mean +- std %':>14}")
+    by_iteration = [{p["iteration"]: p for p in h} for h in histories]
+    for iteration in sorted(set().union(*by_iteration)):  # a budget's end (or a resume) adds a row of its own
+        points = [h.get(iteration) for h in by_iteration]
+        cells = [f"{100 * p['success_rate']:>6.0f} ({p['wall_time'] / 60:>5.1f})" if p else f"{'-':>14}" for p in points]
+        mean, std = mean_std([p["success_rate"] for p in points if p is not None])
+        print(f"{iteration:>9} " + " ".join(f"{c:>14}" for c in cells) + f" {f'{100 * mean:.0f} +- {100 * std:.0f}':>14}")
+    for name, pick in (("best", max), ("final", lambda rates: rates[-1])):
+        rates = [pick([p["success_rate"] for p in h]) for h in histories]
+        mean, std = mean_std(rates)
+        print(f"{name}: " + " / ".join(f"{100 * r:.0f}" for r in rates) + f" %, mean {100 * mean:.0f} +- {100 * std:.0f} %")
+
+
+def plot_runs(runs: list[Path], path: Path) -> None:
+    """Several runs' curves (success vs wall time and vs env frames) in one PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
+    for run in runs:
+        history = json.loads((run / "history.json").read_text())
+        for ax, x in ((axes[0], "wall_time"), (axes[1], "frames")):
+            xs = [h[x] / 60 if x == "wall_time" else h[x] for h in history]
+            ax.plot(xs, [100 * h["success_rate"] for h in history], marker="o", label=run.name)
+    axes[0].set_xlabel("wall time (min)")
+    axes[1].set_xlabel("environment frames")
+    axes[0].set_ylabel("success rate (%)")
+    axes[0].set_ylim(-2, 102)
+    axes[1].legend(fontsize=7)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def plot(history: list[dict], path: Path, title: str) -> None:
@@ -55,8 +108,23 @@ def plot(history: list[dict], path: Path, title: str) -> None:
 
 def main(argv: list[str]) -> None:
     if argv[:1] == ["--print"]:
-        run = Path(argv[1])
-        print_table(json.loads((run / "history.json").read_text()))
+        args, png = argv[1:], None
+        if "--plot" in args:
+            at = args.index("--plot")
+            if at + 1 >= len(args):
+                raise SystemExit("bench/learning.py: --plot needs a PNG path, e.g. --plot runs/learning/seeds.png")
+            png, args = Path(args[at + 1]), args[:at] + args[at + 2 :]
+        runs = [Path(a) for a in args]
+        missing = [str(r) for r in runs if not (r / "history.json").exists()]
+        if not runs or missing:
+            raise SystemExit(f"bench/learning.py --print: no history.json in {missing or 'no run folder given'}; give run folders of this bench")
+        if len(runs) == 1:
+            print_table(json.loads((runs[0] / "history.json").read_text()))
+        else:
+            print_runs(runs)
+        if png is not None:
+            plot_runs(runs, png)
+            print(f"curves: {png.resolve()}")
         return
     spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
     example = importlib.util.module_from_spec(spec)
