@@ -130,6 +130,10 @@ def main(argv: list[str]) -> None:
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
 
+    if any(word in ("-h", "--help") for word in argv):
+        print(__doc__)
+        example.main(["--help"])  # the example's options (its config file); exits
+
     def key(word: str) -> str:  # one name per option: out_dir and run.out_dir are the same word
         if "=" not in word:
             raise SystemExit(f"bench/learning.py: {word!r} is not a key=value word (e.g. video=oracle, train.minutes=60)")

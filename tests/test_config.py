@@ -1,6 +1,8 @@
+from pathlib import Path
+
 import pytest
 
-from torchrl_vg.config import apply_overrides
+from torchrl_vg.config import apply_overrides, load_config, load_experiment_config
 
 BASE = {"env": {"task": "door-open-v3", "image_size": 128}, "run": {"seed": 0}}
 
@@ -64,3 +66,16 @@ def test_a_saved_run_config_is_the_base_of_a_resumed_one(tmp_path):
     assert again["explore"] == {"video_every": 200}
     with pytest.raises(ValueError, match=r"preset='paper' differs from the run's own preset \('small'"):
         load_experiment_config(path, ["preset=paper"], shorthands=short, saved=first)
+
+
+@pytest.mark.parametrize("word", ["-h", "--help"])
+def test_help_prints_the_config_file_and_exits_zero(word, capsys):
+    root = Path(__file__).resolve().parent.parent
+    with pytest.raises(SystemExit) as stop:
+        load_experiment_config(root / "configs" / "metaworld_door_open.yaml", ["preset=small", word], shorthands={"preset": "run.preset"})
+    assert stop.value.code == 0
+    printed = capsys.readouterr().out
+    assert "words: preset=paper|small|smoke" in printed and "steps_per_subgoal: 40" in printed
+    with pytest.raises(SystemExit):
+        load_config(root / "configs" / "train_video_model.yaml", [word])
+    assert "run:" in capsys.readouterr().out

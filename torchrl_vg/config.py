@@ -3,12 +3,14 @@
 A config is a YAML mapping of sections (``env``, ``demos``, ...) whose keys mirror the arguments of
 the ``make_*`` helpers they feed. Overrides are words like ``env.image_size=64``; values are parsed
 as YAML (``64`` is an int, ``[64, 96]`` a list, ``null`` is ``None``). Unknown sections or keys are
-errors that list the valid ones, so a typo never passes silently.
+errors that list the valid ones, so a typo never passes silently. ``-h`` / ``--help`` among the words
+prints the config file (its comments document every key) and exits.
 """
 
 from __future__ import annotations
 
 import copy
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -16,8 +18,38 @@ from typing import Any
 import yaml
 
 
+HELP_WORDS = ("-h", "--help")
+
+
+def exit_with_help(path: str | Path, argv: Sequence[str]) -> None:
+    """If ``argv`` asks for help (``-h``/``--help``), prints the config file ``path`` and exits (status 0).
+
+    The configs start with their command-line words and comment every key, so the file is the help.
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     p = pathlib.Path(d) / "c.yaml"
+        ...     _ = p.write_text("env:\\n  image_size: 64   # pixels\\n")
+        ...     exit_with_help(p, ["env.image_size=32"])  # no help asked: returns
+        ...     try:
+        ...         exit_with_help(p, ["--help"])
+        ...     except SystemExit as stop:
+        ...         print("status", stop.code)  # doctest: +ELLIPSIS
+        options (set any as section.key=value): ...c.yaml
+        <BLANKLINE>
+        env:
+          image_size: 64   # pixels
+        <BLANKLINE>
+        status 0
+    """
+    if any(word in HELP_WORDS for word in argv):
+        sys.stdout.write(f"options (set any as section.key=value): {path}\n\n{Path(path).read_text()}\n")
+        raise SystemExit(0)
+
+
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict[str, Any]:
-    """Loads a YAML config and applies ``section.key=value`` overrides.
+    """Loads a YAML config and applies ``section.key=value`` overrides (``--help``: see :func:`exit_with_help`).
 
     Examples:
         >>> import tempfile, pathlib
@@ -27,6 +59,7 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> dict[str, An
         ...     load_config(p, ["env.image_size=64"])
         {'env': {'task': 'door-open-v3', 'image_size': 64}}
     """
+    exit_with_help(path, overrides)
     with open(path) as f:
         config = yaml.safe_load(f) or {}
     if not isinstance(config, Mapping):
@@ -53,6 +86,7 @@ def load_experiment_config(
     ``saved`` is the config a run was started with (a resumed or re-scored run): it replaces the
     YAML, the preset and the ablation (keys the YAML has gained since keep their YAML values), and
     the words apply on top; a word that changes the saved preset or ablation is an error.
+    ``-h`` / ``--help`` prints the file and exits (:func:`exit_with_help`).
 
     Examples:
         >>> import tempfile, pathlib
@@ -65,6 +99,7 @@ def load_experiment_config(
         >>> cfg["env"]["image_size"], "presets" in cfg
         (64, False)
     """
+    exit_with_help(path, argv)
     with open(path) as f:
         config = yaml.safe_load(f) or {}
     presets, ablations = config.pop("presets", {}) or {}, config.pop("ablations", {}) or {}
