@@ -1,8 +1,11 @@
-"""Marks the doctests that build real Meta-World (or MuJoCo kitchen) envs with ``metaworld``.
+"""Marks doctests by the real envs they build, as the tests are marked: ``metaworld`` for Meta-World
+(and the MuJoCo kitchen), ``slow`` and skipped without LIBERO for LIBERO.
 
 Doctests cannot carry pytest markers, so ``pytest -m "not metaworld"`` would still run them; this
 hook marks them by what their examples call.
 """
+
+import importlib.util
 
 import pytest
 
@@ -14,6 +17,7 @@ _REAL_ENV_CALLS = (
     "OracleVideoModel(",
     "ScriptedExpertPolicy(",
 )
+_LIBERO_CALLS = ("make_libero_env(", "libero_task_names(")
 
 
 def pytest_collection_modifyitems(items):
@@ -22,3 +26,7 @@ def pytest_collection_modifyitems(items):
             source = "".join(example.source for example in item.dtest.examples)
             if any(call in source for call in _REAL_ENV_CALLS):
                 item.add_marker(pytest.mark.metaworld)
+            if any(call in source for call in _LIBERO_CALLS):
+                item.add_marker(pytest.mark.slow)  # a LIBERO env takes ~10 s to build
+                if importlib.util.find_spec("libero") is None:
+                    item.add_marker(pytest.mark.skip(reason="LIBERO is not installed: pip install 'torchrl_vg[libero]'"))

@@ -29,8 +29,6 @@ from pathlib import Path
 
 import yaml
 
-from torchrl_vg.evaluation import mean_std
-
 ROOT = Path(__file__).resolve().parent.parent
 AGAIN = ("run.resume", "run.eval_only")
 DEFAULTS = ["preset=small", "video=oracle", "train.minutes=120", "train.eval_every=2000", "out_dir=runs/learning/door_open_oracle"]
@@ -43,7 +41,8 @@ def print_table(history: list[dict]) -> None:
 
 
 def print_runs(runs: list[Path]) -> None:
-    """Several runs' evaluations side by side (by order), with the mean +- std of each row."""
+    """Several runs' evaluations side by side (by iteration), with the mean +- std of each row."""
+    from torchrl_vg.evaluation import mean_std  # here: a table alone needs no torch
     histories = [json.loads((run / "history.json").read_text()) for run in runs]
     for i, run in enumerate(runs):
         print(f"run {i}: {run}")

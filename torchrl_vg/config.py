@@ -4,7 +4,7 @@ A config is a YAML mapping of sections (``env``, ``demos``, ...) whose keys mirr
 the ``make_*`` helpers they feed. Overrides are words like ``env.image_size=64``; values are parsed
 as YAML (``64`` is an int, ``[64, 96]`` a list, ``null`` is ``None``). Unknown sections or keys are
 errors that list the valid ones, so a typo never passes silently. ``-h`` / ``--help`` among the words
-prints the config file (its comments document every key) and exits.
+prints the config file (its comments document the keys) and exits.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ HELP_WORDS = ("-h", "--help")
 def exit_with_help(path: str | Path, argv: Sequence[str]) -> None:
     """If ``argv`` asks for help (``-h``/``--help``), prints the config file ``path`` and exits (status 0).
 
-    The configs start with their command-line words and comment every key, so the file is the help.
+    The configs start with their command-line words and comment their keys, so the file is the help.
 
     Examples:
         >>> import tempfile, pathlib

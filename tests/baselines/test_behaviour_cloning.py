@@ -50,7 +50,8 @@ def test_compare_smoke_writes_the_table(tmp_path, caplog):
     spec = importlib.util.spec_from_file_location("compare", ROOT / "examples" / "compare.py")
     compare = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(compare)
-    results = compare.main(["preset=smoke", "methods=[bc,dp_gcbc,ours]", f"out_dir={tmp_path}"])
+    shared = ["policy.n_action_steps=4", "eval.steps_per_subgoal=5"]  # not the main example's smoke values: they must reach ours
+    results = compare.main(["preset=smoke", "methods=[bc,dp_gcbc,ours]", f"out_dir={tmp_path}", *shared])
     assert set(results) == {"bc", "dp_gcbc", "ours"} and all(len(r["handle-press-v3"]) == 1 for r in results.values())
     table = (tmp_path / "comparison.md").read_text().splitlines()
     assert table[0] == "| method | handle-press-v3 | overall |"
@@ -58,13 +59,13 @@ def test_compare_smoke_writes_the_table(tmp_path, caplog):
     assert (tmp_path / "comparison.png").stat().st_size > 1000
     assert json.loads((tmp_path / "results.json").read_text())["results"]["ours"]["handle-press-v3"][0] >= 0.0
     ours = json.loads((tmp_path / "handle-press-v3" / "ours" / "seed_0" / "config.json").read_text())
-    assert (ours["eval"]["n_videos"], ours["eval"]["max_episode_steps"], ours["env"]["camera"], ours["policy"]["n_action_steps"]) == (0, 30, "corner", 8)
+    assert (ours["policy"]["n_action_steps"], ours["eval"]["steps_per_subgoal"], ours["eval"]["n_videos"]) == (4, 5, 0)
     # a second call finds the baseline's finished evaluation and does not train it again
     with caplog.at_level("INFO", logger="compare"):
-        again = compare.main(["preset=smoke", "methods=[bc,ours]", f"out_dir={tmp_path}"])
+        again = compare.main(["preset=smoke", "methods=[bc,ours]", f"out_dir={tmp_path}", *shared])
     assert again["bc"] == results["bc"] and "bc on handle-press-v3 (seed 0): reusing" in caplog.text
     assert again["ours"] == results["ours"] and "ours on handle-press-v3 (seed 0): reusing" in caplog.text
     with pytest.raises(ValueError, match=r"finished run of ours with another config \(eval differ\)"):
-        compare.main(["preset=smoke", "methods=[ours]", "eval.n_episodes=3", f"out_dir={tmp_path}"])
+        compare.main(["preset=smoke", "methods=[ours]", "eval.n_episodes=3", f"out_dir={tmp_path}", *shared])
     with pytest.raises(ValueError, match=r"holds a finished run with other settings \(run differ\)"):
-        compare.main(["preset=smoke", "methods=[bc]", "minutes=0.06", f"out_dir={tmp_path}"])
+        compare.main(["preset=smoke", "methods=[bc]", "minutes=0.06", f"out_dir={tmp_path}", *shared])

@@ -54,8 +54,10 @@ def _benchmark(suite: str):
         if suite not in suites:
             raise ValueError(f"unknown LIBERO suite {suite!r}; use one of {sorted(suites)}")
         tasks = suites[suite]()
-    if printed.getvalue().strip():
-        logger.debug("LIBERO: %s", printed.getvalue().strip())
+    text = printed.getvalue().strip()
+    if text:  # its "[info]" lines are noise; its "[warning]" / "[error]" ones are not
+        level = logging.WARNING if "[warning]" in text or "[error]" in text else logging.DEBUG
+        logger.log(level, "LIBERO: %s", text)
     return tasks
 
 

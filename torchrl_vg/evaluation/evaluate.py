@@ -55,8 +55,8 @@ def evaluate(
         n_episodes: episodes (25 in the paper), each a fresh layout.
         max_steps: the step limit of an episode (the env's own limit still applies: build it with
             ``max_episode_steps >= max_steps``). 120 is the paper's episode length; the release
-            (and ``configs/metaworld_door_open.yaml``) follows the whole plan, ``max_steps=336``
-            with ``steps_per_subgoal=40``, 5 policy calls per frame.
+            (and ``configs/metaworld_door_open.yaml``) follows the whole plan, 7 frames x 40 steps (5 policy
+            calls per frame), and a replan from its last frame: ``max_steps=336, steps_per_subgoal=40``.
         steps_per_subgoal: env steps per plan frame (a ``(low, high)`` range: drawn per frame).
         seed: the same seed gives the same layouts and plans' budgets.
         n_videos: episodes written as side-by-side videos (plan frame | rollout).
