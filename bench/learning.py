@@ -158,4 +158,7 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    try:
+        main(sys.argv[1:])
+    except KeyboardInterrupt as stop:  # the example's trainer has checkpointed the step it stopped at
+        sys.exit(f"interrupted ({stop or 'before training'}); add resume=true to the same command to continue")

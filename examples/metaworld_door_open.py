@@ -371,4 +371,8 @@ def main(argv: list[str]) -> dict:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    try:
+        main(sys.argv[1:])
+    except KeyboardInterrupt as stop:  # Ctrl-C or kill: the trainer has checkpointed the step it stopped at
+        log.warning("interrupted (%s); add resume=true to the same command to continue", stop or "before training")
+        sys.exit(130)

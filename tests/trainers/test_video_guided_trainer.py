@@ -141,3 +141,40 @@ def test_bf16_updates_train_float32_weights(tmp_path):
     fp32 = build(tmp_path / "fp32", precision="fp32")
     assert fp32.autocast_dtype is None
     fp32.collector.shutdown()
+
+
+@pytest.mark.parametrize("how", ["request_stop", "SIGTERM"])
+def test_a_requested_stop_checkpoints_that_step_and_resumes_like_an_uninterrupted_run(tmp_path, how):
+    import os
+    import signal
+
+    full = build(tmp_path / "full")
+    full.train()
+    rng_full = torch.get_rng_state()
+    full.collector.shutdown()
+
+    stopped = build(tmp_path / "stopped", ckpt_every=5)
+    update = stopped.update
+
+    def update_then_stop_at_7():
+        out = update()
+        if stopped.step == 7:  # mid-run, two steps after the periodic checkpoint
+            stopped.request_stop() if how == "request_stop" else os.kill(os.getpid(), signal.SIGTERM)
+        return out
+
+    stopped.update = update_then_stop_at_7
+    handler = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt, match="stopped at step 7"):
+        stopped.train()
+    assert signal.getsignal(signal.SIGTERM) is handler  # train() puts the handlers back
+    stopped.collector.shutdown()
+    resumed = build(tmp_path / "stopped", ckpt_every=5)
+    resumed.load_checkpoint()
+    assert resumed.step == 7  # nothing lost
+    resumed.train()
+    rng_resumed = torch.get_rng_state()
+    resumed.collector.shutdown()
+    for name, value in full.actor.state_dict().items():
+        assert torch.equal(value, resumed.actor.state_dict()[name]), name
+    assert full.collector.summary() == resumed.collector.summary()
+    assert torch.equal(rng_full, rng_resumed)

@@ -24,6 +24,8 @@ import json
 import logging
 import random
 import shutil
+import signal
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -82,6 +84,26 @@ def _set_rng_state(state: dict) -> None:
     random.setstate((version, tuple(ints), gauss))
     name, keys_, pos, has_gauss, cached = state["numpy"]
     np.random.set_state((name, keys_.numpy().astype(np.uint32), int(pos), int(has_gauss), cached))
+
+
+def _stop_on_signals(request_stop: Callable[[], None]) -> dict:
+    """Routes SIGINT and SIGTERM to ``request_stop`` (a second one raises ``KeyboardInterrupt`` at once);
+    returns the handlers to restore. Signals can only be caught in the main thread: elsewhere, nothing.
+
+    Written by hand: TorchRL's trainers have no graceful stop that keeps a resumable checkpoint.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    fired = []
+
+    def handler(signum, frame):
+        if fired:
+            raise KeyboardInterrupt(f"{signal.Signals(signum).name} again: stopped at once")
+        fired.append(signum)
+        logger.warning("%s: stopping at the end of this step with a checkpoint (send it again to stop at once)", signal.Signals(signum).name)
+        request_stop()
+
+    return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
 
 
 class VideoGuidedTrainer:
@@ -183,6 +205,7 @@ class VideoGuidedTrainer:
         self.evaluate_fn, self.eval_every, self.ckpt_every = evaluate_fn, eval_every, ckpt_every
         self.out_dir = Path(out_dir)
         self._replay_missing = False  # set by load_checkpoint(replay=False): save_checkpoint then refuses
+        self._stop_requested = False  # set by request_stop (or SIGINT / SIGTERM) while train() runs
         self.loggers, self.log_every, self.progress = list(loggers), log_every, progress
         self.time_budget_s = time_budget_s
         self._env_policy = env_policy
@@ -268,6 +291,8 @@ class VideoGuidedTrainer:
             self.bootstrapped = True
         bar = tqdm(total=self.total_steps, initial=self.step, desc="train", disable=not self.progress, dynamic_ncols=True)
         last_rate = self.history[-1]["success_rate"] if self.history else float("nan")
+        self._stop_requested = False
+        previous_handlers = _stop_on_signals(self.request_stop)
         try:
             while self.step < stop:
                 self.step += 1
@@ -298,17 +323,62 @@ class VideoGuidedTrainer:
                 )
                 if evaluate_now:
                     last_rate = self.run_evaluation()["success_rate"]
-                if self.ckpt_every and (self.step % self.ckpt_every == 0 or last):
+                saved = self.ckpt_every and (self.step % self.ckpt_every == 0 or last)
+                if saved:
                     self.save_checkpoint()
                 bar.update(1)
                 phase = "warm" if self.step <= self.warm_start_steps else f"it {self.iteration}"
                 bar.set_postfix_str(f"{phase} loss {metrics['loss']:.4f} success {100 * last_rate:.0f}%", refresh=False)
+                if self._stop_requested:  # at a step's end, so that the checkpoint is one an uninterrupted run passes through
+                    folder = self.checkpoint_dir if saved else self.save_checkpoint()
+                    logger.warning("stopped at step %d (iteration %d) on request; %s holds it: resume (resume=true) continues from there",
+                                   self.step, self.iteration, folder)
+                    raise KeyboardInterrupt(f"training stopped at step {self.step}; checkpoint in {folder}")
                 if out_of_time:
                     logger.info("time budget of %.0f s reached at step %d (iteration %d)", self.time_budget_s, self.step, self.iteration)
                     break
         finally:
             bar.close()
+            for sig, handler in previous_handlers.items():
+                signal.signal(sig, handler)
         return self.history
+
+    def request_stop(self) -> None:
+        """Asks a running :meth:`train` to stop at the end of the current step (after an evaluation that
+        is running): it writes a checkpoint there and raises ``KeyboardInterrupt``, and a resumed run
+        continues from that step, losing no update. While :meth:`train` runs in the main thread, SIGINT
+        (Ctrl-C) and SIGTERM (``kill``) call it; a second signal stops at once (the last periodic
+        checkpoint stays).
+
+        Examples:
+            >>> import functools, tempfile
+            >>> from torchrl_vg.collectors import VideoGuidedCollector
+            >>> from torchrl_vg.data import HindsightReplayBuffer
+            >>> from torchrl_vg.envs import make_metaworld_env
+            >>> from torchrl_vg.modules import ChunkedDiffusionActor, PolicyEMA
+            >>> from torchrl_vg.objectives import ChunkedDiffusionLoss
+            >>> from torchrl_vg.video import OracleVideoModel
+            >>> make = functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=10, sim_state=True, state="full")
+            >>> actor = ChunkedDiffusionActor(make().action_spec, image_size=16, horizon=4, n_action_steps=2, preset="small")
+            >>> ema = PolicyEMA(actor)
+            >>> buffer = HindsightReplayBuffer({"random": 20, "video": 20}, horizon=4, batch_size=8, random_fraction=0.3, max_episode_steps=10)
+            >>> collector = VideoGuidedCollector({"open the door": make}, OracleVideoModel(image_size=16), ema.module.as_multistep(),
+            ...     buffer, episode_steps=10, n_random_init=2, video_every=0)
+            >>> def evaluate_fn(policy, iteration):  # e.g. a user's hook that asks to stop at iteration 3 (step 2 + 3)
+            ...     if iteration == 3:
+            ...         trainer.request_stop()
+            ...     return {"success_rate": 0.0}
+            >>> with tempfile.TemporaryDirectory() as out:
+            ...     trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, warm_start_steps=2, iterations=8,
+            ...         evaluate_fn=evaluate_fn, eval_every=3, out_dir=out, progress=False)
+            ...     try:
+            ...         trainer.train()
+            ...     except KeyboardInterrupt:
+            ...         print(trainer.step, checkpoint_folder(out).name)
+            5 checkpoints
+            >>> collector.shutdown()
+        """
+        self._stop_requested = True
 
     # -- checkpoints ------------------------------------------------------------------------------
     @property
