@@ -164,6 +164,21 @@ class VideoGuidedTrainer:
         ...     _ = trainer.train()
         ...     (trainer.step, trainer.iteration, collector.summary()["open the door"]["video_episodes"])
         (6, 4, 2)
+
+        A stop request (what Ctrl-C and ``kill`` send, see :meth:`request_stop`) checkpoints its step:
+
+        >>> def evaluate_fn(policy, iteration):  # e.g. a user's hook asking to stop at iteration 3 (step 2 + 3)
+        ...     if iteration == 3:
+        ...         trainer.request_stop()
+        ...     return {"success_rate": 0.0}
+        >>> with tempfile.TemporaryDirectory() as out:
+        ...     trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, env_policy=policy,
+        ...         warm_start_steps=2, iterations=8, evaluate_fn=evaluate_fn, eval_every=3, out_dir=out, progress=False)
+        ...     try:
+        ...         trainer.train()
+        ...     except KeyboardInterrupt:
+        ...         print(trainer.step, checkpoint_folder(out).name)
+        5 checkpoints
         >>> collector.shutdown()
 
         ``examples/metaworld_door_open.py`` runs the whole method with evaluations and loggers.
@@ -350,33 +365,7 @@ class VideoGuidedTrainer:
         (Ctrl-C) and SIGTERM (``kill``) call it; a second signal stops at once (the last periodic
         checkpoint stays).
 
-        Examples:
-            >>> import functools, tempfile
-            >>> from torchrl_vg.collectors import VideoGuidedCollector
-            >>> from torchrl_vg.data import HindsightReplayBuffer
-            >>> from torchrl_vg.envs import make_metaworld_env
-            >>> from torchrl_vg.modules import ChunkedDiffusionActor, PolicyEMA
-            >>> from torchrl_vg.objectives import ChunkedDiffusionLoss
-            >>> from torchrl_vg.video import OracleVideoModel
-            >>> make = functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=10, sim_state=True, state="full")
-            >>> actor = ChunkedDiffusionActor(make().action_spec, image_size=16, horizon=4, n_action_steps=2, preset="small")
-            >>> ema = PolicyEMA(actor)
-            >>> buffer = HindsightReplayBuffer({"random": 20, "video": 20}, horizon=4, batch_size=8, random_fraction=0.3, max_episode_steps=10)
-            >>> collector = VideoGuidedCollector({"open the door": make}, OracleVideoModel(image_size=16), ema.module.as_multistep(),
-            ...     buffer, episode_steps=10, n_random_init=2, video_every=0)
-            >>> def evaluate_fn(policy, iteration):  # e.g. a user's hook that asks to stop at iteration 3 (step 2 + 3)
-            ...     if iteration == 3:
-            ...         trainer.request_stop()
-            ...     return {"success_rate": 0.0}
-            >>> with tempfile.TemporaryDirectory() as out:
-            ...     trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, warm_start_steps=2, iterations=8,
-            ...         evaluate_fn=evaluate_fn, eval_every=3, out_dir=out, progress=False)
-            ...     try:
-            ...         trainer.train()
-            ...     except KeyboardInterrupt:
-            ...         print(trainer.step, checkpoint_folder(out).name)
-            5 checkpoints
-            >>> collector.shutdown()
+        See the class's last example (a stop asked from an evaluation hook).
         """
         self._stop_requested = True
 
