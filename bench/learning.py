@@ -29,6 +29,8 @@ from pathlib import Path
 
 import yaml
 
+from torchrl_vg.config import HELP_WORDS
+
 ROOT = Path(__file__).resolve().parent.parent
 AGAIN = ("run.resume", "run.eval_only")
 DEFAULTS = ["preset=small", "video=oracle", "train.minutes=120", "train.eval_every=2000", "out_dir=runs/learning/door_open_oracle"]
@@ -40,67 +42,48 @@ def print_table(history: list[dict]) -> None:
         print(f"{h['iteration']:>9} {h['frames']:>10} {h['wall_time'] / 60:>8.1f} {100 * h['success_rate']:>9.0f}")
 
 
-def print_runs(runs: list[Path]) -> None:
-    """Several runs' evaluations side by side (by iteration), with the mean +- std of each row."""
+def print_runs(histories: dict[str, list[dict]]) -> None:
+    """Several runs' evaluations (run name -> history) side by side by iteration, with the mean +- std of each row."""
     from torchrl_vg.evaluation import mean_std  # here: a table alone needs no torch
-    histories = [json.loads((run / "history.json").read_text()) for run in runs]
-    for i, run in enumerate(runs):
+    for i, run in enumerate(histories):
         print(f"run {i}: {run}")
-    print(f"{'iteration':>9} " + " ".join(f"{f'run {i} % (min)':>14}" for i in range(len(runs))) + f" {'mean +- std %':>14}")
-    by_iteration = [{p["iteration"]: p for p in h} for h in histories]
+    print(f"{'iteration':>9} " + " ".join(f"{f'run {i} % (min)':>14}" for i in range(len(histories))) + f" {'mean +- std %':>14}")
+    by_iteration = [{p["iteration"]: p for p in h} for h in histories.values()]
     for iteration in sorted(set().union(*by_iteration)):  # a budget's end (or a resume) adds a row of its own
         points = [h.get(iteration) for h in by_iteration]
         cells = [f"{100 * p['success_rate']:>6.0f} ({p['wall_time'] / 60:>5.1f})" if p else f"{'-':>14}" for p in points]
         mean, std = mean_std([p["success_rate"] for p in points if p is not None])
         print(f"{iteration:>9} " + " ".join(f"{c:>14}" for c in cells) + f" {f'{100 * mean:.0f} +- {100 * std:.0f}':>14}")
     for name, pick in (("best", max), ("final", lambda rates: rates[-1])):
-        rates = [pick([p["success_rate"] for p in h]) for h in histories]
+        rates = [pick([p["success_rate"] for p in h]) for h in histories.values()]
         mean, std = mean_std(rates)
         print(f"{name}: " + " / ".join(f"{100 * r:.0f}" for r in rates) + f" %, mean {100 * mean:.0f} +- {100 * std:.0f} %")
 
 
-def plot_runs(runs: list[Path], path: Path) -> None:
-    """Several runs' curves (success vs wall time and vs env frames) in one PNG."""
+def plot(histories: dict[str, list[dict]], path: Path, title: str | None = None) -> None:
+    """Success vs wall time and vs env frames of one run or several (label -> history; a legend when several)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
-    for run in runs:
-        history = json.loads((run / "history.json").read_text())
+    for label, history in histories.items():
         for ax, x in ((axes[0], "wall_time"), (axes[1], "frames")):
             xs = [h[x] / 60 if x == "wall_time" else h[x] for h in history]
-            ax.plot(xs, [100 * h["success_rate"] for h in history], marker="o", label=run.name)
+            ax.plot(xs, [100 * h["success_rate"] for h in history], marker="o", label=label)
     axes[0].set_xlabel("wall time (min)")
     axes[1].set_xlabel("environment frames")
     axes[0].set_ylabel("success rate (%)")
     axes[0].set_ylim(-2, 102)
-    axes[1].legend(fontsize=7)
     for ax in axes:
         ax.grid(alpha=0.3)
+    if len(histories) > 1:
+        axes[1].legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def plot(history: list[dict], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5), sharey=True)
-    for ax, x, label in ((axes[0], "wall_time", "wall time (min)"), (axes[1], "frames", "environment frames")):
-        xs = [h[x] / 60 if x == "wall_time" else h[x] for h in history]
-        ax.plot(xs, [100 * h["success_rate"] for h in history], marker="o")
-        ax.set_xlabel(label)
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("success rate (%)")
-    axes[0].set_ylim(-2, 102)
-    fig.suptitle(title)
-    fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -117,19 +100,20 @@ def main(argv: list[str]) -> None:
         missing = [str(r) for r in runs if not (r / "history.json").exists()]
         if not runs or missing:
             raise SystemExit(f"bench/learning.py --print: no history.json in {missing or 'no run folder given'}; give run folders of this bench")
+        histories = {str(run): json.loads((run / "history.json").read_text()) for run in runs}
         if len(runs) == 1:
-            print_table(json.loads((runs[0] / "history.json").read_text()))
+            print_table(histories[str(runs[0])])
         else:
-            print_runs(runs)
+            print_runs(histories)
         if png is not None:
-            plot_runs(runs, png)
+            plot({Path(run).name: h for run, h in histories.items()}, png)
             print(f"curves: {png.resolve()}")
         return
     spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
 
-    if any(word in ("-h", "--help") for word in argv):
+    if any(word in HELP_WORDS for word in argv):
         print(__doc__)
         example.main(["--help"])  # the example's options (its config file); exits
 
@@ -153,7 +137,7 @@ def main(argv: list[str]) -> None:
     print_table(history)
     cfg = json.loads((out / "config.json").read_text())  # the run's own settings, also when resumed
     title = f"task={cfg['env']['task']} video={cfg['video']['model']} ablation={cfg['run']['ablation']} preset={cfg['run']['preset']}"
-    plot(history, out / "learning_curve.png", title)
+    plot({out.name: history}, out / "learning_curve.png", title)
     print(f"curve: {(out / 'learning_curve.png').resolve()}")
 
 
