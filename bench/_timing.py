@@ -26,6 +26,9 @@ def pin_cores(cores: int) -> list[int]:
 
     import torch
 
+    allowed = len(os.sched_getaffinity(0))
+    if not 0 <= cores <= allowed:
+        raise ValueError(f"--cores {cores} must be between 0 (no pinning) and the {allowed} cores this process may use")
     if cores:
         os.sched_setaffinity(0, set(sorted(os.sched_getaffinity(0))[:cores]))
     torch.set_num_threads(max(cores, 1))

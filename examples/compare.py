@@ -30,6 +30,7 @@ from torchrl_vg.baselines import BASELINES, make_baseline, train_baseline
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.envs.rendering import as_image_size
 from torchrl_vg.evaluation import evaluate, write_comparison_table
 from torchrl_vg.trainers import checkpoint_folder
 from torchrl_vg.video import OracleVideoModel
@@ -91,8 +92,20 @@ def main(argv: list[str]) -> dict:
     unknown = [m for m in r["methods"] if m not in (*BASELINES, "ours")]
     if unknown:
         raise ValueError(f"methods {unknown} are unknown; use any of {[*BASELINES, 'ours']}")
+    for key in ("tasks", "methods", "seeds"):
+        if not isinstance(r[key], list):
+            raise ValueError(f"{key}={r[key]!r} must be a list: write {key}=[{r[key]}]")
     oracle = r["video"] == "oracle"
+    if not oracle and not Path(str(r["video"])).is_file():
+        raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle or <a checkpoint of examples/train_video_model.py>")
     video_model = OracleVideoModel(image_size=env_cfg["image_size"], camera=env_cfg["camera"]) if oracle else load_video_model(r["video"])
+    # checked now, not in the first evaluation after a baseline's whole budget
+    if not oracle and as_image_size(video_model.image_size) != as_image_size(env_cfg["image_size"]):
+        raise ValueError(f"video={r['video']} plans {as_image_size(video_model.image_size)} frames but env.image_size={env_cfg['image_size']}: "
+                         "give a video model of that size or set env.image_size to its size")
+    if not oracle and video_model.text_encoder is None and video_model.net.config.text_dim != 384:
+        raise ValueError(f"video={r['video']} reads {video_model.net.config.text_dim}-d text embeddings, not MiniLM's 384: compare.py "
+                         "plans with MiniLM text; give a checkpoint trained with it")
     results: dict[str, dict[str, list[float]]] = {m: {} for m in r["methods"]}
     # everything a baseline's result depends on, kept beside its run so that a later call reuses it only if it matches
     settings = {"run": {k: r[k] for k in ("preset", "minutes", "video")}, **{k: cfg[k] for k in ("env", "demos", "policy", "train", "eval")}}

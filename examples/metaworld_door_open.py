@@ -37,7 +37,7 @@ from torchrl_vg.data import HindsightReplayBuffer, load_expert_episodes, record_
 from torchrl_vg.envs import make_metaworld_env, resolve_task
 from torchrl_vg.envs.rendering import as_image_size
 from torchrl_vg.evaluation import evaluate_tasks
-from torchrl_vg.modules import ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
+from torchrl_vg.modules import PRESETS, ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
 from torchrl_vg.trainers import VideoGuidedTrainer, checkpoint_folder
 from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
@@ -148,13 +148,15 @@ def make_base_video_model(cfg: dict, out: Path):
                              "openai/clip-vit-base-patch32 saved by save_pretrained> (nothing is downloaded)")
         return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), text_encoder=text, **steps)
     if choice != "trained":
+        if not Path(choice).is_file():
+            raise ValueError(f"video={choice!r} is neither a choice nor a file: use trained | oracle | nearest[:<demo dir>] | "
+                             "avdc:<model-24.pt> | <a checkpoint of examples/train_video_model.py>")
         return _check_text(load_video_model(choice, text_encoder=text, **steps), choice)
     cached = trained_video_dir(cfg)
     done = cached / "trained.json"  # written when the training has used its whole budget
     options = {k: v[k] for k in ("preset", "residual", "prediction_type", "reference_plan", "first_frame_prob", "minutes", "batch_size",
                                  "lr", "text_encoder")} | {"image_size": env["image_size"]}
-    if not done.exists() and (cached / "video_model.pt").exists() and "train_seconds" not in torch.load(
-            cached / "video_model.pt", map_location="cpu", weights_only=True):
+    if not done.exists() and (cached / "video_model.pt").exists() and "train_seconds" not in _checkpoint_keys(cached / "video_model.pt"):
         log.info("video model: %s predates trained.json (its options are in the folder's name): taken as finished", cached)
         done.write_text(json.dumps(options, indent=2))
     if done.exists():
@@ -185,6 +187,14 @@ def make_base_video_model(cfg: dict, out: Path):
                          "or set video.cache_dir=<another folder>") from err
     done.write_text(json.dumps(options, indent=2))
     return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
+
+
+def _checkpoint_keys(file: Path) -> set[str]:
+    """The keys of a cached video model checkpoint; a corrupt one is named with the fix."""
+    try:
+        return set(torch.load(file, map_location="cpu", weights_only=True))
+    except Exception as err:  # noqa: BLE001
+        raise ValueError(f"{file} cannot be read ({type(err).__name__}: {err}): delete its folder to train the video model again") from err
 
 
 def _check_text(model: AVDCVideoModel, choice: str) -> AVDCVideoModel:
@@ -240,6 +250,10 @@ def main(argv: list[str]) -> dict:
         env_cfg["task"] = resolve_task(env_cfg["task"])  # one name (door-open-v3) for the caches and the demos' files
     except ValueError:
         raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3") from None
+    if cfg["policy"]["preset"] not in PRESETS:
+        raise ValueError(f"policy.preset={cfg['policy']['preset']!r} is unknown; use one of {sorted(PRESETS)}")
+    if cfg["log"]["wandb_mode"] not in ("offline", "online"):
+        raise ValueError(f"log.wandb_mode={cfg['log']['wandb_mode']!r} must be offline or online (drop wandb from log.backends to turn it off)")
     # checked before any long phase: a run to continue needs its checkpoint, a new one an unused folder
     has_checkpoint = checkpoint_folder(out) is not None
     again = "eval_only=true" if run["eval_only"] else "resume=true" if run["resume"] else None

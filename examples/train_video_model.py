@@ -31,6 +31,8 @@ def main(argv: list[str]) -> None:
     cfg = load_config(CONFIG, argv)
     out = Path(cfg["run"]["out_dir"])
     d = cfg["demos"]
+    if not cfg["train"]["resume"] and (out / "video_model.pt").exists():  # before recording demos over the old ones
+        raise FileExistsError(f"{out / 'video_model.pt'} already exists: add train.resume=true to train it on, or give another run.out_dir")
     if d["dir"] or (cfg["train"]["resume"] and any((out / "demos").glob("*.npz"))):  # a resumed run keeps its demos
         demos = load_expert_episodes(d["dir"] or out / "demos", task=d["task"])
     else:

@@ -4,12 +4,12 @@ import pytest
 
 from torchrl_vg.config import apply_overrides, load_config, load_experiment_config
 
-BASE = {"env": {"task": "door-open-v3", "image_size": 128}, "run": {"seed": 0}}
+BASE = {"env": {"task": "door-open-v3", "image_size": 128, "tasks": ["door-open-v3"]}, "run": {"seed": 0}}
 
 
 def test_overrides_parse_yaml_values():
     out = apply_overrides(BASE, ["env.image_size=64", "run.seed=3", "env.task=handle-press-v3"])
-    assert out == {"env": {"task": "handle-press-v3", "image_size": 64}, "run": {"seed": 3}}
+    assert out == {"env": {"task": "handle-press-v3", "image_size": 64, "tasks": ["door-open-v3"]}, "run": {"seed": 3}}
     assert BASE["env"]["image_size"] == 128  # the original is not changed
 
 
@@ -20,6 +20,8 @@ def test_overrides_parse_yaml_values():
         ("image_size=64", "one section and one key"),
         ("model.size=3", "unknown section 'model'"),
         ("env.size=3", "unknown key 'size' in 'env'"),
+        ("env.task=", "has no value: write env.task=<value>"),
+        ("env.tasks=door-open-v3", r"env.tasks takes a list; write env.tasks=\[door-open-v3\]"),
     ],
 )
 def test_bad_overrides_are_named(word, match):

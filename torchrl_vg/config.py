@@ -160,5 +160,10 @@ def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str]) -> dict
         if not isinstance(out[section], dict) or key not in out[section]:
             valid = sorted(out[section]) if isinstance(out[section], dict) else []
             raise ValueError(f"override {word!r}: unknown key {key!r} in {section!r}; keys: {valid}")
-        out[section][key] = yaml.safe_load(raw)
+        if not raw.strip():
+            raise ValueError(f"override {word!r} has no value: write {dotted}=<value> ({dotted}=null to unset it)")
+        value = yaml.safe_load(raw)
+        if isinstance(out[section][key], list) and isinstance(value, str):  # tasks=door-open-v3 would be iterated by letter
+            raise ValueError(f"override {word!r}: {dotted} takes a list; write {dotted}=[{raw}]")
+        out[section][key] = value
     return out

@@ -75,6 +75,9 @@ def test_multi_task_shares_one_buffer():
 def test_buffer_without_pools_is_refused():
     with pytest.raises(ValueError, match="random_fraction=0.3"):
         VideoGuidedCollector({}, StillModel(), None, HindsightReplayBuffer(5, horizon=4, max_episode_steps=10))
+    pools = HindsightReplayBuffer({"random": 5, "video": 5}, horizon=4, random_fraction=0.3, max_episode_steps=10)
+    with pytest.raises(ValueError, match=r"n_random_init=-5 must be an int >= 0"):
+        VideoGuidedCollector({}, StillModel(), None, pools, n_random_init=-5)
 
 
 def test_video_episodes_follow_the_whole_plan():

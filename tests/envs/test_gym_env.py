@@ -104,3 +104,13 @@ def test_own_env_pixels_match_its_render_and_success_fn_sees_info():
     out = env.step(td)
     assert bool(out["next", "success"]) == (abs(base.pos - 0.5).sum() < 0.3)
     env.close()
+
+
+class FloatDotEnv(DotEnv):
+    def render(self):
+        return super().render().astype(np.float32) / 255
+
+
+def test_float_frames_are_refused_not_cast_to_black():
+    with pytest.raises(ValueError, match="env.render\\(\\) returned float32 frames; render uint8 RGB"):
+        make_gym_env(FloatDotEnv(), image_size=(40, 60), task_text="reach", seed=0).reset()

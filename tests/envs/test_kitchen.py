@@ -55,3 +55,5 @@ def test_seeded_resets_repeat_and_serial_env():
 def test_unknown_task_is_refused():
     with pytest.raises(ValueError, match="unknown kitchen task 'oven'"):
         make_kitchen_env("oven")
+    with pytest.raises(ValueError, match=r"unknown kitchen tasks \['microwav'\]; use any of"):
+        make_kitchen_envs(("microwave", "microwav"))

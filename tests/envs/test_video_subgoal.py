@@ -97,3 +97,5 @@ def test_wrong_video_model_output_is_named():
         env.reset()
     with pytest.raises(ValueError, match="steps_per_subgoal=\\(5, 2\\)"):
         VideoSubgoalTransform(Bad(), steps_per_subgoal=(5, 2))
+    with pytest.raises(ValueError, match=r"steps_per_subgoal=\[32, 48, 64\] must be a positive int or a \(low, high\) range"):
+        VideoSubgoalTransform(Bad(), steps_per_subgoal=[32, 48, 64])

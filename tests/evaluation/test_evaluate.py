@@ -33,3 +33,12 @@ def test_summaries_and_plot(tmp_path):
     assert mean_std([0.6, 0.8]) == (0.7, 0.1)
     path = plot_success_curves([{"iteration": 0, "frames": 0, "success_rate": 0.0}, {"iteration": 10, "frames": 1200, "success_rate": 0.4}], tmp_path / "curve.png")
     assert path.stat().st_size > 1000
+
+
+def test_uneven_seed_counts_leave_the_overall_column_out_and_bad_counts_are_named():
+    from torchrl_vg.evaluation import comparison_rows
+
+    _, rows = comparison_rows({"ours": {"door-open": [0.2, 0.4], "handle-press": [1.0]}})
+    assert rows == [["Ours", "30.0 ± 10.0", "100.0", "-"]]  # not an overall of the first seed alone
+    with pytest.raises(ValueError, match="n_episodes=0 must be an int >= 1"):
+        evaluate(None, None, None, task_text="x", n_episodes=0)

@@ -85,6 +85,12 @@ def test_example_rejects_bad_words(tmp_path):
         example.main(["preset=smoke", "video.edit=0.5", f"out_dir={tmp_path}"])
     with pytest.raises(ValueError, match=r"video=avdc:model-24.pt reads CLIP ViT-B/32 text embeddings: set video.text_encoder="):
         example.main(["preset=smoke", "video=avdc:model-24.pt", f"out_dir={tmp_path}"])
+    with pytest.raises(ValueError, match=r"video='orcale' is neither a choice nor a file: use trained \| oracle"):
+        example.main(["preset=smoke", "video=orcale", f"out_dir={tmp_path}"])
+    with pytest.raises(ValueError, match="log.wandb_mode='Online' must be offline or online"):
+        example.main(["preset=smoke", "log.wandb_mode=Online", f"out_dir={tmp_path}"])
+    with pytest.raises(ValueError, match=r"policy.preset='smal' is unknown"):
+        example.main(["preset=smoke", "policy.preset=smal", f"out_dir={tmp_path}"])
     # before any long phase: resume needs a checkpoint, a new run an unused folder
     with pytest.raises(FileNotFoundError, match=r"resume=true: out_dir=.* has no checkpoint"):
         example.main(["preset=smoke", "resume=true", f"out_dir={tmp_path}"])

@@ -20,3 +20,11 @@ def test_train_video_model_example_runs_with_tiny_overrides(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     assert (out / "video_model.pt").stat().st_size > 0 and (out / "generated_vs_real.png").stat().st_size > 0
     assert len(list((out / "samples").glob("step_*.png"))) == 2 and len(list((out / "demos").glob("*.npz"))) == 1
+    # running it again without train.resume=true would record demos and a model over these: refused first
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("train_video_model", ROOT / "examples" / "train_video_model.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    with pytest.raises(FileExistsError, match=r"video_model.pt already exists: add train.resume=true"):
+        example.main([f"run.out_dir={out}"])

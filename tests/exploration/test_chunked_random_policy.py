@@ -93,3 +93,11 @@ def test_real_metaworld_chunks_restart_at_episode_resets():
     # the arm really moves within the first episode: coherent chunks change the image
     assert (td["next", "pixels"][9].float() - td["pixels"][0].float()).abs().mean() > 0.5
     env.close()
+
+
+def test_means_outside_the_spec_or_of_the_wrong_length_are_named():
+    spec = Bounded(-1.0, 1.0, shape=(3,))
+    with pytest.raises(ValueError, match=r"low=\[-2.0, -2.0, -2.0\] / high=\[1.0, 1.0, 1.0\] leave the action spec's bounds"):
+        ChunkedRandomPolicy(spec, low=-2.0)
+    with pytest.raises(ValueError, match=r"high=\[0.5, 0.5\] must be a number or 3 numbers"):
+        ChunkedRandomPolicy(spec, high=[0.5, 0.5])

@@ -68,3 +68,10 @@ def test_bc_loss_of_a_relabelled_batch_targets_the_first_action_of_the_chunk():
     # the MSE is taken in normalised action units
     head = actor.head(batch["pixels"], batch["goal_pixels"])
     torch.testing.assert_close(explicit, torch.nn.functional.mse_loss(head, actor.normalize(batch["action_chunk"][:, 0])))
+
+
+def test_bc_loss_names_an_action_of_the_wrong_dimension():
+    actor = GoalConditionedMLPActor(SPEC, image_size=16, encoder="small", hidden_dim=32)
+    batch = _batch()
+    with pytest.raises(ValueError, match=r"action of shape \(6, 1\) does not match the actor's \[batch, action_dim=3\]"):
+        GoalConditionedBCLoss(actor)(batch.set("action", batch["action_chunk"][:, 0, :1]))  # would broadcast to [6, 3]

@@ -104,6 +104,8 @@ def test_checkpoint_errors(tmp_path):
     with pytest.raises(ValueError, match="not a readable checkpoint"):
         trainer.load_checkpoint()
     trainer.collector.shutdown()
+    with pytest.raises(ValueError, match=r"log_every=0 must be an int >= 1"):  # it would fail at the first logged step
+        VideoGuidedTrainer(None, None, None, None, log_every=0)
 
 
 def test_used_up_budget_interrupted_write_and_eval_only_load(tmp_path):

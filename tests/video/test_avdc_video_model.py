@@ -201,6 +201,11 @@ def test_clips_end_at_the_episode_end_and_training_writes_its_outputs(tmp_path):
     with pytest.raises(ValueError, match="not a torchrl_vg video model checkpoint"):
         (tmp_path / "junk.pt").write_bytes(b"junk")
         load_video_model(tmp_path / "junk.pt")
+    assert not list(tmp_path.glob("*.partial"))  # checkpoints are written beside and renamed whole
+    with pytest.raises(FileExistsError, match=r"video_model.pt already exists: pass resume=True"):
+        train_video_model(tiny(), [ep], steps=1, out_dir=tmp_path, progress=False)
+    with pytest.raises(ValueError, match=r"sample_every=0 must be an int >= 1"):
+        train_video_model(tiny(), [ep], steps=1, out_dir=tmp_path / "b", sample_every=0, progress=False)
 
 
 def test_a_resumed_training_ends_with_the_weights_of_an_uninterrupted_one(tmp_path):

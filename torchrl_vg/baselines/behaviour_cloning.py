@@ -30,7 +30,7 @@ from torchrl.objectives.common import LossModule
 
 from torchrl_vg.data.demos import ExpertEpisode
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
-from torchrl_vg.modules.chunked_diffusion_actor import ChunkedDiffusionActor
+from torchrl_vg.modules.chunked_diffusion_actor import PRESETS, ChunkedDiffusionActor
 from torchrl_vg.modules.ema import PolicyEMA
 from torchrl_vg.modules.goal_conditioned_mlp_actor import GoalConditionedMLPActor
 from torchrl_vg.objectives.chunked_diffusion_loss import ChunkedDiffusionLoss
@@ -87,6 +87,8 @@ def make_baseline(
     """
     if name not in BASELINES:
         raise ValueError(f"baseline {name!r} is unknown; use one of {BASELINES}")
+    if preset not in PRESETS:
+        raise ValueError(f"preset={preset!r} is unknown; use one of {sorted(PRESETS)}")
     goal = name.endswith("gcbc")
     if name.startswith("dp_"):
         actor = ChunkedDiffusionActor(action_spec, image_size=image_size, horizon=horizon, n_action_steps=n_action_steps, preset=preset, goal_conditioned=goal)

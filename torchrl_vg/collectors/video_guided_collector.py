@@ -163,7 +163,8 @@ class VideoGuidedCollector:
             make_video_envs = make_envs
         elif set(make_video_envs) != set(make_envs):
             raise ValueError(f"make_video_envs has tasks {sorted(make_video_envs)} but make_envs has {sorted(make_envs)}: give the same tasks")
-        for name, value in (("random_every", random_every), ("video_every", video_every)):
+        for name, value in (("n_random_init", n_random_init), ("n_random_extra", n_random_extra), ("random_every", random_every),
+                            ("video_every", video_every)):
             if not (isinstance(value, int) and value >= 0):
                 raise ValueError(f"{name}={value!r} must be an int >= 0 (0: never)")
         self.buffer = buffer

@@ -480,8 +480,9 @@ class HindsightReplayBuffer:
         file = Path(path) / "replay_buffer.pt"
         try:
             state = torch.load(file, map_location="cpu", weights_only=True)  # the storages live on the CPU
-        except FileNotFoundError:
-            raise
+        except FileNotFoundError as err:
+            raise FileNotFoundError(f"no replay buffer at {file}: a resume needs the run's checkpoint folder whole "
+                                    "(an eval_only run scores without it)") from err
         except Exception as err:  # noqa: BLE001 - any unreadable file gets the same message
             raise ValueError(f"{file} is not a readable replay buffer checkpoint ({type(err).__name__}: {err})") from err
         self.load_state_dict(state)

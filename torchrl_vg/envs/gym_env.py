@@ -65,6 +65,8 @@ class _ResizedRender:
                 f"env.render() returned {type(frame).__name__} {getattr(frame, 'shape', '')}; "
                 "create the env with render_mode='rgb_array'"
             )
+        if frame.dtype != np.uint8:  # a float frame in [0, 1] would turn black when cast
+            raise ValueError(f"env.render() returned {frame.dtype} frames; render uint8 RGB in [0, 255] (e.g. (frame * 255).astype(np.uint8))")
         chw = torch.from_numpy(np.ascontiguousarray(frame)).permute(2, 0, 1)
         if tuple(chw.shape[1:]) != self.hw:
             if not self._warned:
@@ -72,7 +74,7 @@ class _ResizedRender:
                 self._warned = True
             resized = F.interpolate(chw[None].float(), size=self.hw, mode="bilinear", antialias=True)
             chw = resized[0].round().clamp(0, 255).to(torch.uint8)
-        return chw.contiguous().numpy().astype(np.uint8, copy=False)
+        return chw.contiguous().numpy()
 
 
 def make_gym_env(

@@ -115,4 +115,7 @@ def make_kitchen_envs(tasks: Sequence[str] = KITCHEN_TASKS, **kwargs) -> dict:
     """
     import functools
 
+    unknown = [t for t in tasks if t not in KITCHEN_TASK_TEXTS]
+    if unknown:
+        raise ValueError(f"unknown kitchen tasks {unknown}; use any of {sorted(KITCHEN_TASK_TEXTS)}")
     return {KITCHEN_TASK_TEXTS[t]: functools.partial(make_kitchen_env, t, **kwargs) for t in tasks}

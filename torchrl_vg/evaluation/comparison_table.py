@@ -36,8 +36,11 @@ def comparison_rows(results: Mapping[str, Mapping[str, Sequence[float]]]) -> tup
     tasks = list(dict.fromkeys(task for per_task in results.values() for task in per_task))
     rows = []
     for method, per_task in results.items():
-        n_seeds = min(len(per_task[t]) for t in tasks if t in per_task)
-        overall = [sum(per_task[t][s] for t in tasks) / len(tasks) for s in range(n_seeds)] if all(t in per_task for t in tasks) else []
+        counts = {len(per_task[t]) for t in tasks if t in per_task}
+        n_seeds = min(counts)
+        # the overall column averages seed by seed: with different seed counts per task it is left out ("-")
+        complete = len(counts) == 1 and all(t in per_task for t in tasks)
+        overall = [sum(per_task[t][s] for t in tasks) / len(tasks) for s in range(n_seeds)] if complete else []
         row = [METHOD_NAMES.get(method, method)] + [_cell(per_task[t]) if t in per_task else "-" for t in tasks]
         rows.append(row + [_cell(overall) if overall else "-"])
     return ["method", *tasks, "overall"], rows

@@ -76,6 +76,9 @@ def evaluate(
         >>> result["success_rate"]
         1.0
     """
+    for name, value in (("n_episodes", n_episodes), ("max_steps", max_steps)):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{name}={value!r} must be an int >= 1")
     env = TransformedEnv(
         make_env(), Compose(InitTracker(), VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task_text], seed=seed))
     )

@@ -103,8 +103,14 @@ class ChunkedRandomPolicy(TensorDictModuleBase):
         spec_low, spec_high = action_bounds(action_spec)
         self.register_buffer("spec_low", spec_low)
         self.register_buffer("spec_high", spec_high)
+        for name, value in (("low", low), ("high", high)):
+            if value is not None and torch.as_tensor(value).numel() not in (1, dim):
+                raise ValueError(f"{name}={value!r} must be a number or {dim} numbers (the action's dims)")
         mean_low = spec_low if low is None else torch.as_tensor(low, dtype=torch.float32).expand(dim).clone()
         mean_high = spec_high if high is None else torch.as_tensor(high, dtype=torch.float32).expand(dim).clone()
+        if (mean_low < spec_low).any() or (mean_high > spec_high).any():
+            raise ValueError(f"low={mean_low.tolist()} / high={mean_high.tolist()} leave the action spec's bounds "
+                             f"[{spec_low.tolist()}, {spec_high.tolist()}]: give means inside them")
         if (mean_low > mean_high).any():
             raise ValueError(f"low={mean_low.tolist()} must not exceed high={mean_high.tolist()}")
         self.register_buffer("mean_low", mean_low)

@@ -74,5 +74,7 @@ class GoalConditionedBCLoss(LossModule):
             index = target.argmax(-1) if self.actor.one_hot else target.reshape(-1).long()
             loss = torch.nn.functional.cross_entropy(out, index)
         else:
+            if target.shape != out.shape:  # a [B, 1] target would broadcast silently against [B, action_dim]
+                raise ValueError(f"action of shape {tuple(target.shape)} does not match the actor's [batch, action_dim={out.shape[-1]}]")
             loss = torch.nn.functional.mse_loss(out, self.actor.normalize(target.float()))
         return TensorDict({"loss_bc": loss}, [])

@@ -210,6 +210,8 @@ class VideoGuidedTrainer:
         for name, value in (("warm_start_steps", warm_start_steps), ("iterations", iterations), ("eval_every", eval_every), ("ckpt_every", ckpt_every)):
             if not (isinstance(value, int) and value >= 0):
                 raise ValueError(f"{name}={value!r} must be an int >= 0")
+        if not (isinstance(log_every, int) and log_every >= 1):
+            raise ValueError(f"log_every={log_every!r} must be an int >= 1 (updates between logged losses)")
         self.loss_module, self.collector, self.buffer, self.ema = loss_module, collector, buffer, ema
         self.actor = loss_module.actor
         self.device = next(self.actor.parameters()).device

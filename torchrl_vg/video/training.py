@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import logging
+import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -170,6 +171,7 @@ def train_video_model(
 
     Raises:
         ValueError: no episodes, or ``resume=True`` on a checkpoint of another architecture.
+        FileExistsError: ``out_dir`` already holds a ``video_model.pt`` and ``resume`` is False.
 
     Examples:
         >>> import tempfile, torch
@@ -188,7 +190,12 @@ def train_video_model(
         raise ValueError("no demo episodes to train on: record some with record_expert_episodes")
     if not 0.0 <= first_frame_prob <= 1.0:
         raise ValueError(f"first_frame_prob={first_frame_prob!r} must be in [0, 1]")
+    for name, value in (("sample_every", sample_every), ("ckpt_every", ckpt_every)):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{name}={value!r} must be an int >= 1 (steps between {'sample grids' if name == 'sample_every' else 'checkpoints'})")
     out = Path(out_dir)
+    if not resume and (out / "video_model.pt").exists():
+        raise FileExistsError(f"{out / 'video_model.pt'} already exists: pass resume=True to train it on, or use another out_dir")
     (out / "samples").mkdir(parents=True, exist_ok=True)
     generator = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
@@ -283,7 +290,8 @@ def _read_checkpoint(file: Path) -> tuple[dict, AVDCUnetConfig]:
         ckpt = torch.load(file, map_location="cpu", weights_only=True)
         config = AVDCUnetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ckpt["config"].items()})
     except Exception as err:  # noqa: BLE001
-        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint ({type(err).__name__}: {err})") from err
+        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint ({type(err).__name__}: {err}); "
+                         "delete it and train again, or give another checkpoint") from err
     return ckpt, config
 
 
@@ -348,8 +356,9 @@ def save_video_model(
             "optimizer": opt.state_dict(),
             **extra,
         },
-        path,
+        partial := Path(path).with_name(Path(path).name + ".partial"),
     )
+    os.replace(partial, path)  # a kill while saving leaves the last whole checkpoint, not a truncated one
 
 
 def load_video_model(path: str | Path, *, text_encoder=None, use_ema: bool = True, **kwargs) -> AVDCVideoModel:

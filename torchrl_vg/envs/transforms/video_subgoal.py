@@ -63,7 +63,8 @@ class VideoSubgoalTransform(Transform):
         super().__init__(in_keys=[keys.PIXELS], out_keys=[keys.GOAL_PIXELS])
         if not callable(getattr(video_model, "generate", None)):
             raise TypeError(f"video_model must implement generate(pixels, tasks, ...), got {type(video_model).__name__}")
-        low, high = (steps_per_subgoal, steps_per_subgoal) if isinstance(steps_per_subgoal, int) else tuple(steps_per_subgoal)
+        pair = (steps_per_subgoal, steps_per_subgoal) if isinstance(steps_per_subgoal, int) else tuple(steps_per_subgoal)
+        low, high = pair if len(pair) == 2 else (0, 0)  # any other length fails the check below, naming the value
         if not (isinstance(low, int) and isinstance(high, int) and 1 <= low <= high):
             raise ValueError(f"steps_per_subgoal={steps_per_subgoal!r} must be a positive int or a (low, high) range with low <= high")
         self.video_model, self.replan = video_model, replan
