@@ -243,7 +243,8 @@ def main(argv: list[str]) -> dict:
     saved = Path(cfg["run"]["out_dir"]) / "config.json"
     if (cfg["run"]["resume"] or cfg["run"]["eval_only"]) and saved.is_file():
         # a resumed or re-scored run keeps the config it was started with; this command line's words go on top
-        cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose, saved=json.loads(saved.read_text()))
+        cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose, saved=json.loads(saved.read_text()),
+                                     fixed=("env", "policy", "buffer"))
     run, env_cfg, ex, tr = cfg["run"], cfg["env"], cfg["explore"], cfg["train"]
     out, seed = Path(run["out_dir"]), run["seed"]
     try:
