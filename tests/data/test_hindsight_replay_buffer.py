@@ -83,14 +83,18 @@ def test_fifo_evicts_oldest_whole_episodes():
     assert set(uid.tolist()) == {4, 5, 6}
 
 
-def test_short_episodes_are_counted_but_never_sampled():
+def test_short_episodes_are_counted_but_never_sampled(caplog):
     rb = HindsightReplayBuffer(5, horizon=6, batch_size=200, max_episode_steps=20, seed=0)
-    rb.extend(episode(0, 5))  # 6 frames < horizon + 1
+    with caplog.at_level("WARNING", logger="torchrl_vg.data.hindsight_replay_buffer"):
+        rb.extend(episode(0, 5))  # 6 frames < horizon + 1
+        rb.extend(episode(2, 5))
+    assert [r.getMessage() for r in caplog.records].count(
+        "an episode of 5 steps is shorter than horizon=6: it is stored but never sampled (warned once)") == 1
     with pytest.raises(RuntimeError, match="horizon \\+ 1 = 7 frames"):
         rb.sample()
     rb.extend(episode(1, 6))  # 7 frames: exactly one slice
     stats = rb.stats()["pools"]["all"]
-    assert stats["episodes"] == 2 and stats["too_short_episodes"] == 1 and stats["sampleable_episodes"] == 1
+    assert stats["episodes"] == 3 and stats["too_short_episodes"] == 2 and stats["sampleable_episodes"] == 1
     batch = rb.sample()
     assert (batch["pixels"][:, 1, 0, 0] == 1).all() and (batch["pixels"][:, 0, 0, 0] == 0).all()
 

@@ -291,6 +291,7 @@ class HindsightReplayBuffer:
         self.tasks: list[str] = []
         self._staged: dict[tuple, list[TensorDictBase]] = {}
         self._next_uid = 0
+        self._warned_short = False
         self._image_shape: tuple[int, ...] | None = None
         self._action_dim: int | None = None
 
@@ -360,6 +361,11 @@ class HindsightReplayBuffer:
                 f"episode with frames {tuple(pixels.shape[1:])} and {actions.shape[-1]}-D actions does not match the "
                 f"buffer's frames {self._image_shape} and {self._action_dim}-D actions"
             )
+        if steps.shape[0] < self.horizon and not self._warned_short:
+            # kept (the buffer's contents stay those collected) but no slice of horizon steps fits in it
+            logger.warning("an episode of %d steps is shorter than horizon=%d: it is stored but never sampled (warned once)",
+                           steps.shape[0], self.horizon)
+            self._warned_short = True
         source_id = -1 if source is None else _SOURCES.index(source)
         pool.add(self._next_uid, pixels, actions, task_id, source_id)
         self._next_uid += 1
