@@ -2,7 +2,7 @@
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
-        [--precision fp32] [--nearest] [--edit 0.2 0.4]
+        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -16,7 +16,8 @@ beside a plan that repeats the start frame), and writes a grid (real frames, the
 to ``--grid``. ``--nearest`` adds :class:`~torchrl_vg.video.NearestDemoVideoModel` on the demos (the
 nearest demo frame's continuation) to those plans; ``--edit S [S ...]`` adds, for each checkpoint and
 strength ``S``, :class:`~torchrl_vg.video.RetrievalEditVideoModel` (that retrieved plan noised to ``S`` of
-the schedule and denoised by the checkpoint's model). A ``reference_plan`` checkpoint denoises its clips
+the schedule and denoised by the checkpoint's model); ``--ddim-steps N [N ...]`` adds each plain checkpoint's
+plans at those DDIM step counts. A ``reference_plan`` checkpoint denoises its clips
 beside their leave-one-out retrieved plans, and plans beside the retrieved plan (RetrievalEditVideoModel).
 """
 
@@ -50,6 +51,8 @@ def main() -> None:
     parser.add_argument("--nearest", action="store_true", help="also plan by retrieval from the demos (NearestDemoVideoModel)")
     parser.add_argument("--edit", type=float, nargs="*", default=[], metavar="S",
                         help="also plan by editing the retrieved plans with each checkpoint at these strengths (RetrievalEditVideoModel)")
+    parser.add_argument("--ddim-steps", type=int, nargs="*", default=[], metavar="N",
+                        help="also plan with each checkpoint (not reference_plan ones) at these DDIM step counts (default: each model's own)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
@@ -69,25 +72,27 @@ def main() -> None:
     if args.held_out:
         held = record_expert_episodes(args.task, args.held_out, image_size=models[0].image_size, seed=4242, progress=False).episodes
         retrieval = NearestDemoVideoModel(demos, num_frames=models[0].num_frames)
-        planners = [(p.parent.name, RetrievalEditVideoModel(m, retrieval) if m.reference_plan else m) for p, m in zip(args.checkpoints, models)]
+        planners = [(p.parent.name, RetrievalEditVideoModel(m, retrieval) if m.reference_plan else m, {}) for p, m in zip(args.checkpoints, models)]
+        planners += [(f"{p.parent.name} ({n} DDIM steps)", m, {"num_inference_steps": n})  # plain models: generate() takes the count
+                     for n in args.ddim_steps for p, m in zip(args.checkpoints, models) if not m.reference_plan]
         if args.nearest:
-            planners.append(("nearest demo", retrieval))
+            planners.append(("nearest demo", retrieval, {}))
         for strength in args.edit:
-            planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength))
+            planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength), {})
                          for p, m in zip(args.checkpoints, models)]
-        rows, errors = [], {name: [] for name, _ in [("copy start", None), *planners]}
+        rows, errors = [], {name: [] for name, *_ in [("copy start", None), *planners]}
         for ep in held:
             real = episode_keyframes(ep, models[0].num_frames)
             rows.append(real)
             errors["copy start"].append(_mse(real[:1].expand(real.shape[0] - 1, -1, -1, -1), real[1:]))
-            for name, planner in planners:
-                plan = planner.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0))[0]
+            for name, planner, options in planners:
+                plan = planner.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0), **options)[0]
                 errors[name].append(_mse(plan, real[1:]))
                 rows.append(torch.cat([real[:1], plan]))
         print(f"plan MSE on {len(held)} held-out layouts (whole plans from the first frame vs the expert's frames, in [-1, 1]):")
         for name, values in errors.items():
             print(f"  {name:<70}{sum(values) / len(values):>9.4f}")
-        print(f"grid (per held-out layout: real, then {', '.join(name for name, _ in planners)}): "
+        print(f"grid (per held-out layout: real, then {', '.join(name for name, *_ in planners)}): "
               f"{save_image_grid(rows, args.grid, scale=2)}")
 
 
