@@ -52,8 +52,12 @@ def main() -> None:
     parser.add_argument("--edit", type=float, nargs="*", default=[], metavar="S",
                         help="also plan by editing the retrieved plans with each checkpoint at these strengths (RetrievalEditVideoModel)")
     parser.add_argument("--ddim-steps", type=int, nargs="*", default=[], metavar="N",
-                        help="also plan with each checkpoint (not reference_plan ones) at these DDIM step counts (default: each model's own)")
+                        help="also plan with each checkpoint (not reference_plan ones) at these DDIM step counts, beside its own count (needs --held-out)")
     args = parser.parse_args()
+    if args.ddim_steps and not args.held_out:
+        parser.error("--ddim-steps plans on held-out layouts: give --held-out N too")
+    if any(not 1 <= n <= 100 for n in args.ddim_steps):
+        parser.error(f"--ddim-steps {args.ddim_steps}: each count must be in [1, 100] (the schedule's 100 steps)")
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
     models = [load_video_model(path, precision=args.precision) for path in args.checkpoints]

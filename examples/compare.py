@@ -31,6 +31,7 @@ from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.modules import PRESETS
 from torchrl_vg.evaluation import evaluate, write_comparison_table
 from torchrl_vg.trainers import checkpoint_folder
 from torchrl_vg.video import OracleVideoModel
@@ -89,12 +90,14 @@ def main(argv: list[str]) -> dict:
     cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS)
     r, env_cfg, p, t, e = cfg["run"], cfg["env"], cfg["policy"], cfg["train"], cfg["eval"]
     out = Path(r["out_dir"])
-    unknown = [m for m in r["methods"] if m not in (*BASELINES, "ours")]
-    if unknown:
-        raise ValueError(f"methods {unknown} are unknown; use any of {[*BASELINES, 'ours']}")
     for key in ("tasks", "methods", "seeds"):
         if not isinstance(r[key], list):
             raise ValueError(f"{key}={r[key]!r} must be a list: write {key}=[{r[key]}]")
+    if p["preset"] not in PRESETS:
+        raise ValueError(f"policy.preset={p['preset']!r} is unknown; use one of {sorted(PRESETS)}")
+    unknown = [m for m in r["methods"] if m not in (*BASELINES, "ours")]
+    if unknown:
+        raise ValueError(f"methods {unknown} are unknown; use any of {[*BASELINES, 'ours']}")
     oracle = r["video"] == "oracle"
     if not oracle and not Path(str(r["video"])).is_file():
         raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle or <a checkpoint of examples/train_video_model.py>")

@@ -48,6 +48,8 @@ from torchrl_vg.video.training import load_video_model, train_video_model
 
 log = logging.getLogger("metaworld_door_open")
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "metaworld_door_open.yaml"
+# what a checkpoint's weights were built for: a resumed or re-scored run refuses words that change them
+FIXED_ON_RESUME = ("env.image_size", "env.camera", "policy.kind", "policy.preset", "policy.horizon")
 SHORTHANDS = {
     "preset": "run.preset",
     "ablation": "run.ablation",
@@ -148,9 +150,6 @@ def make_base_video_model(cfg: dict, out: Path):
                              "openai/clip-vit-base-patch32 saved by save_pretrained> (nothing is downloaded)")
         return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), text_encoder=text, **steps)
     if choice != "trained":
-        if not Path(choice).is_file():
-            raise ValueError(f"video={choice!r} is neither a choice nor a file: use trained | oracle | nearest[:<demo dir>] | "
-                             "avdc:<model-24.pt> | <a checkpoint of examples/train_video_model.py>")
         return _check_text(load_video_model(choice, text_encoder=text, **steps), choice)
     cached = trained_video_dir(cfg)
     done = cached / "trained.json"  # written when the training has used its whole budget
@@ -244,13 +243,20 @@ def main(argv: list[str]) -> dict:
     if (cfg["run"]["resume"] or cfg["run"]["eval_only"]) and saved.is_file():
         # a resumed or re-scored run keeps the config it was started with; this command line's words go on top
         cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose, saved=json.loads(saved.read_text()),
-                                     fixed=("env", "policy", "buffer"))
+                                     fixed=FIXED_ON_RESUME)
     run, env_cfg, ex, tr = cfg["run"], cfg["env"], cfg["explore"], cfg["train"]
     out, seed = Path(run["out_dir"]), run["seed"]
     try:
         env_cfg["task"] = resolve_task(env_cfg["task"])  # one name (door-open-v3) for the caches and the demos' files
     except ValueError:
         raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3") from None
+    own_task = json.loads(saved.read_text())["env"]["task"] if (run["resume"] or run["eval_only"]) and saved.is_file() else None
+    if own_task is not None and env_cfg["task"] != resolve_task(own_task):  # compared once both names are resolved (door-open = door-open-v3)
+        raise ValueError(f"task={env_cfg['task']} differs from the run's own {own_task} (in its config.json); drop the word or use another out_dir")
+    choice = str(cfg["video"]["model"])
+    if choice not in ("trained", "oracle", "nearest") and not choice.startswith(("nearest:", "avdc:")) and not Path(choice).is_file():
+        raise ValueError(f"video={choice!r} is neither a choice nor a file: use trained | oracle | nearest[:<demo dir>] | "
+                         "avdc:<model-24.pt> | <a checkpoint of examples/train_video_model.py>")
     if cfg["policy"]["preset"] not in PRESETS:
         raise ValueError(f"policy.preset={cfg['policy']['preset']!r} is unknown; use one of {sorted(PRESETS)}")
     if cfg["log"]["wandb_mode"] not in ("offline", "online"):

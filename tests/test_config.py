@@ -70,8 +70,8 @@ def test_a_saved_run_config_is_the_base_of_a_resumed_one(tmp_path):
         load_experiment_config(path, ["preset=paper"], shorthands=short, saved=first)
     # the keys the saved weights were built for stay; the others may change
     with pytest.raises(ValueError, match=r"env.image_size=32 differs from the run's own 64"):
-        load_experiment_config(path, ["env.image_size=32"], shorthands=short, saved=first, fixed=("env",))
-    assert load_experiment_config(path, ["explore.video_every=5"], shorthands=short, saved=first, fixed=("env",))["explore"]["video_every"] == 5
+        load_experiment_config(path, ["env.image_size=32"], shorthands=short, saved=first, fixed=("env.image_size",))
+    assert load_experiment_config(path, ["env.task=door-open-v3"], shorthands=short, saved=first, fixed=("env.image_size",))["env"]["task"] == "door-open-v3"
 
 
 @pytest.mark.parametrize("word", ["-h", "--help"])

@@ -86,8 +86,8 @@ def load_experiment_config(
 
     ``saved`` is the config a run was started with (a resumed or re-scored run): it replaces the
     YAML, the preset and the ablation (keys the YAML has gained since keep their YAML values), and
-    the words apply on top; a word that changes the saved preset or ablation, or a key of a
-    ``fixed`` section (what the saved weights and buffers were built for, e.g. ``env``), is an error.
+    the words apply on top; a word that changes the saved preset or ablation, or one of the
+    ``fixed`` ``"section.key"`` keys (what the saved weights were built for, e.g. ``env.image_size``), is an error.
     ``-h`` / ``--help`` prints the file and exits (:func:`exit_with_help`).
 
     Examples:
@@ -124,11 +124,11 @@ def load_experiment_config(
                     f"{key}={out['run'].get(key)!r} differs from the run's own {key} ({saved.get('run', {}).get(key)!r}, in its "
                     "config.json): a run keeps its preset and ablation; drop the word or use another out_dir"
                 )
-        for section in fixed:
-            for key, value in out.get(section, {}).items():
-                if key in saved.get(section, {}) and value != saved[section][key]:
-                    raise ValueError(f"{section}.{key}={value!r} differs from the run's own {saved[section][key]!r} (in its config.json): "
-                                     f"its checkpoint was built with that; drop the word or use another out_dir")
+        for dotted in fixed:
+            section, key = dotted.split(".", 1)
+            if key in saved.get(section, {}) and out[section][key] != saved[section][key]:
+                raise ValueError(f"{dotted}={out[section][key]!r} differs from the run's own {saved[section][key]!r} (in its config.json): "
+                                 f"its checkpoint was built with that; drop the word or use another out_dir")
         return out
     plain = apply_overrides(config, words)  # validates every word once, and tells the preset
     preset = plain["run"]["preset"]

@@ -98,6 +98,12 @@ def test_example_rejects_bad_words(tmp_path):
     (tmp_path / "checkpoints" / "trainer.pt").write_bytes(b"")
     with pytest.raises(FileExistsError, match="already holds a run: add resume=true"):
         example.main(["preset=smoke", f"out_dir={tmp_path}"])
+    # a resumed run keeps what its weights were built for; door-open and door-open-v3 are the same task
+    example.save_config(example.load_experiment_config(example.CONFIG, ["preset=smoke"], shorthands=example.SHORTHANDS), tmp_path / "config.json")
+    with pytest.raises(ValueError, match="task=handle-press-v3 differs from the run's own door-open-v3"):
+        example.main(["task=handle-press", "resume=true", f"out_dir={tmp_path}"])
+    with pytest.raises(ValueError, match=r"env.image_size=64 differs from the run's own 32"):
+        example.main(["env.image_size=64", "task=door-open", "resume=true", f"out_dir={tmp_path}"])
 
 
 def test_nearest_demo_video_model_records_its_demos_once(tmp_path):

@@ -1,10 +1,13 @@
+from pathlib import Path
+
 import pytest
 import torch
 
 from torchrl_vg.data.demos import ExpertEpisode
 from torchrl_vg.video import AVDCUnet, AVDCUnetConfig, AVDCVideoModel
 from torchrl_vg.video.avdc_unet import unetmw_keys_and_shapes
-from torchrl_vg.video.training import load_video_model, sample_clips, train_video_model
+from torchrl_vg.modules import PolicyEMA
+from torchrl_vg.video.training import load_video_model, sample_clips, save_video_model, train_video_model
 
 TINY = AVDCUnetConfig(
     model_channels=32, channel_mult=(1, 2), num_res_blocks=1, attention_resolutions=(2,), num_head_channels=16,
@@ -201,7 +204,6 @@ def test_clips_end_at_the_episode_end_and_training_writes_its_outputs(tmp_path):
     with pytest.raises(ValueError, match="not a torchrl_vg video model checkpoint"):
         (tmp_path / "junk.pt").write_bytes(b"junk")
         load_video_model(tmp_path / "junk.pt")
-    assert not list(tmp_path.glob("*.partial"))  # checkpoints are written beside and renamed whole
     with pytest.raises(FileExistsError, match=r"video_model.pt already exists: pass resume=True"):
         train_video_model(tiny(), [ep], steps=1, out_dir=tmp_path, progress=False)
     with pytest.raises(ValueError, match=r"sample_every=0 must be an int >= 1"):
@@ -299,3 +301,19 @@ def test_compiling_the_unet_in_place_keeps_the_checkpoint_names():
     keys = list(model.state_dict())
     model.net.compile()  # what train_video_model(compile=True) does; lazy: nothing is compiled before a call
     assert list(model.state_dict()) == keys
+
+
+def test_a_save_killed_midway_leaves_the_last_whole_checkpoint(tmp_path, monkeypatch):
+    model = tiny()
+    path = tmp_path / "video_model.pt"
+    save_video_model(model, PolicyEMA(model), torch.optim.Adam(model.parameters()), 3, path)
+
+    def killed(obj, file):  # writes part of the file, then dies
+        Path(file).write_bytes(b"half a checkpoint")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(torch, "save", killed)
+    with pytest.raises(KeyboardInterrupt):
+        save_video_model(model, PolicyEMA(model), torch.optim.Adam(model.parameters()), 4, path)
+    monkeypatch.undo()
+    assert torch.load(path, weights_only=True)["step"] == 3 and load_video_model(path, text_encoder=text8).num_frames == model.num_frames

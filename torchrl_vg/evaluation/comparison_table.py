@@ -23,7 +23,8 @@ def _cell(rates: Sequence[float]) -> str:
 def comparison_rows(results: Mapping[str, Mapping[str, Sequence[float]]]) -> tuple[list[str], list[list[str]]]:
     """Header and rows of the table from ``{method: {task: [success rate per seed]}}``.
 
-    The ``overall`` column averages the tasks per seed, then takes mean +- std over the seeds.
+    The ``overall`` column averages the tasks per seed, then takes mean +- std over the seeds; it is
+    ``"-"`` for a method missing a task or with different seed counts per task.
 
     Examples:
         >>> header, rows = comparison_rows({"dp_bc": {"door-open": [0.5, 0.7], "handle-press": [0.9, 0.9]},

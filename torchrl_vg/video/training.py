@@ -170,7 +170,8 @@ def train_video_model(
     after a compile of ~3 minutes (see :mod:`torchrl_vg.acceleration`).
 
     Raises:
-        ValueError: no episodes, or ``resume=True`` on a checkpoint of another architecture.
+        ValueError: no episodes, ``sample_every`` / ``ckpt_every`` below 1, or ``resume=True`` on a checkpoint of
+            another architecture.
         FileExistsError: ``out_dir`` already holds a ``video_model.pt`` and ``resume`` is False.
 
     Examples:
