@@ -2,7 +2,7 @@
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
-        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25]
+        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25] [--no-ema]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -53,6 +53,7 @@ def main() -> None:
                         help="also plan by editing the retrieved plans with each checkpoint at these strengths (RetrievalEditVideoModel)")
     parser.add_argument("--ddim-steps", type=int, nargs="*", default=[], metavar="N",
                         help="also plan with each checkpoint (not reference_plan ones) at these DDIM step counts, beside its own count (needs --held-out)")
+    parser.add_argument("--no-ema", action="store_true", help="the checkpoints' trained weights instead of their EMA")
     args = parser.parse_args()
     if args.ddim_steps and not args.held_out:
         parser.error("--ddim-steps plans on held-out layouts: give --held-out N too")
@@ -60,7 +61,7 @@ def main() -> None:
         parser.error(f"--ddim-steps {args.ddim_steps}: each count must be in [1, 100] (the schedule's 100 steps)")
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
-    models = [load_video_model(path, precision=args.precision) for path in args.checkpoints]
+    models = [load_video_model(path, precision=args.precision, use_ema=not args.no_ema) for path in args.checkpoints]
     start, frames, tasks, index = sample_clips(demos, args.clips, models[0].num_frames, shift=0, first_frame_prob=float(args.first_frame),
                                                generator=torch.Generator().manual_seed(0), return_index=True)
     references = LeaveOneOutPlans(demos, models[0].num_frames)(index) if any(m.reference_plan for m in models) else None
