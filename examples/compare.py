@@ -30,12 +30,11 @@ from torchrl_vg.baselines import BASELINES, make_baseline, train_baseline
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
-from torchrl_vg.envs.rendering import as_image_size
 from torchrl_vg.modules import PRESETS
 from torchrl_vg.evaluation import evaluate, write_comparison_table
 from torchrl_vg.trainers import checkpoint_folder
 from torchrl_vg.video import OracleVideoModel
-from torchrl_vg.video.training import load_video_model
+from torchrl_vg.video.training import check_video_model, load_video_model
 
 log = logging.getLogger("compare")
 ROOT = Path(__file__).resolve().parent.parent
@@ -103,12 +102,8 @@ def main(argv: list[str]) -> dict:
         raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle or <a checkpoint of examples/train_video_model.py>")
     video_model = OracleVideoModel(image_size=env_cfg["image_size"], camera=env_cfg["camera"]) if oracle else load_video_model(r["video"])
     # checked now, not in the first evaluation after a baseline's whole budget
-    if not oracle and as_image_size(video_model.image_size) != as_image_size(env_cfg["image_size"]):
-        raise ValueError(f"video={r['video']} plans {as_image_size(video_model.image_size)} frames but env.image_size={env_cfg['image_size']}: "
-                         "give a video model of that size or set env.image_size to its size")
-    if not oracle and video_model.text_encoder is None and video_model.net.config.text_dim != 384:
-        raise ValueError(f"video={r['video']} reads {video_model.net.config.text_dim}-d text embeddings, not MiniLM's 384: compare.py "
-                         "plans with MiniLM text; give a checkpoint trained with it")
+    check_video_model(video_model, env_cfg["image_size"], name=f"video={r['video']}",
+                      text_fix="compare.py plans with MiniLM text; give a checkpoint trained with it")
     results: dict[str, dict[str, list[float]]] = {m: {} for m in r["methods"]}
     # everything a baseline's result depends on, kept beside its run so that a later call reuses it only if it matches
     settings = {"run": {k: r[k] for k in ("preset", "minutes", "video")}, **{k: cfg[k] for k in ("env", "demos", "policy", "train", "eval")}}

@@ -35,7 +35,6 @@ from torchrl_vg.collectors import VideoGuidedCollector
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import HindsightReplayBuffer, load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env, resolve_task
-from torchrl_vg.envs.rendering import as_image_size
 from torchrl_vg.evaluation import evaluate_tasks
 from torchrl_vg.modules import PRESETS, ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
@@ -44,7 +43,7 @@ from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoM
 from torchrl_vg.video.avdc_video_model import preset_config
 from torchrl_vg.video.text import make_text_encoder
 from torchrl_vg.acceleration import resolve_compile
-from torchrl_vg.video.training import load_video_model, train_video_model
+from torchrl_vg.video.training import check_video_model, load_video_model, train_video_model
 
 log = logging.getLogger("metaworld_door_open")
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "metaworld_door_open.yaml"
@@ -150,7 +149,7 @@ def make_base_video_model(cfg: dict, out: Path):
                              "openai/clip-vit-base-patch32 saved by save_pretrained> (nothing is downloaded)")
         return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), text_encoder=text, **steps)
     if choice != "trained":
-        return _check_text(load_video_model(choice, text_encoder=text, **steps), choice)
+        return load_video_model(choice, text_encoder=text, **steps)
     cached = trained_video_dir(cfg)
     done = cached / "trained.json"  # written when the training has used its whole budget
     options = {k: v[k] for k in ("preset", "residual", "prediction_type", "reference_plan", "first_frame_prob", "minutes", "batch_size",
@@ -196,14 +195,6 @@ def _checkpoint_keys(file: Path) -> set[str]:
         raise ValueError(f"{file} cannot be read ({type(err).__name__}: {err}): delete its folder to train the video model again") from err
 
 
-def _check_text(model: AVDCVideoModel, choice: str) -> AVDCVideoModel:
-    """Fails now, not at the first plan, when a checkpoint wants text embeddings the config does not give."""
-    if model.text_encoder is None and model.net.config.text_dim != 384:
-        raise ValueError(f"video={choice} reads {model.net.config.text_dim}-d text embeddings, not MiniLM's 384: set "
-                         "video.text_encoder=<the folder of the CLIP text model it was trained with>")
-    return model
-
-
 def make_loggers(cfg: dict, out: Path) -> list:
     """TorchRL loggers: CSV (no setup) and wandb (offline unless ``log.wandb_mode=online``)."""
     from torchrl.record.loggers import CSVLogger
@@ -240,19 +231,18 @@ def main(argv: list[str]) -> dict:
     choose = lambda: "paper" if torch.cuda.is_available() else "small"  # noqa: E731
     cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose)
     saved = Path(cfg["run"]["out_dir"]) / "config.json"
-    if (cfg["run"]["resume"] or cfg["run"]["eval_only"]) and saved.is_file():
+    own = json.loads(saved.read_text()) if (cfg["run"]["resume"] or cfg["run"]["eval_only"]) and saved.is_file() else None
+    if own is not None:
         # a resumed or re-scored run keeps the config it was started with; this command line's words go on top
-        cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose, saved=json.loads(saved.read_text()),
-                                     fixed=FIXED_ON_RESUME)
+        cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS, choose_preset=choose, saved=own, fixed=FIXED_ON_RESUME)
     run, env_cfg, ex, tr = cfg["run"], cfg["env"], cfg["explore"], cfg["train"]
     out, seed = Path(run["out_dir"]), run["seed"]
     try:
         env_cfg["task"] = resolve_task(env_cfg["task"])  # one name (door-open-v3) for the caches and the demos' files
     except ValueError:
         raise ValueError(f"task={env_cfg['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3") from None
-    own_task = json.loads(saved.read_text())["env"]["task"] if (run["resume"] or run["eval_only"]) and saved.is_file() else None
-    if own_task is not None and env_cfg["task"] != resolve_task(own_task):  # compared once both names are resolved (door-open = door-open-v3)
-        raise ValueError(f"task={env_cfg['task']} differs from the run's own {own_task} (in its config.json); drop the word or use another out_dir")
+    if own is not None and env_cfg["task"] != resolve_task(own["env"]["task"]):  # compared once both names are resolved (door-open = door-open-v3)
+        raise ValueError(f"task={env_cfg['task']} differs from the run's own {own['env']['task']} (in its config.json); drop the word or use another out_dir")
     choice = str(cfg["video"]["model"])
     if choice not in ("trained", "oracle", "nearest") and not choice.startswith(("nearest:", "avdc:")) and not Path(choice).is_file():
         raise ValueError(f"video={choice!r} is neither a choice nor a file: use trained | oracle | nearest[:<demo dir>] | "
@@ -295,10 +285,8 @@ def main(argv: list[str]) -> dict:
     # 2. The video model (frozen from here on).
     tic = time.perf_counter()
     video_model = make_video_model(cfg, out)
-    size = getattr(getattr(video_model, "model", video_model), "image_size", None)  # an edit wrapper's diffusion model
-    if size is not None and as_image_size(size) != as_image_size(env_cfg["image_size"]):
-        raise ValueError(f"the video model plans {as_image_size(size)} frames but env.image_size={env_cfg['image_size']}: give "
-                         f"env.image_size={as_image_size(size)[0]} (or preset=...) or a video model of that size")
+    check_video_model(video_model, env_cfg["image_size"], name=f"video={cfg['video']['model']}",
+                      text_fix="set video.text_encoder=<the folder of the CLIP text model it was trained with>")
     log.info("video model ready (%.0f s): %s", time.perf_counter() - tic, type(video_model).__name__)
 
     # 3. The policy, its EMA (acts in envs) and its loss.

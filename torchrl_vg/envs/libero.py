@@ -267,9 +267,10 @@ def read_libero_demos(path: str | Path, *, image_key: str = "agentview_rgb", kee
             group = handle["data"][name]
             if f"obs/{image_key}" not in group:
                 raise ValueError(f"{file}:{name} has no obs/{image_key}; its streams: {sorted(group.get('obs', {}))}")
-            if group[f"obs/{image_key}"].dtype != np.uint8:  # a cast would wrap or blacken other dtypes
-                raise ValueError(f"{file}:{name} obs/{image_key} holds {group[f'obs/{image_key}'].dtype} images, not uint8: convert them to uint8 RGB")
-            frames = torch.from_numpy(np.asarray(group[f"obs/{image_key}"])).permute(0, 3, 1, 2)
+            images = group[f"obs/{image_key}"]
+            if images.dtype != np.uint8:  # a cast would wrap or blacken other dtypes
+                raise ValueError(f"{file}:{name} obs/{image_key} holds {images.dtype} images, not uint8: convert them to uint8 RGB")
+            frames = torch.from_numpy(np.asarray(images)).permute(0, 3, 1, 2)
             if flip:
                 frames = frames.flip(-1, -2)
             # T observations and T actions: the last action leads past the last frame, so T - 1 are kept

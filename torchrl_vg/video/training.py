@@ -383,3 +383,28 @@ def load_video_model(path: str | Path, *, text_encoder=None, use_ema: bool = Tru
                            **_options(ckpt), **kwargs)
     model.load_state_dict(ckpt["ema" if use_ema else "model"])
     return model.eval()
+
+
+def check_video_model(video_model, image_size, *, name: str, text_fix: str) -> None:
+    """Fails at start-up, not at the first plan, when ``video_model`` (or the diffusion model an edit
+    wrapper holds) plans frames of another size than ``image_size``, or is a checkpoint wanting text
+    embeddings other than MiniLM's 384-d with no text encoder given. ``name`` names the model in the
+    error and ``text_fix`` says how the caller gives a text encoder.
+
+    Examples:
+        >>> model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=lambda texts: torch.ones(len(texts), 1, 384))
+        >>> check_video_model(model, 8, name="video=x.pt", text_fix="pass one")
+        >>> check_video_model(model, 16, name="video=x.pt", text_fix="pass one")
+        Traceback (most recent call last):
+        ...
+        ValueError: the video model plans (8, 8) frames but env.image_size=16: give env.image_size=8 (or preset=...) or a video model of that size
+    """
+    from torchrl_vg.envs.rendering import as_image_size
+
+    inner = getattr(video_model, "model", video_model)  # an edit wrapper's diffusion model
+    size = getattr(inner, "image_size", None)
+    if size is not None and as_image_size(size) != as_image_size(image_size):
+        raise ValueError(f"the video model plans {as_image_size(size)} frames but env.image_size={image_size}: give "
+                         f"env.image_size={as_image_size(size)[0]} (or preset=...) or a video model of that size")
+    if isinstance(inner, AVDCVideoModel) and inner.text_encoder is None and inner.net.config.text_dim != 384:
+        raise ValueError(f"{name} reads {inner.net.config.text_dim}-d text embeddings, not MiniLM's 384: {text_fix}")
