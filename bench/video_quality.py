@@ -2,7 +2,7 @@
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
-        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25] [--no-ema]
+        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25] [--no-ema] [--grid-scale 2]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -17,7 +17,10 @@ to ``--grid``. ``--nearest`` adds :class:`~torchrl_vg.video.NearestDemoVideoMode
 nearest demo frame's continuation) to those plans; ``--edit S [S ...]`` adds, for each checkpoint and
 strength ``S``, :class:`~torchrl_vg.video.RetrievalEditVideoModel` (that retrieved plan noised to ``S`` of
 the schedule and denoised by the checkpoint's model); ``--ddim-steps N [N ...]`` adds each plain checkpoint's
-plans at those DDIM step counts. A ``reference_plan`` checkpoint denoises its clips
+plans at those DDIM step counts. With ``--held-out`` it also prints each plan's progress: for each of its
+frames, the fraction of the expert's episode at which the expert's frame nearest to it (in pixels) lies
+(the real plan's frames: 1/T, 2/T, ..., 1; copying the start frame: 0), and how many plans end within
+the last 10 % of the episode (the door pulled open, for door-open). A ``reference_plan`` checkpoint denoises its clips
 beside their leave-one-out retrieved plans, and plans beside the retrieved plan (RetrievalEditVideoModel).
 """
 
@@ -54,11 +57,14 @@ def main() -> None:
     parser.add_argument("--ddim-steps", type=int, nargs="*", default=[], metavar="N",
                         help="also plan with each checkpoint (not reference_plan ones) at these DDIM step counts, beside its own count (needs --held-out)")
     parser.add_argument("--no-ema", action="store_true", help="the checkpoints' trained weights instead of their EMA")
+    parser.add_argument("--grid-scale", type=int, default=2, help="the grid's pixels per frame pixel (nearest-neighbour)")
     args = parser.parse_args()
     if args.ddim_steps and not args.held_out:
         parser.error("--ddim-steps plans on held-out layouts: give --held-out N too")
     if any(not 1 <= n <= 100 for n in args.ddim_steps):
         parser.error(f"--ddim-steps {args.ddim_steps}: each count must be in [1, 100] (the schedule's 100 steps)")
+    if args.grid_scale < 1:
+        parser.error(f"--grid-scale {args.grid_scale}: must be >= 1 (pixels per frame pixel)")
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
     models = [load_video_model(path, precision=args.precision, use_ema=not args.no_ema) for path in args.checkpoints]
@@ -85,20 +91,42 @@ def main() -> None:
         for strength in args.edit:
             planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength), {})
                          for p, m in zip(args.checkpoints, models)]
-        rows, errors = [], {name: [] for name, *_ in [("copy start", None), *planners]}
+        names = ["copy start", "real plan", *(name for name, *_ in planners)]
+        rows, errors, progress = [], {name: [] for name in names}, {name: [] for name in names}
         for ep in held:
             real = episode_keyframes(ep, models[0].num_frames)
             rows.append(real)
-            errors["copy start"].append(_mse(real[:1].expand(real.shape[0] - 1, -1, -1, -1), real[1:]))
+            copy = real[:1].expand(real.shape[0] - 1, -1, -1, -1)
+            for name, plan in (("copy start", copy), ("real plan", real[1:])):
+                errors[name].append(_mse(plan, real[1:]))
+                progress[name].append(plan_progress(plan, ep.frames))
             for name, planner, options in planners:
                 plan = planner.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0), **options)[0]
                 errors[name].append(_mse(plan, real[1:]))
+                progress[name].append(plan_progress(plan, ep.frames))
                 rows.append(torch.cat([real[:1], plan]))
-        print(f"plan MSE on {len(held)} held-out layouts (whole plans from the first frame vs the expert's frames, in [-1, 1]):")
-        for name, values in errors.items():
-            print(f"  {name:<70}{sum(values) / len(values):>9.4f}")
+        print(f"plans on {len(held)} held-out layouts from the first frame: MSE vs the expert's frames (in [-1, 1]); progress "
+              "(the episode fraction of the expert frame nearest to each plan frame, mean over layouts); plans ending in the last 10 %:")
+        for name in names:
+            mean = torch.stack(progress[name]).mean(0)
+            done = sum(int(p[-1] >= 0.9) for p in progress[name])
+            print(f"  {name:<70}{sum(errors[name]) / len(errors[name]):>9.4f}   " + " ".join(f"{v:.2f}" for v in mean.tolist())
+                  + f"   {done}/{len(held)}")
         print(f"grid (per held-out layout: real, then {', '.join(name for name, *_ in planners)}): "
-              f"{save_image_grid(rows, args.grid, scale=2)}")
+              f"{save_image_grid(rows, args.grid, scale=args.grid_scale)}")
+
+
+def plan_progress(plan: torch.Tensor, episode: torch.Tensor) -> torch.Tensor:
+    """For each frame of ``plan`` (uint8 ``[T, 3, H, W]``), the fraction of ``episode`` (uint8 ``[N, 3, H, W]``, the
+    expert's whole episode) at which the episode's frame nearest to it in pixels lies: ``[T]`` in [0, 1].
+
+    Examples:
+        >>> episode = torch.arange(5, dtype=torch.uint8).mul(50).view(5, 1, 1, 1).expand(5, 3, 2, 2)
+        >>> plan_progress(episode[[0, 2, 4]], episode).tolist()
+        [0.0, 0.5, 1.0]
+    """
+    distance = torch.cdist(plan.flatten(1).float(), episode.flatten(1).float())  # [T, N]
+    return distance.argmin(1).float() / max(episode.shape[0] - 1, 1)
 
 
 def _mse(plan: torch.Tensor, real: torch.Tensor) -> float:

@@ -1,0 +1,36 @@
+import importlib.util
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_video_quality", ROOT / "bench" / "video_quality.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _episode(n: int = 21) -> torch.Tensor:
+    """Frames whose content changes monotonically: a bright square sliding right over a grey field."""
+    frames = torch.full((n, 3, 8, 24), 90, dtype=torch.uint8)
+    for i in range(n):
+        frames[i, :, 2:6, i : i + 4] = 250
+    return frames
+
+
+def test_plan_progress_follows_the_episode_and_not_a_copy_of_the_start():
+    progress = _bench().plan_progress
+    episode = _episode()
+    real = episode[torch.linspace(0, 20, 7).round().long()][1:]
+    assert torch.allclose(progress(real, episode), torch.tensor([3, 7, 10, 13, 17, 20]) / 20, atol=1e-6)
+    assert progress(episode[:1].expand(6, -1, -1, -1), episode).tolist() == [0.0] * 6
+    assert progress(real.flip(0), episode).tolist() == progress(real, episode).flip(0).tolist()  # a plan run backwards reads backwards
+
+
+def test_plan_progress_of_a_noisy_plan_is_its_nearest_frame():
+    episode = _episode()
+    noisy = (episode[[5, 15]].float() + torch.randn(2, 3, 8, 24, generator=torch.Generator().manual_seed(0)) * 10).clamp(0, 255).to(torch.uint8)
+    assert _bench().plan_progress(noisy, episode).tolist() == [0.25, 0.75]
