@@ -2,7 +2,7 @@
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
-        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25] [--no-ema] [--grid-scale 2]
+        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25] [--no-ema] [--grid-scale 2] [--grid-layouts 3]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -20,7 +20,9 @@ the schedule and denoised by the checkpoint's model); ``--ddim-steps N [N ...]``
 plans at those DDIM step counts. With ``--held-out`` it also prints each plan's progress: for each of its
 frames, the fraction of the expert's episode at which the expert's frame nearest to it (in pixels) lies
 (the real plan's frames: 1/T, 2/T, ..., 1; copying the start frame: 0), and how many plans end within
-the last 10 % of the episode (the door pulled open, for door-open). A ``reference_plan`` checkpoint denoises its clips
+the last 10 % of the episode (the door pulled open, for door-open), and the share of its frames that are
+nearest to a frame of their own layout's episode among all the held-out episodes' frames (does the plan
+follow the layout or is it the same for every layout?). A ``reference_plan`` checkpoint denoises its clips
 beside their leave-one-out retrieved plans, and plans beside the retrieved plan (RetrievalEditVideoModel).
 """
 
@@ -58,6 +60,7 @@ def main() -> None:
                         help="also plan with each checkpoint (not reference_plan ones) at these DDIM step counts, beside its own count (needs --held-out)")
     parser.add_argument("--no-ema", action="store_true", help="the checkpoints' trained weights instead of their EMA")
     parser.add_argument("--grid-scale", type=int, default=2, help="the grid's pixels per frame pixel (nearest-neighbour)")
+    parser.add_argument("--grid-layouts", type=int, default=None, help="the grid shows the first N held-out layouts (default: all)")
     args = parser.parse_args()
     if args.ddim_steps and not args.held_out:
         parser.error("--ddim-steps plans on held-out layouts: give --held-out N too")
@@ -65,6 +68,8 @@ def main() -> None:
         parser.error(f"--ddim-steps {args.ddim_steps}: each count must be in [1, 100] (the schedule's 100 steps)")
     if args.grid_scale < 1:
         parser.error(f"--grid-scale {args.grid_scale}: must be >= 1 (pixels per frame pixel)")
+    if args.grid_layouts is not None and not 1 <= args.grid_layouts <= max(args.held_out, 1):
+        parser.error(f"--grid-layouts {args.grid_layouts}: must be in [1, --held-out]")
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
     models = [load_video_model(path, precision=args.precision, use_ema=not args.no_ema) for path in args.checkpoints]
@@ -92,28 +97,49 @@ def main() -> None:
             planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength), {})
                          for p, m in zip(args.checkpoints, models)]
         names = ["copy start", "real plan", *(name for name, *_ in planners)]
-        rows, errors, progress = [], {name: [] for name in names}, {name: [] for name in names}
-        for ep in held:
+        rows, errors, progress, own = [], {name: [] for name in names}, {name: [] for name in names}, {name: [] for name in names}
+        episodes = [ep.frames for ep in held]
+        for k, ep in enumerate(held):
+            shown = args.grid_layouts is None or k < args.grid_layouts
             real = episode_keyframes(ep, models[0].num_frames)
-            rows.append(real)
+            rows += [real] if shown else []
             copy = real[:1].expand(real.shape[0] - 1, -1, -1, -1)
             for name, plan in (("copy start", copy), ("real plan", real[1:])):
                 errors[name].append(_mse(plan, real[1:]))
                 progress[name].append(plan_progress(plan, ep.frames))
+                own[name].append(plan_layout_match(plan, episodes, k))
             for name, planner, options in planners:
                 plan = planner.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0), **options)[0]
                 errors[name].append(_mse(plan, real[1:]))
                 progress[name].append(plan_progress(plan, ep.frames))
-                rows.append(torch.cat([real[:1], plan]))
+                own[name].append(plan_layout_match(plan, episodes, k))
+                rows += [torch.cat([real[:1], plan])] if shown else []
         print(f"plans on {len(held)} held-out layouts from the first frame: MSE vs the expert's frames (in [-1, 1]); progress "
-              "(the episode fraction of the expert frame nearest to each plan frame, mean over layouts); plans ending in the last 10 %:")
+              "(the episode fraction of the expert frame nearest to each plan frame, mean over layouts); plans ending in the last 10 %; "
+              "plan frames nearest to a frame of their own layout's episode (among all the held-out episodes' frames):")
         for name in names:
             mean = torch.stack(progress[name]).mean(0)
             done = sum(int(p[-1] >= 0.9) for p in progress[name])
             print(f"  {name:<70}{sum(errors[name]) / len(errors[name]):>9.4f}   " + " ".join(f"{v:.2f}" for v in mean.tolist())
-                  + f"   {done}/{len(held)}")
+                  + f"   {done}/{len(held)}   {100 * sum(own[name]) / len(own[name]):.0f} %")
         print(f"grid (per held-out layout: real, then {', '.join(name for name, *_ in planners)}): "
               f"{save_image_grid(rows, args.grid, scale=args.grid_scale)}")
+
+
+def plan_layout_match(plan: torch.Tensor, episodes: list[torch.Tensor], own: int) -> float:
+    """The share of ``plan``'s frames whose nearest frame (in pixels) among all frames of ``episodes`` (uint8
+    ``[N_i, 3, H, W]`` each, one per layout) is a frame of ``episodes[own]``: 1 for a plan of its own layout, about
+    ``1 / len(episodes)`` for a plan that is the same for every layout.
+
+    Examples:
+        >>> a, b = torch.zeros(4, 3, 2, 2, dtype=torch.uint8), torch.full((4, 3, 2, 2), 200, dtype=torch.uint8)
+        >>> plan_layout_match(torch.stack([a[0], b[0]]), [a, b], 0)
+        0.5
+    """
+    frames = torch.cat(episodes).flatten(1).float()
+    layout = torch.cat([torch.full((e.shape[0],), i) for i, e in enumerate(episodes)])
+    nearest = torch.cdist(plan.flatten(1).float(), frames).argmin(1)
+    return float((layout[nearest] == own).float().mean())
 
 
 def plan_progress(plan: torch.Tensor, episode: torch.Tensor) -> torch.Tensor:

@@ -97,7 +97,7 @@ presets:
     video.preset: small_p2          # small on 2x2 pixel patches: x0 error at t = 99 0.016 vs 0.023 after a CPU hour
     video.first_frame_prob: 0.5     # plans start at the reset frame: its t = 99 error 0.0127 vs 0.0161 after 2 CPU hours
     video.minutes: 60
-    video.lr: 0.0003
+    video.lr: 0.001                 # vs 3e-4: plan MSE on new layouts 0.0132 vs 0.0143 after a CPU hour
     video.residual: true            # a CPU hour: predicting the differences from the start frame, not v,
     video.prediction_type: sample   #   gives clean plans (loss 0.026 after 741 steps vs 2,316 with AVDC's v)
     explore.n_random_init: 100

@@ -27,7 +27,7 @@ train:                      # torchrl_vg.video.training.train_video_model
   steps: 100000
   minutes: 60               # time budget; training stops at whichever comes first
   batch_size: 8
-  lr: 0.0003                # AVDC: 1e-4 over 60k steps; a CPU budget of ~2k steps needs more
+  lr: 0.001                 # AVDC: 1e-4 over 60k steps; a CPU hour (~5k steps): x0 error at t = 99 0.0108 vs 0.0134 with 3e-4
   sample_every: 250
   ckpt_every: 500
   first_frame_prob: 0.5     # share of clips that start at a demo's first frame (plans start there); 0: uniform starts (AVDC's)

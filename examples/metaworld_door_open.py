@@ -161,8 +161,9 @@ def make_base_video_model(cfg: dict, out: Path):
         trained = json.loads(done.read_text())
         changed = sorted(k for k in options if trained.get(k) != options[k])
         if changed:
+            keep = " ".join(f"{'env' if k == 'image_size' else 'video'}.{k}={trained.get(k)}" for k in changed)
             raise ValueError(f"{cached} holds a video model trained with other {', '.join(f'{k}={trained.get(k)!r}' for k in changed)}: "
-                             f"delete the folder to train one with these, or set video.cache_dir=<another folder>")
+                             f"pass {keep} to use it, delete the folder to train one with these, or set video.cache_dir=<another folder>")
         log.info("video model: reusing %s", cached / "video_model.pt")
         return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
     demos = demo_episodes(cfg, cached / "demos")

@@ -34,3 +34,11 @@ def test_plan_progress_of_a_noisy_plan_is_its_nearest_frame():
     episode = _episode()
     noisy = (episode[[5, 15]].float() + torch.randn(2, 3, 8, 24, generator=torch.Generator().manual_seed(0)) * 10).clamp(0, 255).to(torch.uint8)
     assert _bench().plan_progress(noisy, episode).tolist() == [0.25, 0.75]
+
+
+def test_plan_layout_match_tells_a_plan_of_its_own_layout_from_one_of_another():
+    match = _bench().plan_layout_match
+    left, right = _episode(), _episode().flip(-1)  # the same motion, mirrored: another layout
+    plan = left[[5, 10, 15]]
+    assert match(plan, [left, right], 0) == 1.0
+    assert match(plan, [left, right], 1) == 0.0
