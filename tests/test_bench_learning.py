@@ -1,17 +1,13 @@
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+from tests._scripts import load_script
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_learning", ROOT / "bench" / "learning.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("bench/learning.py")
 
 
 def _run(folder: Path, rates: list[float], iterations: list[int]) -> Path:

@@ -1,16 +1,10 @@
-import importlib.util
-from pathlib import Path
-
 import torch
 
-ROOT = Path(__file__).resolve().parent.parent
+from tests._scripts import load_script
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_video_quality", ROOT / "bench" / "video_quality.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("bench/video_quality.py")
 
 
 def _episode(n: int = 21) -> torch.Tensor:
