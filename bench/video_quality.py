@@ -97,23 +97,19 @@ def main() -> None:
             planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength), {})
                          for p, m in zip(args.checkpoints, models)]
         names = ["copy start", "real plan", *(name for name, *_ in planners)]
-        rows, errors, progress, own = [], {name: [] for name in names}, {name: [] for name in names}, {name: [] for name in names}
-        episodes = [ep.frames for ep in held]
+        errors, progress, own = ({name: [] for name in names} for _ in range(3))
+        rows, pool = [], LayoutPool([ep.frames for ep in held])
         for k, ep in enumerate(held):
-            shown = args.grid_layouts is None or k < args.grid_layouts
             real = episode_keyframes(ep, models[0].num_frames)
-            rows += [real] if shown else []
-            copy = real[:1].expand(real.shape[0] - 1, -1, -1, -1)
-            for name, plan in (("copy start", copy), ("real plan", real[1:])):
+            plans = {"copy start": real[:1].expand(real.shape[0] - 1, -1, -1, -1), "real plan": real[1:]}
+            plans |= {name: planner.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0), **options)[0]
+                      for name, planner, options in planners}
+            for name, plan in plans.items():
                 errors[name].append(_mse(plan, real[1:]))
                 progress[name].append(plan_progress(plan, ep.frames))
-                own[name].append(plan_layout_match(plan, episodes, k))
-            for name, planner, options in planners:
-                plan = planner.generate(real[:1], [ep.task_text], generator=torch.Generator().manual_seed(0), **options)[0]
-                errors[name].append(_mse(plan, real[1:]))
-                progress[name].append(plan_progress(plan, ep.frames))
-                own[name].append(plan_layout_match(plan, episodes, k))
-                rows += [torch.cat([real[:1], plan])] if shown else []
+                own[name].append(pool.match(plan, k))
+            if args.grid_layouts is None or k < args.grid_layouts:
+                rows += [real] + [torch.cat([real[:1], plans[name]]) for name, *_ in planners]
         print(f"plans on {len(held)} held-out layouts from the first frame: MSE vs the expert's frames (in [-1, 1]); progress "
               "(the episode fraction of the expert frame nearest to each plan frame, mean over layouts); plans ending in the last 10 %; "
               "plan frames nearest to a frame of their own layout's episode (among all the held-out episodes' frames):")
@@ -126,20 +122,24 @@ def main() -> None:
               f"{save_image_grid(rows, args.grid, scale=args.grid_scale)}")
 
 
-def plan_layout_match(plan: torch.Tensor, episodes: list[torch.Tensor], own: int) -> float:
-    """The share of ``plan``'s frames whose nearest frame (in pixels) among all frames of ``episodes`` (uint8
-    ``[N_i, 3, H, W]`` each, one per layout) is a frame of ``episodes[own]``: 1 for a plan of its own layout, about
-    ``1 / len(episodes)`` for a plan that is the same for every layout.
+class LayoutPool:
+    """The frames of one episode per layout (uint8 ``[N_i, 3, H, W]`` each), flattened once for :meth:`match`.
 
     Examples:
         >>> a, b = torch.zeros(4, 3, 2, 2, dtype=torch.uint8), torch.full((4, 3, 2, 2), 200, dtype=torch.uint8)
-        >>> plan_layout_match(torch.stack([a[0], b[0]]), [a, b], 0)
+        >>> LayoutPool([a, b]).match(torch.stack([a[0], b[0]]), 0)
         0.5
     """
-    frames = torch.cat(episodes).flatten(1).float()
-    layout = torch.cat([torch.full((e.shape[0],), i) for i, e in enumerate(episodes)])
-    nearest = torch.cdist(plan.flatten(1).float(), frames).argmin(1)
-    return float((layout[nearest] == own).float().mean())
+
+    def __init__(self, episodes: list[torch.Tensor]) -> None:
+        self.frames = torch.cat(episodes).flatten(1).float()
+        self.layout = torch.cat([torch.full((e.shape[0],), i) for i, e in enumerate(episodes)])
+
+    def match(self, plan: torch.Tensor, own: int) -> float:
+        """The share of ``plan``'s frames whose nearest pool frame (in pixels) is one of layout ``own``'s: 1 for a
+        plan of its own layout, about ``1 / len(episodes)`` for a plan that is the same for every layout."""
+        nearest = torch.cdist(plan.flatten(1).float(), self.frames).argmin(1)
+        return float((self.layout[nearest] == own).float().mean())
 
 
 def plan_progress(plan: torch.Tensor, episode: torch.Tensor) -> torch.Tensor:

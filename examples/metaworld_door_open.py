@@ -161,9 +161,12 @@ def make_base_video_model(cfg: dict, out: Path):
         trained = json.loads(done.read_text())
         changed = sorted(k for k in options if trained.get(k) != options[k])
         if changed:
-            keep = " ".join(f"{'env' if k == 'image_size' else 'video'}.{k}={trained.get(k)}" for k in changed)
+            # the words that reuse it (image_size is in the folder's name, so it is never among them; a key an older
+            # trained.json lacks has no value to give)
+            keep = " ".join(f"video.{k}={trained[k]}" for k in changed if k in trained)
             raise ValueError(f"{cached} holds a video model trained with other {', '.join(f'{k}={trained.get(k)!r}' for k in changed)}: "
-                             f"pass {keep} to use it, delete the folder to train one with these, or set video.cache_dir=<another folder>")
+                             f"{f'pass {keep} to use it, ' if keep else ''}delete the folder to train one with these, "
+                             "or set video.cache_dir=<another folder>")
         log.info("video model: reusing %s", cached / "video_model.pt")
         return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
     demos = demo_episodes(cfg, cached / "demos")

@@ -30,9 +30,9 @@ def test_plan_progress_of_a_noisy_plan_is_its_nearest_frame():
     assert _bench().plan_progress(noisy, episode).tolist() == [0.25, 0.75]
 
 
-def test_plan_layout_match_tells_a_plan_of_its_own_layout_from_one_of_another():
-    match = _bench().plan_layout_match
+def test_layout_pool_tells_a_plan_of_its_own_layout_from_one_of_another():
     left, right = _episode(), _episode().flip(-1)  # the same motion, mirrored: another layout
+    pool = _bench().LayoutPool([left, right])
     plan = left[[5, 10, 15]]
-    assert match(plan, [left, right], 0) == 1.0
-    assert match(plan, [left, right], 1) == 0.0
+    assert pool.match(plan, 0) == 1.0
+    assert pool.match(plan, 1) == 0.0
