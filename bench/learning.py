@@ -22,16 +22,16 @@ runs evaluated there; the last lines give each run's best and final success and 
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import yaml
 
+from _example import load_example  # bench/ is on sys.path when a bench runs as a script
+
 from torchrl_vg.config import HELP_WORDS
 
-ROOT = Path(__file__).resolve().parent.parent
 AGAIN = ("run.resume", "run.eval_only")
 DEFAULTS = ["preset=small", "video=oracle", "train.minutes=120", "train.eval_every=2000", "out_dir=runs/learning/door_open_oracle"]
 
@@ -109,9 +109,7 @@ def main(argv: list[str]) -> None:
             plot({Path(run).name: h for run, h in histories.items()}, png)
             print(f"curves: {png.resolve()}")
         return
-    spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
+    example = load_example()
 
     if any(word in HELP_WORDS for word in argv):
         print(__doc__)

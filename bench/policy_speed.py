@@ -8,6 +8,11 @@ and their ratio. (bench/replay_sample.py gives the buffer's
 sample() time to set beside the train step.)
 
     python bench/policy_speed.py [--presets small paper] [--sizes 64 128] [--threads 2]
+    python bench/policy_speed.py --goal-recipes none shift+blur+noise 32 32,shift+blur+noise --presets small --sizes 64
+
+``--goal-recipes``: instead, the fp32 train step with each goal pathway recipe (``none``: the
+paper's; a ``policy.goal_augment`` value; an int: ``policy.goal_size``; both joined by a comma),
+timed in turn in the same loop, and each one's ratio to the first recipe's.
 """
 
 from __future__ import annotations
@@ -21,8 +26,59 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 
 from torchrl_vg.acceleration import autocast
-from torchrl_vg.modules import ChunkedDiffusionActor
+from torchrl_vg.modules import ChunkedDiffusionActor, GoalAugmentation
 from torchrl_vg.objectives import ChunkedDiffusionLoss
+
+
+def random_batch(batch: int, size: int) -> TensorDict:
+    """A train batch of random uint8 images and chunks (what the replay gives, minus the relabelling)."""
+    return TensorDict(
+        {
+            "pixels": torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8),
+            "goal_pixels": torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8),
+            "action_chunk": torch.rand(batch, 16, 4) * 2 - 1,
+        },
+        [batch],
+    )
+
+
+def goal_recipe(recipe: str) -> tuple[int | None, str]:
+    """``(goal_size, goal_augment)`` of a ``--goal-recipes`` word, e.g. ``32,shift+blur+noise``."""
+    size, augment = None, "none"
+    for part in recipe.split(","):
+        if part.isdigit():
+            size = int(part)
+        else:
+            augment = part
+    return size, augment
+
+
+def goal_recipes(args, spec: Bounded) -> None:
+    """The train step of each goal pathway recipe, interleaved in one loop, and its ratio to the first."""
+    print(f"{'preset':>6} {'size':>5} {'recipe':>24} {'train s':>8} {'ratio':>6}")
+    for preset in args.presets:
+        for size in args.sizes:
+            batch, steps = random_batch(args.batch, size), {}
+            for recipe in args.goal_recipes:
+                goal_size, augment = goal_recipe(recipe)
+                actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, goal_size=goal_size)
+                loss_fn = ChunkedDiffusionLoss(actor, goal_augment=GoalAugmentation(augment))
+                opt = torch.optim.AdamW(actor.parameters(), lr=1e-4)
+
+                def step(loss_fn=loss_fn, opt=opt):
+                    loss = loss_fn(batch)["loss_diffusion"]
+                    opt.zero_grad()
+                    loss.backward()
+                    opt.step()
+
+                steps[recipe] = step
+            times = {recipe: [] for recipe in steps}
+            for _ in range(args.repeats):
+                for recipe, step in steps.items():
+                    times[recipe].append(median_seconds(step, 1))
+            base = min(times[args.goal_recipes[0]])
+            for recipe, t in times.items():
+                print(f"{preset:>6} {size:>5} {recipe:>24} {min(t):>8.3f} {min(t) / base:>6.2f}")
 
 
 
@@ -34,24 +90,20 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--goal-recipes", nargs="+", default=None, help="compare goal pathway recipes instead (see above)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     spec = Bounded(-1.0, 1.0, shape=(4,))
     print(f"threads={args.threads} batch={args.batch} horizon=16 action_dim=4")
+    if args.goal_recipes:
+        return goal_recipes(args, spec)
     print(f"{'preset':>6} {'size':>5} {'params':>8} {'train s':>8} {'bf16 s':>7} {'fp32/bf16':>9} {'DDIM-8 ms':>10} {'DDPM-100 ms':>12} {'DDPM/DDIM':>10}")
     for preset in args.presets:
         for size in args.sizes:
             actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, num_inference_steps=8)
             loss_fn = ChunkedDiffusionLoss(actor)
             opt = torch.optim.AdamW(actor.parameters(), lr=1e-4)
-            batch = TensorDict(
-                {
-                    "pixels": torch.randint(0, 256, (args.batch, 3, size, size), dtype=torch.uint8),
-                    "goal_pixels": torch.randint(0, 256, (args.batch, 3, size, size), dtype=torch.uint8),
-                    "action_chunk": torch.rand(args.batch, 16, 4) * 2 - 1,
-                },
-                [args.batch],
-            )
+            batch = random_batch(args.batch, size)
 
             def train_step(dtype=None):
                 with autocast("cpu", dtype):

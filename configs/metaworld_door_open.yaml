@@ -48,6 +48,9 @@ policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalCon
   horizon: 16             # h: actions predicted per call
   n_action_steps: 8       # executed per call
   num_inference_steps: 8  # DDIM steps
+  goal_size: null         # null (the paper) | S: the goal encoder sees the goal averaged down to S x S (blind to a plan's grain)
+  goal_augment: none      # none (the paper) | shift, blur, noise joined by '+': training goals corrupted like generated plans
+  goal_augment_p: 0.5     # share of training goals corrupted when goal_augment is set
 
 explore:                  # torchrl_vg.collectors.VideoGuidedCollector
   n_random_init: 200      # n_r: random episodes per task before training
@@ -56,6 +59,8 @@ explore:                  # torchrl_vg.collectors.VideoGuidedCollector
   video_every: 200        # q_v: one video-guided episode per task (0: never)
   chunk_len: 24           # l_c of the random-chunk policy
   sigma: 0.003
+  gripper_dims: [3]       # action dims drawn as one discrete -1 / +1 per chunk (the paper: "the gripper action is
+                          #   discretized to -1 and 1"); Meta-World's 4th dim is the gripper; []: continuous like the rest
   steps_per_subgoal: [32, 48]   # env steps per plan frame (4-6 policy calls of 8 actions)
   video_episode_steps: 336      # a video-guided episode follows the whole plan: 7 frames x 48 (the release
                                 # has no fixed limit; max_episode_steps above is the random episodes')
@@ -142,8 +147,9 @@ presets:
 
 ablations:                # the paper's ablations (Section 5)
   none: {}
-  no_bootstrap:           # no random exploration before training (and no warm start)
-    explore.n_random_init: 0
+  no_bootstrap:           # the paper's "w/o rand": no random exploration at all (none before training, no warm
+    explore.n_random_init: 0   #   start, none every q_r); the first data are the untrained policy's video-guided rollouts
+    explore.n_random_extra: 0
     train.warm_start_steps: 0
   no_extra_random:        # only the initial random episodes
     explore.n_random_extra: 0

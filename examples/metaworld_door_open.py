@@ -36,7 +36,8 @@ from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import HindsightReplayBuffer, load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env, resolve_task
 from torchrl_vg.evaluation import evaluate_tasks
-from torchrl_vg.modules import PRESETS, ChunkedDiffusionActor, GoalConditionedMLPActor, PolicyEMA
+from torchrl_vg.modules import PRESETS, ChunkedDiffusionActor, GoalAugmentation, GoalConditionedMLPActor, PolicyEMA
+from torchrl_vg.modules.goal_augmentation import parse_goal_augment
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
 from torchrl_vg.trainers import VideoGuidedTrainer, checkpoint_folder
 from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
@@ -48,7 +49,7 @@ from torchrl_vg.video.training import check_video_model, load_video_model, train
 log = logging.getLogger("metaworld_door_open")
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "metaworld_door_open.yaml"
 # what a checkpoint's weights were built for: a resumed or re-scored run refuses words that change them
-FIXED_ON_RESUME = ("env.image_size", "env.camera", "policy.kind", "policy.preset", "policy.horizon")
+FIXED_ON_RESUME = ("env.image_size", "env.camera", "policy.kind", "policy.preset", "policy.horizon", "policy.goal_size")
 SHORTHANDS = {
     "preset": "run.preset",
     "ablation": "run.ablation",
@@ -295,20 +296,24 @@ def main(argv: list[str]) -> dict:
 
     # 3. The policy, its EMA (acts in envs) and its loss.
     p = cfg["policy"]
+    goal_augment = GoalAugmentation(p["goal_augment"], p=p["goal_augment_p"]) if parse_goal_augment(p["goal_augment"]) else None
     if p["kind"] == "diffusion":
         actor = ChunkedDiffusionActor(action_spec, image_size=env_cfg["image_size"], horizon=p["horizon"], n_action_steps=p["n_action_steps"],
-                                      preset=p["preset"], num_inference_steps=p["num_inference_steps"]).to(device)
-        loss_module = ChunkedDiffusionLoss(actor)
+                                      preset=p["preset"], num_inference_steps=p["num_inference_steps"], goal_size=p["goal_size"]).to(device)
+        loss_module = ChunkedDiffusionLoss(actor, goal_augment=goal_augment)
         ema = PolicyEMA(actor)
         env_policy = ema.module.as_multistep()
     elif p["kind"] == "mlp":
         actor = GoalConditionedMLPActor(action_spec, image_size=env_cfg["image_size"], encoder="small" if p["preset"] == "small" else "resnet18").to(device)
-        loss_module = GoalConditionedBCLoss(actor)
+        if p["goal_size"] is not None:
+            raise ValueError(f"policy.goal_size={p['goal_size']} is an option of the diffusion actor: use policy.kind=diffusion or goal_size=null")
+        loss_module = GoalConditionedBCLoss(actor, goal_augment=goal_augment)
         ema = PolicyEMA(actor)
         env_policy = ema.module
     else:
         raise ValueError(f"policy.kind={p['kind']!r} must be 'diffusion' or 'mlp'")
-    log.info("policy: %s, %.1fM parameters", p["kind"], sum(q.numel() for q in actor.parameters()) / 1e6)
+    log.info("policy: %s, %.1fM parameters, goal size %s, goal augmentation %s", p["kind"], sum(q.numel() for q in actor.parameters()) / 1e6,
+             p["goal_size"] or env_cfg["image_size"], goal_augment or "none")
 
     # 4. Replay (whole episodes, relabelled slices) and the collector on the paper's schedule.
     b = cfg["buffer"]
@@ -321,7 +326,7 @@ def main(argv: list[str]) -> dict:
         make_envs, video_model, env_policy, buffer, make_video_envs={task_text: env_of["video"]},
         episode_steps=env_cfg["max_episode_steps"], video_episode_steps=ex["video_episode_steps"],
         n_random_init=ex["n_random_init"], n_random_extra=ex["n_random_extra"], random_every=ex["random_every"], video_every=ex["video_every"],
-        random_policy_kwargs={"chunk_len": ex["chunk_len"], "sigma": ex["sigma"]},
+        random_policy_kwargs={"chunk_len": ex["chunk_len"], "sigma": ex["sigma"], "gripper_dims": tuple(ex["gripper_dims"])},
         steps_per_subgoal=_budget(ex["steps_per_subgoal"]), seed=seed,
     )
 
@@ -359,7 +364,8 @@ def main(argv: list[str]) -> dict:
         trainer.actor.eval()
         result = evaluate_into(trainer.env_policy(), folder)
         collector.shutdown()
-        summary = {"iteration": trainer.iteration, "step": trainer.step, "video": choice, "eval": e, "result": result}
+        summary = {"iteration": trainer.iteration, "step": trainer.step, "video": choice, "eval": e, "result": result,
+                   "exploration": collector.summary()}  # the run's own exploration, from its checkpoint
         (folder / "eval_only.json").write_text(json.dumps(summary, indent=2))
         log.info("eval only at iteration %d: success %.0f%%; results: %s", trainer.iteration, 100 * result["success_rate"], folder.resolve())
         return summary

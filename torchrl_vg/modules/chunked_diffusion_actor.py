@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import torch
+import torch.nn.functional as F
 from diffusers import DDIMScheduler, DDPMScheduler
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -102,6 +103,9 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         scheduler: ``"ddim"`` or ``"ddpm"`` for sampling.
         goal_conditioned: ``False`` drops the goal encoder: the policy sees the observation only
             (the DP BC baseline; ``"goal_pixels"`` is then neither read nor needed).
+        goal_size: ``None`` (the paper) or a side ``S``: the goal encoder sees the goal averaged down to
+            ``S x S`` (area resampling), a pathway blind to the high-frequency error (grain, a few
+            pixels of blur) of generated goal frames; the observation keeps ``image_size``.
         seed: seeds the sampling noise of :meth:`forward` (``None``: torch's global generator).
 
     Examples:
@@ -127,6 +131,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         num_inference_steps: int = 8,
         scheduler: str = "ddim",
         goal_conditioned: bool = True,
+        goal_size: int | None = None,
         seed: int | None = None,
     ) -> None:
         super().__init__()
@@ -164,6 +169,10 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         min_size = self.obs_encoder.min_size
         if min(self.image_size) < min_size:
             raise ValueError(f"image_size={self.image_size} is too small for the {preset.encoder!r} encoder: each side must be >= {min_size}")
+        if goal_size is not None and not (isinstance(goal_size, int) and min_size <= goal_size <= min(self.image_size)):
+            raise ValueError(f"goal_size={goal_size!r} must be null or an int in [{min_size}, {min(self.image_size)}] "
+                             f"(the {preset.encoder!r} encoder's smallest input, the image size)")
+        self.goal_size = None if goal_size is None or (goal_size, goal_size) == self.image_size else goal_size
         self.unet = ConditionalUnet1D(
             self.action_dim,
             len(encoders) * preset.feature_dim,
@@ -223,6 +232,8 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         if goal_pixels is None:
             raise ValueError("this actor is goal-conditioned: it needs goal_pixels (or build it with goal_conditioned=False)")
         self._check_images(goal_pixels, keys.GOAL_PIXELS)
+        if self.goal_size is not None:  # float from here: the encoder scales any dtype the same way
+            goal_pixels = F.interpolate(goal_pixels.float(), size=(self.goal_size, self.goal_size), mode="area")
         return torch.cat([self.obs_encoder(pixels), self.goal_encoder(goal_pixels)], dim=-1)
 
     def predict_noise(self, noisy_chunk: torch.Tensor, timestep: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
@@ -276,5 +287,5 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         params = sum(p.numel() for p in self.parameters())
         return (
             f"image_size={self.image_size}, horizon={self.horizon}, n_action_steps={self.n_action_steps}, "
-            f"scheduler={self.scheduler_kind}, num_inference_steps={self.num_inference_steps}, params={params / 1e6:.1f}M"
+            f"scheduler={self.scheduler_kind}, num_inference_steps={self.num_inference_steps}, goal_size={self.goal_size}, params={params / 1e6:.1f}M"
         )

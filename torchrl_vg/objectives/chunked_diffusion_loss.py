@@ -15,6 +15,7 @@ from torchrl.objectives.common import LossModule
 
 from torchrl_vg import keys
 from torchrl_vg.modules.chunked_diffusion_actor import ChunkedDiffusionActor
+from torchrl_vg.modules.goal_augmentation import GoalAugmentation
 
 
 class ChunkedDiffusionLoss(LossModule):
@@ -22,6 +23,10 @@ class ChunkedDiffusionLoss(LossModule):
 
     Args:
         actor: the :class:`~torchrl_vg.modules.ChunkedDiffusionActor` to train.
+
+    Keyword Args:
+        goal_augment: a :class:`~torchrl_vg.modules.GoalAugmentation` that corrupts the batch's goal
+            frames before they are encoded (training only; ``None``: the paper's real hindsight goals).
 
     Examples:
         >>> import torch
@@ -35,6 +40,9 @@ class ChunkedDiffusionLoss(LossModule):
         ...     "action_chunk": torch.rand(8, 16, 4) * 2 - 1}, [8])
         >>> loss = loss_fn(batch)
         >>> loss["loss_diffusion"].backward()
+        >>> from torchrl_vg.modules import GoalAugmentation
+        >>> ChunkedDiffusionLoss(actor, goal_augment=GoalAugmentation("blur+noise"))(batch)["loss_diffusion"].shape
+        torch.Size([])
     """
 
     @dataclass
@@ -56,11 +64,12 @@ class ChunkedDiffusionLoss(LossModule):
     default_keys = _AcceptedKeys
     out_keys = ["loss_diffusion"]
 
-    def __init__(self, actor: ChunkedDiffusionActor) -> None:
+    def __init__(self, actor: ChunkedDiffusionActor, *, goal_augment: GoalAugmentation | None = None) -> None:
         super().__init__()
         # A plain submodule, not convert_to_functional: the optimiser and the EMA then see the
         # actor's own parameters.
         self.actor = actor
+        self.goal_augment = goal_augment
 
     @property
     def in_keys(self) -> list[NestedKey]:
@@ -84,6 +93,8 @@ class ChunkedDiffusionLoss(LossModule):
         steps = torch.randint(0, actor.num_train_timesteps, (clean.shape[0],), device=clean.device)
         noisy = actor.noise_scheduler.add_noise(clean, noise, steps)
         goal = tensordict.get(k.goal_pixels) if actor.goal_conditioned else None
+        if goal is not None and self.goal_augment is not None:
+            goal = self.goal_augment(goal)
         cond = actor.condition(tensordict.get(k.pixels), goal)
         error = (actor.predict_noise(noisy, steps, cond) - noise).pow(2)
         pad = tensordict.get(k.action_is_pad, None)

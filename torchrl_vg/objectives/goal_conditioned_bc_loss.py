@@ -10,6 +10,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives.common import LossModule
 
 from torchrl_vg import keys
+from torchrl_vg.modules.goal_augmentation import GoalAugmentation
 from torchrl_vg.modules.goal_conditioned_mlp_actor import GoalConditionedMLPActor
 
 
@@ -21,6 +22,10 @@ class GoalConditionedBCLoss(LossModule):
 
     Args:
         actor: a :class:`~torchrl_vg.modules.GoalConditionedMLPActor`.
+
+    Keyword Args:
+        goal_augment: a :class:`~torchrl_vg.modules.GoalAugmentation` applied to the batch's goal
+            frames before they are encoded (``None``: the real hindsight goals, the paper's).
 
     Examples:
         >>> import torch
@@ -51,9 +56,10 @@ class GoalConditionedBCLoss(LossModule):
     default_keys = _AcceptedKeys
     out_keys = ["loss_bc"]
 
-    def __init__(self, actor: GoalConditionedMLPActor) -> None:
+    def __init__(self, actor: GoalConditionedMLPActor, *, goal_augment: GoalAugmentation | None = None) -> None:
         super().__init__()
         self.actor = actor
+        self.goal_augment = goal_augment
 
     @property
     def in_keys(self) -> list[NestedKey]:
@@ -66,6 +72,8 @@ class GoalConditionedBCLoss(LossModule):
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         k = self.tensor_keys
         goal = tensordict.get(k.goal_pixels) if self.actor.goal_conditioned else None
+        if goal is not None and self.goal_augment is not None:
+            goal = self.goal_augment(goal)
         out = self.actor.head(tensordict.get(k.pixels), goal)
         target = tensordict.get(k.action, None)
         if target is None:  # a relabelled replay batch: the first action of the slice's chunk
