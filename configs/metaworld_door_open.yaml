@@ -26,6 +26,8 @@ demos:                    # torchrl_vg.data.record_expert_episodes (action-free,
 video:                    # the video model that plans subgoals
   model: trained          # trained (train one from the demos, cached) | oracle | path to our checkpoint | avdc:<path to AVDC's model-24.pt> | nearest[:<demo dir>] (retrieval from the demos, no training)
   preset: avdc            # AVDCVideoModel preset when training one: avdc | small | small_p2
+  model_size: null        # the video model's own image size (null: env.image_size); smaller trains faster, and its plans
+                          #   are resized to the env's (ResizedVideoModel); a checkpoint of that size is wrapped the same way
   text_encoder: minilm    # the task texts' encoder: minilm (offline; a trained avdc preset then takes 384-d text) | <a local folder of
                           #   CLIP ViT-B/32's text model (save_pretrained)>: AVDC's, needed by avdc:<model-24.pt>
   residual: false         # diffuse differences from the start frame (AVDCVideoModel residual=)

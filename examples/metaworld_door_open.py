@@ -20,6 +20,7 @@ Top to bottom, every part a torchrl_vg component:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import logging
@@ -42,6 +43,7 @@ from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
 from torchrl_vg.trainers import VideoGuidedTrainer, checkpoint_folder
 from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
+from torchrl_vg.video.resized import ResizedVideoModel, resize_frames
 from torchrl_vg.video.text import make_text_encoder
 from torchrl_vg.acceleration import resolve_compile
 from torchrl_vg.video.training import check_video_model, load_video_model, train_video_model
@@ -94,7 +96,8 @@ def trained_video_dir(cfg: dict) -> Path:
     v, env = cfg["video"], cfg["env"]
     options = (f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_ref' * bool(v['reference_plan'])}"
                f"{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}{'_clip' * (v['text_encoder'] != 'minilm')}")
-    return Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px_{v['minutes']}min"
+    at = f"_at{v['model_size']}" if v["model_size"] not in (None, env["image_size"]) else ""  # trained at its own size
+    return Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px{at}_{v['minutes']}min"
 
 
 def nearest_demo_dir(cfg: dict) -> Path:
@@ -118,6 +121,15 @@ def make_video_model(cfg: dict, out: Path):
     model, strength = make_base_video_model(cfg, out), cfg["video"]["edit"]
     if strength is None and getattr(model, "reference_plan", False):
         strength = 1.0  # a model trained beside retrieved plans plans from one: sample from noise beside it
+    size, env_size = cfg["video"]["model_size"], cfg["env"]["image_size"]
+    if size not in (None, env_size) and isinstance(model, AVDCVideoModel):
+        if strength is not None:
+            raise ValueError(f"video.model_size={size} plans at its own size, which video.edit and reference_plan models do not: "
+                             "leave video.model_size=null for them")
+        if model.image_size != (size, size):
+            raise ValueError(f"video.model_size={size} but the video model plans {model.image_size} frames: give video.model_size={model.image_size[0]}")
+        log.info("video model: planning at %dx%d, plans resized to %dx%d", size, size, env_size, env_size)
+        return ResizedVideoModel(model, env_size)
     if strength is None:
         return model
     if not isinstance(model, AVDCVideoModel):
@@ -155,6 +167,8 @@ def make_base_video_model(cfg: dict, out: Path):
     done = cached / "trained.json"  # written when the training has used its whole budget
     options = {k: v[k] for k in ("preset", "residual", "prediction_type", "reference_plan", "first_frame_prob", "minutes", "batch_size",
                                  "lr", "text_encoder")} | {"image_size": env["image_size"]}
+    if v["model_size"] not in (None, env["image_size"]):  # only then: older trained.json files have no such key
+        options["model_size"] = v["model_size"]
     if not done.exists() and (cached / "video_model.pt").exists() and "train_seconds" not in _checkpoint_keys(cached / "video_model.pt"):
         log.info("video model: %s predates trained.json (its options are in the folder's name): taken as finished", cached)
         done.write_text(json.dumps(options, indent=2))
@@ -171,8 +185,11 @@ def make_base_video_model(cfg: dict, out: Path):
         log.info("video model: reusing %s", cached / "video_model.pt")
         return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
     demos = demo_episodes(cfg, cached / "demos")
+    size = v["model_size"] or env["image_size"]
+    if size != env["image_size"]:  # the demos stay at the env's size on disk (retrieval reads them); the model trains on copies
+        demos = [dataclasses.replace(ep, frames=resize_frames(ep.frames, size)) for ep in demos]
     # the preset's UNet with the text encoder's width: MiniLM's 384 (the default) or CLIP's
-    model = AVDCVideoModel(preset_config(v["preset"], text), image_size=env["image_size"], residual=v["residual"], prediction_type=v["prediction_type"],
+    model = AVDCVideoModel(preset_config(v["preset"], text), image_size=size, residual=v["residual"], prediction_type=v["prediction_type"],
                            reference_plan=v["reference_plan"], text_encoder=text, **steps)
     if (cached / "video_model.pt").exists():
         log.info("video model: %s was not finished (killed?): training it on to its %s min", cached / "video_model.pt", v["minutes"])

@@ -1,11 +1,12 @@
-"""Video models: the interface, an AVDC-style diffusion model, the Meta-World oracle, retrieval from demos and its edit, text encoders."""
+"""Video models: the interface, an AVDC-style diffusion model, the Meta-World oracle, retrieval from demos and its edit, a lower-resolution planner, text encoders."""
 
 from torchrl_vg.video.avdc_unet import AVDCUnet, AVDCUnetConfig
 from torchrl_vg.video.avdc_video_model import AVDCVideoModel
 from torchrl_vg.video.nearest_demo import NearestDemoVideoModel
 from torchrl_vg.video.oracle import OracleVideoModel
+from torchrl_vg.video.resized import ResizedVideoModel
 from torchrl_vg.video.retrieval_edit import RetrievalEditVideoModel
 from torchrl_vg.video.text import CLIPTextEncoder, MiniLMTextEncoder
 from torchrl_vg.video.video_model import VideoModel
 
-__all__ = ["AVDCUnet", "AVDCUnetConfig", "AVDCVideoModel", "CLIPTextEncoder", "MiniLMTextEncoder", "NearestDemoVideoModel", "OracleVideoModel", "RetrievalEditVideoModel", "VideoModel"]
+__all__ = ["AVDCUnet", "AVDCUnetConfig", "AVDCVideoModel", "CLIPTextEncoder", "MiniLMTextEncoder", "NearestDemoVideoModel", "OracleVideoModel", "ResizedVideoModel", "RetrievalEditVideoModel", "VideoModel"]

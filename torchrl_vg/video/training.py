@@ -401,8 +401,8 @@ def check_video_model(video_model, image_size, *, name: str, text_fix: str) -> N
     """
     from torchrl_vg.envs.rendering import as_image_size
 
-    inner = getattr(video_model, "model", video_model)  # an edit wrapper's diffusion model
-    size = getattr(inner, "image_size", None)
+    inner = getattr(video_model, "model", video_model)  # an edit or resize wrapper's diffusion model
+    size = getattr(video_model, "image_size", getattr(inner, "image_size", None))  # a resize wrapper plans at its own
     if size is not None and as_image_size(size) != as_image_size(image_size):
         raise ValueError(f"the video model plans {as_image_size(size)} frames but env.image_size={image_size}: give "
                          f"env.image_size={as_image_size(size)[0]} (or preset=...) or a video model of that size")
