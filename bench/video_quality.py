@@ -36,7 +36,8 @@ import torch
 import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.media import save_image_grid
-from torchrl_vg.video import NearestDemoVideoModel, RetrievalEditVideoModel
+from torchrl_vg.video import NearestDemoVideoModel, ResizedVideoModel, RetrievalEditVideoModel
+from torchrl_vg.video.resized import resize_frames
 from torchrl_vg.video.training import LeaveOneOutPlans, episode_keyframes, load_video_model, sample_clips
 
 STEPS = (0, 9, 19, 39, 59, 79, 99)
@@ -80,17 +81,23 @@ def main() -> None:
         print(f"the reference_plan models denoise beside the nearest other demo's plan (copying it: {_mse(references, frames):.4f})")
     print(f"{args.clips} clips of {args.task} from {'their first' if args.first_frame else 'a random'} frame; x0 MSE per noise level (copying the start frame: {models[0].copy_error(frames, start):.4f})")
     print(f"{'checkpoint':<72}" + "".join(f"{'t=' + str(t):>9}" for t in STEPS))
+    size = tuple(demos[0].frames.shape[-2:])  # the demos' (the env's) size; a smaller model is scored at its own here
     for path, model in zip(args.checkpoints, models):
-        errors = model.denoising_error(frames, start, tasks, STEPS, generator=torch.Generator().manual_seed(1),
+        at = (lambda x: x) if model.image_size == size else (lambda x, s=model.image_size: resize_frames(x, s))  # noqa: E731
+        errors = model.denoising_error(at(frames), at(start), tasks, STEPS, generator=torch.Generator().manual_seed(1),
                                        reference=references if model.reference_plan else None)
         name = f"{path.parent.name}/{path.name} ({'reference ' if model.reference_plan else 'residual ' if model.residual else ''}{model.prediction_type})"
+        if model.image_size != size:
+            name += f" at {model.image_size[0]} px (copy: {model.copy_error(at(frames), at(start)):.4f})"
         print(f"{name:<72}" + "".join(f"{errors[t]:>9.4f}" for t in STEPS))
     if args.held_out:
-        held = record_expert_episodes(args.task, args.held_out, image_size=models[0].image_size, seed=4242, progress=False).episodes
+        held = record_expert_episodes(args.task, args.held_out, image_size=size, seed=4242, progress=False).episodes
         retrieval = NearestDemoVideoModel(demos, num_frames=models[0].num_frames)
-        planners = [(p.parent.name, RetrievalEditVideoModel(m, retrieval) if m.reference_plan else m, {}) for p, m in zip(args.checkpoints, models)]
+        # a model of another size plans through ResizedVideoModel: its plans are scored at the demos' size like the others
+        models = [m if m.image_size == size or m.reference_plan else ResizedVideoModel(m, size) for m in models]
+        planners = [(p.parent.name, RetrievalEditVideoModel(m, retrieval) if getattr(m, "reference_plan", False) else m, {}) for p, m in zip(args.checkpoints, models)]
         planners += [(f"{p.parent.name} ({n} DDIM steps)", m, {"num_inference_steps": n})  # plain models: generate() takes the count
-                     for n in args.ddim_steps for p, m in zip(args.checkpoints, models) if not m.reference_plan]
+                     for n in args.ddim_steps for p, m in zip(args.checkpoints, models) if not getattr(m, "reference_plan", False)]
         if args.nearest:
             planners.append(("nearest demo", retrieval, {}))
         for strength in args.edit:

@@ -100,6 +100,7 @@ presets:
   paper: {}               # the paper's hyperparameters (a GPU: ~1 day)
   small:                  # CPU, 2 cores: about 1 h for the video model + 2 h for the policy
     env.image_size: 64
+    demos.n_episodes: 200           # the video model's figures were measured on 200 demos (~5 min to record)
     policy.preset: small
     video.preset: small_p2          # small on 2x2 pixel patches: x0 error at t = 99 0.016 vs 0.023 after a CPU hour
     video.first_frame_prob: 0.5     # plans start at the reset frame: its t = 99 error 0.0127 vs 0.0161 after 2 CPU hours
