@@ -3,6 +3,7 @@
 run:
   out_dir: runs/video_model_door_open
   seed: 0
+  device: auto              # cuda when there is one, else cpu (or name one: cpu | cuda | cuda:1)
 
 demos:                      # torchrl_vg.data.record_expert_episodes (frames only)
   task: door-open-v3

@@ -116,9 +116,10 @@ def nearest_demo_dir(cfg: dict) -> Path:
     return Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px"
 
 
-def make_video_model(cfg: dict, out: Path):
-    """The video model the config asks for (``video.model``), editing retrieved plans when ``video.edit`` is set."""
-    model, strength = make_base_video_model(cfg, out), cfg["video"]["edit"]
+def make_video_model(cfg: dict, out: Path, device: torch.device | str = "cpu"):
+    """The video model the config asks for (``video.model``), editing retrieved plans when ``video.edit`` is set;
+    a diffusion model is trained (when it is trained here) and samples on ``device``."""
+    model, strength = make_base_video_model(cfg, out, device), cfg["video"]["edit"]
     if strength is None and getattr(model, "reference_plan", False):
         strength = 1.0  # a model trained beside retrieved plans plans from one: sample from noise beside it
     size, env_size = cfg["video"]["model_size"], cfg["env"]["image_size"]
@@ -146,8 +147,9 @@ def make_video_model(cfg: dict, out: Path):
     return RetrievalEditVideoModel(model, retrieval, strength=strength)
 
 
-def make_base_video_model(cfg: dict, out: Path):
-    """The video model of ``video.model``: trained here (cached), a checkpoint, AVDC's, the oracle or retrieval."""
+def make_base_video_model(cfg: dict, out: Path, device: torch.device | str = "cpu"):
+    """The video model of ``video.model``: trained here (cached), a checkpoint, AVDC's, the oracle or retrieval
+    (the diffusion models on ``device``)."""
     v, env = cfg["video"], cfg["env"]
     choice = str(v["model"])
     if choice == "oracle":
@@ -160,9 +162,9 @@ def make_base_video_model(cfg: dict, out: Path):
         if text is None:
             raise ValueError(f"video={choice} reads CLIP ViT-B/32 text embeddings: set video.text_encoder=<a folder with "
                              "openai/clip-vit-base-patch32 saved by save_pretrained> (nothing is downloaded)")
-        return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), text_encoder=text, **steps)
+        return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), text_encoder=text, **steps).to(device)
     if choice != "trained":
-        return load_video_model(choice, text_encoder=text, **steps)
+        return load_video_model(choice, text_encoder=text, **steps).to(device)
     cached = trained_video_dir(cfg)
     done = cached / "trained.json"  # written when the training has used its whole budget
     options = {k: v[k] for k in ("preset", "residual", "prediction_type", "reference_plan", "first_frame_prob", "minutes", "batch_size",
@@ -183,7 +185,7 @@ def make_base_video_model(cfg: dict, out: Path):
                              f"{f'pass {keep} to use it, ' if keep else ''}delete the folder to train one with these, "
                              "or set video.cache_dir=<another folder>")
         log.info("video model: reusing %s", cached / "video_model.pt")
-        return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
+        return load_video_model(cached / "video_model.pt", text_encoder=text, **steps).to(device)
     demos = demo_episodes(cfg, cached / "demos")
     size = v["model_size"] or env["image_size"]
     if size != env["image_size"]:  # the demos stay at the env's size on disk (retrieval reads them); the model trains on copies
@@ -198,7 +200,7 @@ def make_base_video_model(cfg: dict, out: Path):
         train_video_model(
             model, demos, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"], resume=True,
             max_total_seconds=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"],
-            first_frame_prob=v["first_frame_prob"], compile=resolve_compile(v["compile"]),
+            first_frame_prob=v["first_frame_prob"], compile=resolve_compile(v["compile"], device), device=device,
         )
     except ValueError as err:
         if "cannot resume" not in str(err):
@@ -206,7 +208,7 @@ def make_base_video_model(cfg: dict, out: Path):
         raise ValueError(f"{cached / 'video_model.pt'} is an unfinished video model of another architecture: delete the folder "
                          "or set video.cache_dir=<another folder>") from err
     done.write_text(json.dumps(options, indent=2))
-    return load_video_model(cached / "video_model.pt", text_encoder=text, **steps)
+    return load_video_model(cached / "video_model.pt", text_encoder=text, **steps).to(device)
 
 
 def _checkpoint_keys(file: Path) -> set[str]:
@@ -306,7 +308,7 @@ def main(argv: list[str]) -> dict:
 
     # 2. The video model (frozen from here on).
     tic = time.perf_counter()
-    video_model = make_video_model(cfg, out)
+    video_model = make_video_model(cfg, out, device)
     check_video_model(video_model, env_cfg["image_size"], name=f"video={cfg['video']['model']}",
                       text_fix="set video.text_encoder=<the folder of the CLIP text model it was trained with>")
     log.info("video model ready (%.0f s): %s", time.perf_counter() - tic, type(video_model).__name__)

@@ -13,6 +13,8 @@ import logging
 import sys
 from pathlib import Path
 
+import torch
+
 import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.config import load_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
@@ -39,6 +41,7 @@ def main(argv: list[str]) -> None:
         demos = record_expert_episodes(d["task"], d["n_episodes"], image_size=d["image_size"], camera=d["camera"], seed=cfg["run"]["seed"], out_dir=out / "demos")
     log.info("%d demos of %s (%d frames each on average)", len(demos), d["task"], sum(len(e) for e in demos) // max(len(demos), 1))
     m = cfg["model"]
+    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if cfg["run"]["device"] == "auto" else cfg["run"]["device"])
     text = make_text_encoder(m["text_encoder"])
     # the preset's UNet with the text encoder's width: MiniLM's 384 (the default) or CLIP's
     model = AVDCVideoModel(preset_config(m["preset"], text), image_size=d["image_size"], num_frames=m["num_frames"], num_inference_steps=m["num_inference_steps"],
@@ -59,7 +62,8 @@ def main(argv: list[str]) -> None:
         seed=cfg["run"]["seed"],
         first_frame_prob=t["first_frame_prob"],
         resume=t["resume"],
-        compile=resolve_compile(t["compile"]),
+        compile=resolve_compile(t["compile"], device),
+        device=device,
     )
     log.info("done: %s; checkpoint %s, grid %s", stats, (out / "video_model.pt").resolve(), (out / "generated_vs_real.png").resolve())
 

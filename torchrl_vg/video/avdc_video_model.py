@@ -283,8 +283,10 @@ class AVDCVideoModel(nn.Module, VideoModel):
         (and, for ``reference_plan`` models, their ``reference`` plans ``[B, T, 3, H, W]``)."""
         self._check_frames(frames, "frames")
         self._check_frames(start, "start")
+        device = self.loss_weight.device  # uint8 clips move to the model once per batch, then become float there
+        frames, start = frames.to(device, non_blocking=True), start.to(device, non_blocking=True)
         b, t = frames.shape[:2]
-        ref = self._reference(reference, b, t, frames.device)
+        ref = self._reference(reference, b, t, device)
         x0 = frames.float().div(127.5).sub(1).reshape(b, 3 * t, *self.image_size) - self._base(start, t, ref)
         cond = start.float().div(255)
         text = self.embed_text(tasks)

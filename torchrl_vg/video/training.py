@@ -150,6 +150,7 @@ def train_video_model(
     compile: bool = False,
     progress: bool = True,
     max_total_seconds: float | None = None,
+    device: torch.device | str | None = None,
 ) -> dict:
     """Trains ``model`` on the demos' frames; returns the final stats.
 
@@ -164,7 +165,9 @@ def train_video_model(
     killed run within its original budget. ``first_frame_prob``: see
     :func:`sample_clips` (the share of clips that start at an episode's first frame). A
     ``reference_plan`` model trains with :class:`LeaveOneOutPlans` references (it needs two demos or
-    more; the grids then show the reference too). ``compile``:
+    more; the grids then show the reference too). ``device``: the model (and its EMA and optimiser) is
+    moved there first; the uint8 clips are drawn on the CPU and moved once per batch (from pinned memory
+    on CUDA). ``compile``:
     ``torch.compile`` the training network in place (state dict names unchanged; the EMA copy that
     draws the sample grids stays eager): ``small_p2`` in bf16 on 2 cores, 0.54 vs ~0.76 s per step
     after a compile of ~3 minutes (see :mod:`torchrl_vg.acceleration`).
@@ -200,6 +203,9 @@ def train_video_model(
     (out / "samples").mkdir(parents=True, exist_ok=True)
     generator = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
+    if device is not None:
+        model.to(device)
+    pin = model.loss_weight.device.type == "cuda"
     opt = torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.99))
     ema = PolicyEMA(model, max_decay=0.999)
     step, before = 0, 0.0  # steps and training seconds of earlier calls
@@ -224,7 +230,10 @@ def train_video_model(
             start, frames, tasks, index = sample_clips(
                 episodes, batch_size, model.num_frames, first_frame_prob=first_frame_prob, generator=generator, return_index=True
             )
-            loss = model.loss(frames, start, tasks, reference=None if references is None else references(index))
+            reference = None if references is None else references(index)
+            if pin:
+                frames, start = frames.pin_memory(), start.pin_memory()
+            loss = model.loss(frames, start, tasks, reference=reference)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
