@@ -40,7 +40,7 @@ from torchrl_vg.evaluation import evaluate_tasks
 from torchrl_vg.modules import PRESETS, ChunkedDiffusionActor, GoalAugmentation, GoalConditionedMLPActor, PolicyEMA
 from torchrl_vg.modules.goal_augmentation import parse_goal_augment
 from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
-from torchrl_vg.trainers import VideoGuidedTrainer, checkpoint_folder
+from torchrl_vg.trainers import RunLock, VideoGuidedTrainer, checkpoint_folder
 from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
 from torchrl_vg.video.resized import ResizedVideoModel, resize_frames
@@ -275,6 +275,11 @@ def main(argv: list[str]) -> dict:
         raise ValueError(f"policy.preset={cfg['policy']['preset']!r} is unknown; use one of {sorted(PRESETS)}")
     if cfg["log"]["wandb_mode"] not in ("offline", "online"):
         raise ValueError(f"log.wandb_mode={cfg['log']['wandb_mode']!r} must be offline or online (drop wandb from log.backends to turn it off)")
+    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if run["device"] == "auto" else run["device"])
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device={run['device']} but torch sees no CUDA device here: use device=cpu (or auto)")
+    # one training run per folder (a lock file the OS frees when its process ends, however it ends); eval_only only reads
+    lock = None if run["eval_only"] else RunLock(out).acquire()
     # checked before any long phase: a run to continue needs its checkpoint, a new one an unused folder
     has_checkpoint = checkpoint_folder(out) is not None
     again = "eval_only=true" if run["eval_only"] else "resume=true" if run["resume"] else None
@@ -288,7 +293,6 @@ def main(argv: list[str]) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     if not again:  # a resumed run's config.json is rewritten once its checkpoint has loaded; eval_only keeps the run's own
         save_config(cfg, saved)
-    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if run["device"] == "auto" else run["device"])
     log.info("preset %s, ablation %s, video %s, task %s, device %s -> %s", run["preset"], run["ablation"], cfg["video"]["model"], env_cfg["task"], device, out.resolve())
     torch.manual_seed(seed)
 
@@ -397,6 +401,7 @@ def main(argv: list[str]) -> dict:
     )
     history = trainer.train()
     collector.shutdown()
+    lock.release()
 
     # 6. Results.
     final = history[-1] if history else {}
