@@ -81,13 +81,15 @@ def test_goal_size_averages_the_goal_down_before_its_encoder():
     assert actor.sample_chunk(obs, goal).shape == (2, 16, 4)
     assert seen[-1].shape == (2, 3, 16, 16)
     assert torch.allclose(seen[-1], goal.float().view(2, 3, 16, 2, 16, 2).mean((3, 5)))  # 2x2 means
-    # grain finer than the goal's pixels barely moves the condition
-    grain = (goal.float() + 20 * torch.tensor([[1.0, -1.0], [-1.0, 1.0]]).repeat(16, 16)).clamp(0, 255).round().to(torch.uint8)
-    c, g, c_full, g_full = (ChunkedDiffusionActor(spec, image_size=32, preset="small", goal_size=s) for s in (16, 16, None, None))
-    g.load_state_dict(c.state_dict())
-    g_full.load_state_dict(c_full.state_dict())
-    cond = lambda a, x: a.condition(obs, x)[:, a.preset.feature_dim:]  # noqa: E731
-    assert (cond(c, goal) - cond(g, grain)).abs().mean() < 0.5 * (cond(c_full, goal) - cond(g_full, grain)).abs().mean()
+    # a grain of single pixels (+-20 in a checkerboard) cancels in the 2x2 means: the goal's features do not move,
+    # while a full-size goal pathway sees it
+    torch.manual_seed(0)
+    mid = torch.randint(40, 216, (2, 3, 32, 32), dtype=torch.uint8)  # no pixel clipped by the grain
+    grain = (mid.int() + 20 * torch.tensor([[1, -1], [-1, 1]]).repeat(16, 16)).to(torch.uint8)
+    full = ChunkedDiffusionActor(spec, image_size=32, preset="small")
+    features = lambda a, x: a.condition(obs, x)[:, a.preset.feature_dim:]  # noqa: E731
+    assert torch.allclose(features(actor, mid), features(actor, grain), atol=1e-5)
+    assert (features(full, mid) - features(full, grain)).abs().max() > 1e-3
     with pytest.raises(ValueError, match="goal_size=64 must be null or an int in"):
         ChunkedDiffusionActor(spec, image_size=32, preset="small", goal_size=64)
 
