@@ -68,6 +68,9 @@ def test_bc_loss_of_a_relabelled_batch_targets_the_first_action_of_the_chunk():
     # the MSE is taken in normalised action units
     head = actor.head(batch["pixels"], batch["goal_pixels"])
     torch.testing.assert_close(explicit, torch.nn.functional.mse_loss(head, actor.normalize(batch["action_chunk"][:, 0])))
+    # the chunk's key is one of the loss's configurable keys
+    loss_fn.set_keys(action_chunk="chunk")
+    assert loss_fn(batch.clone().rename_key_("action_chunk", "chunk"))["loss_bc"].item() == relabelled.item()
 
 
 def test_bc_loss_names_an_action_of_the_wrong_dimension():

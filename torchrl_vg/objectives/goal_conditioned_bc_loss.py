@@ -47,11 +47,14 @@ class GoalConditionedBCLoss(LossModule):
             pixels: the observation image (uint8).
             goal_pixels: the goal image (uint8).
             action: the target action (env units; an index or one-hot vector when discrete).
+            action_chunk: a relabelled replay batch's chunk, whose first action is the target when the
+                batch has no ``action``.
         """
 
         pixels: NestedKey = keys.PIXELS
         goal_pixels: NestedKey = keys.GOAL_PIXELS
         action: NestedKey = keys.ACTION
+        action_chunk: NestedKey = keys.ACTION_CHUNK
 
     default_keys = _AcceptedKeys
     out_keys = ["loss_bc"]
@@ -77,7 +80,7 @@ class GoalConditionedBCLoss(LossModule):
         out = self.actor.head(tensordict.get(k.pixels), goal)
         target = tensordict.get(k.action, None)
         if target is None:  # a relabelled replay batch: the first action of the slice's chunk
-            target = tensordict.get(keys.ACTION_CHUNK)[:, 0]
+            target = tensordict.get(k.action_chunk)[:, 0]
         if self.actor.discrete:
             index = target.argmax(-1) if self.actor.one_hot else target.reshape(-1).long()
             loss = torch.nn.functional.cross_entropy(out, index)
