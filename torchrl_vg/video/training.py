@@ -224,7 +224,10 @@ def train_video_model(
     left = None if max_total_seconds is None else max_total_seconds - before
     budget = min((b for b in (time_budget_s, left) if b is not None), default=float("inf"))  # seconds for this call
     total = lambda: before + time.perf_counter() - start_time  # noqa: E731
-    bar = tqdm(total=steps, initial=step, desc="video model", disable=not progress)
+    # a budget in time (steps=10**9 as the example gives): the bar counts the budget's seconds, not steps
+    by_time = budget < float("inf") and (steps - step) * 0.01 > budget  # even at 10 ms a step the steps would outlast it
+    bar = tqdm(total=round(budget) if by_time else steps, initial=0 if by_time else step, unit="s" if by_time else "it",
+               desc="video model", disable=not progress)
     try:
         while step < steps and time.perf_counter() - start_time < budget:
             start, frames, tasks, index = sample_clips(
@@ -241,8 +244,8 @@ def train_video_model(
             ema.step()
             step += 1
             losses.append(loss.item())
-            bar.update(1)
-            bar.set_postfix(loss=f"{sum(losses[-50:]) / len(losses[-50:]):.4f}")
+            bar.update(min(round(time.perf_counter() - start_time), bar.total) - bar.n if by_time else 1)
+            bar.set_postfix(step=step, loss=f"{sum(losses[-50:]) / len(losses[-50:]):.4f}")
             if step % sample_every == 0:
                 write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png", reference=grid_reference)
             if step % ckpt_every == 0:
