@@ -102,7 +102,10 @@ presets:
     env.image_size: 64
     demos.n_episodes: 200           # the video model's figures were measured on 200 demos (~5 min to record)
     policy.preset: small
+    policy.goal_size: 32            # with goal_augment below: door-open with the trained model's plans 12 % at iteration 2,000
+    policy.goal_augment: shift+blur+noise   #   and exploration 18 % vs 0 % / 0 % for the paper's goal pathway (docs/grounding.md)
     video.preset: small_p2          # small on 2x2 pixel patches: x0 error at t = 99 0.016 vs 0.023 after a CPU hour
+    video.model_size: 32            # trained and sampled at 32x32: ~5x the steps of 64x64 in an fp32 CPU hour (plans: docs/grounding.md)
     video.first_frame_prob: 0.5     # plans start at the reset frame: its t = 99 error 0.0127 vs 0.0161 after 2 CPU hours
     video.minutes: 60
     video.lr: 0.001                 # vs 3e-4: plan MSE on new layouts 0.0132 vs 0.0143 after a CPU hour
@@ -117,6 +120,7 @@ presets:
     buffer.capacity: 300
     train.warm_start_steps: 3000
     train.iterations: 30000
+    train.minutes: 120              # the policy's CPU budget (bootstrap included), as the learning figures were measured
     train.eval_every: 2500
     train.ckpt_every: 2500
   smoke:                  # the test suite: everything once, in well under a minute
