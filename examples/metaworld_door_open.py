@@ -119,14 +119,17 @@ def nearest_demo_dir(cfg: dict) -> Path:
 def make_video_model(cfg: dict, out: Path, device: torch.device | str = "cpu"):
     """The video model the config asks for (``video.model``), editing retrieved plans when ``video.edit`` is set;
     a diffusion model is trained (when it is trained here) and samples on ``device``."""
+    size, env_size = cfg["video"]["model_size"], cfg["env"]["image_size"]
+    if size not in (None, env_size) and (cfg["video"]["edit"] is not None or cfg["video"]["reference_plan"]):  # before any training
+        raise ValueError(f"video.model_size={size} plans at its own size, which video.edit and reference_plan models do not: "
+                         "add video.model_size=null for them")
     model, strength = make_base_video_model(cfg, out, device), cfg["video"]["edit"]
     if strength is None and getattr(model, "reference_plan", False):
         strength = 1.0  # a model trained beside retrieved plans plans from one: sample from noise beside it
-    size, env_size = cfg["video"]["model_size"], cfg["env"]["image_size"]
     if size not in (None, env_size) and isinstance(model, AVDCVideoModel):
         if strength is not None:
-            raise ValueError(f"video.model_size={size} plans at its own size, which video.edit and reference_plan models do not: "
-                             "leave video.model_size=null for them")
+            raise ValueError(f"video.model_size={size} plans at its own size, which a reference_plan checkpoint does not: "
+                             "add video.model_size=null for it")
         if model.image_size != (size, size):
             raise ValueError(f"video.model_size={size} but the video model plans {model.image_size} frames: give video.model_size={model.image_size[0]}")
         log.info("video model: planning at %dx%d, plans resized to %dx%d", size, size, env_size, env_size)
