@@ -23,6 +23,7 @@ the script is known to run to the end (its figures are not GPU figures).
 from __future__ import annotations
 
 from _timing import median_seconds  # bench/ is on sys.path when a bench runs as a script
+from policy_speed import random_batch
 
 import argparse
 import dataclasses
@@ -31,7 +32,6 @@ import sys
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
 from torchrl.data import Bounded
 
 from torchrl_vg.acceleration import autocast
@@ -82,9 +82,7 @@ def bench_policy(args, device: torch.device) -> dict:
     preset = dataclasses.replace(POLICY_PRESETS["small"], down_dims=(32, 64)) if args.smoke else "paper"
     actor = ChunkedDiffusionActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=size, preset=preset).to(device)
     loss_fn = ChunkedDiffusionLoss(actor)
-    data = TensorDict({"pixels": torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8),
-                       "goal_pixels": torch.randint(0, 256, (batch, 3, size, size), dtype=torch.uint8),
-                       "action_chunk": torch.rand(batch, 16, 4) * 2 - 1}, [batch]).to(device)
+    data = random_batch(batch, size).to(device)
     out = {"params_M": sum(p.numel() for p in actor.parameters()) / 1e6, "image_size": size, "batch": batch}
     for name, dtype in (("fp32", None), ("mixed", mixed_dtype(device))):
         step = train_step_fn(actor, actor.parameters(), lambda: loss_fn(data)["loss_diffusion"], device, dtype)

@@ -45,7 +45,7 @@ from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoM
 from torchrl_vg.video.avdc_video_model import preset_config
 from torchrl_vg.video.resized import ResizedVideoModel, resize_frames
 from torchrl_vg.video.text import make_text_encoder
-from torchrl_vg.acceleration import resolve_compile
+from torchrl_vg.acceleration import resolve_compile, resolve_device
 from torchrl_vg.video.training import check_video_model, load_video_model, train_video_model
 
 log = logging.getLogger("metaworld_door_open")
@@ -91,12 +91,18 @@ def demo_episodes(cfg: dict, demo_dir: Path) -> list:
     return episodes
 
 
+def own_size(cfg: dict) -> int | None:
+    """``video.model_size`` when the video model plans at a size of its own (not the env's), else ``None``."""
+    size = cfg["video"]["model_size"]
+    return None if size in (None, cfg["env"]["image_size"]) else size
+
+
 def trained_video_dir(cfg: dict) -> Path:
     """The cache folder of the video model ``video=trained`` trains (its options are in the name)."""
     v, env = cfg["video"], cfg["env"]
     options = (f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_ref' * bool(v['reference_plan'])}"
                f"{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}{'_clip' * (v['text_encoder'] != 'minilm')}")
-    at = f"_at{v['model_size']}" if v["model_size"] not in (None, env["image_size"]) else ""  # trained at its own size
+    at = f"_at{own_size(cfg)}" if own_size(cfg) else ""  # trained at its own size
     return Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px{at}_{v['minutes']}min"
 
 
@@ -119,14 +125,14 @@ def nearest_demo_dir(cfg: dict) -> Path:
 def make_video_model(cfg: dict, out: Path, device: torch.device | str = "cpu"):
     """The video model the config asks for (``video.model``), editing retrieved plans when ``video.edit`` is set;
     a diffusion model is trained (when it is trained here) and samples on ``device``."""
-    size, env_size = cfg["video"]["model_size"], cfg["env"]["image_size"]
-    if size not in (None, env_size) and (cfg["video"]["edit"] is not None or cfg["video"]["reference_plan"]):  # before any training
+    size, env_size = own_size(cfg), cfg["env"]["image_size"]
+    if size and (cfg["video"]["edit"] is not None or cfg["video"]["reference_plan"]):  # before any training
         raise ValueError(f"video.model_size={size} plans at its own size, which video.edit and reference_plan models do not: "
                          "add video.model_size=null for them")
     model, strength = make_base_video_model(cfg, out, device), cfg["video"]["edit"]
     if strength is None and getattr(model, "reference_plan", False):
         strength = 1.0  # a model trained beside retrieved plans plans from one: sample from noise beside it
-    if size not in (None, env_size) and isinstance(model, AVDCVideoModel):
+    if size and isinstance(model, AVDCVideoModel):
         if strength is not None:
             raise ValueError(f"video.model_size={size} plans at its own size, which a reference_plan checkpoint does not: "
                              "add video.model_size=null for it")
@@ -172,8 +178,8 @@ def make_base_video_model(cfg: dict, out: Path, device: torch.device | str = "cp
     done = cached / "trained.json"  # written when the training has used its whole budget
     options = {k: v[k] for k in ("preset", "residual", "prediction_type", "reference_plan", "first_frame_prob", "minutes", "batch_size",
                                  "lr", "text_encoder")} | {"image_size": env["image_size"]}
-    if v["model_size"] not in (None, env["image_size"]):  # only then: older trained.json files have no such key
-        options["model_size"] = v["model_size"]
+    if own_size(cfg):  # only then: older trained.json files have no such key
+        options["model_size"] = own_size(cfg)
     if not done.exists() and (cached / "video_model.pt").exists() and "train_seconds" not in _checkpoint_keys(cached / "video_model.pt"):
         log.info("video model: %s predates trained.json (its options are in the folder's name): taken as finished", cached)
         done.write_text(json.dumps(options, indent=2))
@@ -190,8 +196,8 @@ def make_base_video_model(cfg: dict, out: Path, device: torch.device | str = "cp
         log.info("video model: reusing %s", cached / "video_model.pt")
         return load_video_model(cached / "video_model.pt", text_encoder=text, **steps).to(device)
     demos = demo_episodes(cfg, cached / "demos")
-    size = v["model_size"] or env["image_size"]
-    if size != env["image_size"]:  # the demos stay at the env's size on disk (retrieval reads them); the model trains on copies
+    size = own_size(cfg) or env["image_size"]
+    if own_size(cfg):  # the demos stay at the env's size on disk (retrieval reads them); the model trains on copies
         demos = [dataclasses.replace(ep, frames=resize_frames(ep.frames, size)) for ep in demos]
     # the preset's UNet with the text encoder's width: MiniLM's 384 (the default) or CLIP's
     model = AVDCVideoModel(preset_config(v["preset"], text), image_size=size, residual=v["residual"], prediction_type=v["prediction_type"],
@@ -278,9 +284,7 @@ def main(argv: list[str]) -> dict:
         raise ValueError(f"policy.preset={cfg['policy']['preset']!r} is unknown; use one of {sorted(PRESETS)}")
     if cfg["log"]["wandb_mode"] not in ("offline", "online"):
         raise ValueError(f"log.wandb_mode={cfg['log']['wandb_mode']!r} must be offline or online (drop wandb from log.backends to turn it off)")
-    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if run["device"] == "auto" else run["device"])
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device={run['device']} but torch sees no CUDA device here: use device=cpu (or auto)")
+    device = resolve_device(run["device"])
     # one training run per folder (a lock file the OS frees when its process ends, however it ends); eval_only only reads
     lock = None if run["eval_only"] else RunLock(out).acquire()
     # checked before any long phase: a run to continue needs its checkpoint, a new one an unused folder

@@ -13,15 +13,13 @@ import logging
 import sys
 from pathlib import Path
 
-import torch
-
 import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.config import load_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.video import AVDCVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
 from torchrl_vg.video.text import make_text_encoder
-from torchrl_vg.acceleration import resolve_compile
+from torchrl_vg.acceleration import resolve_compile, resolve_device
 from torchrl_vg.video.training import train_video_model
 
 log = logging.getLogger("train_video_model")
@@ -41,7 +39,7 @@ def main(argv: list[str]) -> None:
         demos = record_expert_episodes(d["task"], d["n_episodes"], image_size=d["image_size"], camera=d["camera"], seed=cfg["run"]["seed"], out_dir=out / "demos")
     log.info("%d demos of %s (%d frames each on average)", len(demos), d["task"], sum(len(e) for e in demos) // max(len(demos), 1))
     m = cfg["model"]
-    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if cfg["run"]["device"] == "auto" else cfg["run"]["device"])
+    device = resolve_device(cfg["run"]["device"])
     text = make_text_encoder(m["text_encoder"])
     # the preset's UNet with the text encoder's width: MiniLM's 384 (the default) or CLIP's
     model = AVDCVideoModel(preset_config(m["preset"], text), image_size=d["image_size"], num_frames=m["num_frames"], num_inference_steps=m["num_inference_steps"],

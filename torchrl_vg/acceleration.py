@@ -107,3 +107,19 @@ def resolve_compile(option: bool | str, device: torch.device | str = "cpu") -> b
     if not found:
         logger.info("compile=auto: no C++ compiler on the PATH, so running eagerly (apt-get install g++ to compile)")
     return found
+
+
+def resolve_device(option: str) -> torch.device:
+    """The device of a ``run.device`` option: ``"auto"`` is CUDA when torch sees one, else the CPU; a CUDA
+    device asked for on a machine without one is refused in one line.
+
+    Examples:
+        >>> resolve_device("cpu")
+        device(type='cpu')
+        >>> resolve_device("auto").type in ("cpu", "cuda")
+        True
+    """
+    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if option == "auto" else option)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device={option} but torch sees no CUDA device here: use device=cpu (or auto)")
+    return device
