@@ -27,7 +27,7 @@ import shutil
 import signal
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -138,9 +138,8 @@ class VideoGuidedTrainer:
             last evaluation and checkpoint; ``None``: run all the iterations.
         precision: the loss's forward pass in the updates: ``"fp32"``, ``"bf16"`` (autocast; the
             weights, the optimiser and the loss stay float32) or ``"auto"`` (bf16 where the device
-            runs it in hardware; see :mod:`torchrl_vg.acceleration`). Acting in envs stays float32.
-            ``small`` actor, batch 64 at 64x64, one Sapphire Rapids core: 0.22 s per update in
-            bf16 vs 0.29-0.33 s in fp32.
+            runs it in hardware; see :mod:`torchrl_vg.acceleration`). Acting in envs stays float32
+            (timings: ``bench/policy_speed.py``).
         progress: show a tqdm bar.
 
     Examples:
@@ -164,6 +163,19 @@ class VideoGuidedTrainer:
         ...     _ = trainer.train()
         ...     (trainer.step, trainer.iteration, collector.summary()["open the door"]["video_episodes"])
         (6, 4, 2)
+
+        The phases of :meth:`train` written out (``examples/metaworld_door_open.py`` runs them so):
+
+        >>> with tempfile.TemporaryDirectory() as out:
+        ...     trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, env_policy=policy,
+        ...         warm_start_steps=2, iterations=4, out_dir=out, progress=False)
+        ...     trainer.bootstrap()  # n_r random episodes per task
+        ...     for step in trainer.steps():  # the warm start's updates, then Algorithm 1's iterations
+        ...         metrics = trainer.collect()  # on the schedule, after the warm start
+        ...         metrics.update(trainer.update())  # a gradient step on a replay batch
+        ...         trainer.finish_step(metrics)  # logs, evaluation and checkpoint on their schedules
+        ...     (trainer.step, trainer.iteration)
+        (6, 4)
 
         A stop request (what Ctrl-C and ``kill`` send, see :meth:`request_stop`) checkpoints its step:
 
@@ -223,6 +235,9 @@ class VideoGuidedTrainer:
         self.out_dir = Path(out_dir)
         self._replay_missing = False  # set by load_checkpoint(replay=False): save_checkpoint then refuses
         self._stop_requested = False  # set by request_stop (or SIGINT / SIGTERM) while train() runs
+        self._clock_start: float | None = None  # set by bootstrap(): the time budget counts from there
+        self._start_time, self._last_rate = 0.0, float("nan")  # the wall clock's zero and the last success rate, in steps()
+        self._step_end: dict = {"metrics": {}, "saved": False, "out_of_time": False}  # what finish_step() leaves to steps()
         self.loggers, self.log_every, self.progress = list(loggers), log_every, progress
         self.time_budget_s = time_budget_s
         self._env_policy = env_policy
@@ -290,75 +305,112 @@ class VideoGuidedTrainer:
 
     # -- the loop ---------------------------------------------------------------------------------
     def train(self, *, max_steps: int | None = None) -> list[dict]:
-        """Runs (or continues) training to the end, or until ``max_steps`` updates in total.
+        """Runs (or continues) training to the end, or until ``max_steps`` updates in total: the phases below,
+        as ``examples/metaworld_door_open.py`` writes them out.
 
         Returns:
             the evaluation history.
         """
-        stop = self.total_steps if max_steps is None else min(max_steps, self.total_steps)
-        if self.time_budget_s is not None and self.wall_time >= self.time_budget_s:
-            # a run resumed after it used up its budget: no extra update, evaluation or checkpoint
+        self.bootstrap()
+        for _ in self.steps(max_steps=max_steps):
+            metrics = self.collect()
+            metrics.update(self.update())
+            self.finish_step(metrics)
+        return self.history
+
+    def bootstrap(self) -> None:
+        """Algorithm 1's first phase: ``n_random_init`` random episodes per task into the buffer, once per run (a
+        resumed run has them; nothing offline or once the time budget is used up). The time budget counts from here.
+        See the class's example of the phases."""
+        self._clock_start = time.perf_counter() - self.wall_time
+        if self.bootstrapped or self.collector is None or self._budget_used_up():
+            return
+        logger.info("bootstrapping: %d random episodes per task", self.collector.n_random_init)
+        self.collector.bootstrap(progress=self.progress)
+        self.bootstrapped = True
+
+    def _budget_used_up(self) -> bool:
+        return self.time_budget_s is not None and self.wall_time >= self.time_budget_s
+
+    def steps(self, *, max_steps: int | None = None) -> Iterator[int]:
+        """The updates left, one :attr:`step` at a time (the warm start's, then Algorithm 1's iterations), each to be
+        run as :meth:`collect`, :meth:`update`, :meth:`finish_step`; with a tqdm bar, the time budget (the last
+        step is the one that reaches it) and SIGINT / SIGTERM (see :meth:`request_stop`). A run resumed after
+        its budget was used up gets none. See the class's example of the phases."""
+        if self._budget_used_up():  # a run resumed after it used up its budget: no extra update, evaluation or checkpoint
             logger.info("the time budget of %.0f s is used up (%.0f s trained): nothing to do; give a larger one to go on",
                         self.time_budget_s, self.wall_time)
-            return self.history
-        start_time = time.perf_counter() - self.wall_time
-        if not self.bootstrapped and self.collector is not None:
-            logger.info("bootstrapping: %d random episodes per task", self.collector.n_random_init)
-            self.collector.bootstrap(progress=self.progress)
-            self.bootstrapped = True
+            return
+        stop = self.total_steps if max_steps is None else min(max_steps, self.total_steps)
+        self._start_time = self._clock_start if self._clock_start is not None else time.perf_counter() - self.wall_time
+        self._clock_start = None
         bar = tqdm(total=self.total_steps, initial=self.step, desc="train", disable=not self.progress, dynamic_ncols=True)
-        last_rate = self.history[-1]["success_rate"] if self.history else float("nan")
+        self._last_rate = self.history[-1]["success_rate"] if self.history else float("nan")
         self._stop_requested = False
         previous_handlers = _stop_on_signals(self.request_stop)
         try:
             while self.step < stop:
                 self.step += 1
-                metrics: dict[str, float] = {}
-                if self.buffer.n_sampleable == 0 and self.collector is not None:
-                    # no random bootstrapping (an ablation): the first data are video-guided
-                    # rollouts of the untrained policy
-                    self.env_policy()
-                    self.collector.collect("video")
-                if self.step > self.warm_start_steps and self.collector is not None:
-                    tic = time.perf_counter()
-                    self.env_policy()  # video-guided rollouts act with the latest EMA weights
-                    done = self.collector.step(self.iteration)
-                    if done["video"] or done["random"]:
-                        metrics["time/collect_s"] = time.perf_counter() - tic
-                        for task, s in self.collector.summary().items():
-                            metrics[f"explore/{task}/video_success_rate"] = s["video_success_rate"]
-                        metrics["frames"] = self.frames()
-                metrics.update(self.update())
-                self.wall_time = time.perf_counter() - start_time
-                if self.step % self.log_every == 0 or metrics.keys() - {"loss", "grad_norm"}:
-                    metrics["iteration"] = self.iteration
-                    self._log(metrics, self.step)
-                out_of_time = self.time_budget_s is not None and self.wall_time >= self.time_budget_s
-                last = self.step == self.total_steps or out_of_time
-                evaluate_now = self.evaluate_fn is not None and self.eval_every and (
-                    (self.step >= self.warm_start_steps and self.iteration % self.eval_every == 0) or last
-                )
-                if evaluate_now:
-                    last_rate = self.run_evaluation()["success_rate"]
-                saved = self.ckpt_every and (self.step % self.ckpt_every == 0 or last)
-                if saved:
-                    self.save_checkpoint()
+                self._step_end = {"metrics": {}, "saved": False, "out_of_time": False}
+                yield self.step
                 bar.update(1)
                 phase = "warm" if self.step <= self.warm_start_steps else f"it {self.iteration}"
-                bar.set_postfix_str(f"{phase} loss {metrics['loss']:.4f} success {100 * last_rate:.0f}%", refresh=False)
+                loss = self._step_end["metrics"].get("loss", float("nan"))
+                bar.set_postfix_str(f"{phase} loss {loss:.4f} success {100 * self._last_rate:.0f}%", refresh=False)
                 if self._stop_requested:  # at a step's end, so that the checkpoint is one an uninterrupted run passes through
-                    folder = self.checkpoint_dir if saved else self.save_checkpoint()
+                    folder = self.checkpoint_dir if self._step_end["saved"] else self.save_checkpoint()
                     logger.warning("stopped at step %d (iteration %d) on request; %s holds it: resume (resume=true) continues from there",
                                    self.step, self.iteration, folder)
                     raise KeyboardInterrupt(f"training stopped at step {self.step}; checkpoint in {folder}")
-                if out_of_time:
+                if self._step_end["out_of_time"]:
                     logger.info("time budget of %.0f s reached at step %d (iteration %d)", self.time_budget_s, self.step, self.iteration)
                     break
         finally:
             bar.close()
             for sig, handler in previous_handlers.items():
                 signal.signal(sig, handler)
-        return self.history
+
+    def collect(self) -> dict[str, float]:
+        """This step's exploration, with the latest EMA weights: after the warm start ``collector.step(iteration)`` (a
+        video-guided episode per task every q_v, n_r' random ones every q_r); while the buffer has nothing to sample
+        (no bootstrap, an ablation), first a video-guided episode of the untrained policy. Returns the collection's
+        metrics (none when nothing ran). See the class's example of the phases."""
+        metrics: dict[str, float] = {}
+        if self.collector is None:
+            return metrics
+        if self.buffer.n_sampleable == 0:
+            self.env_policy()
+            self.collector.collect("video")
+        if self.step > self.warm_start_steps:
+            tic = time.perf_counter()
+            self.env_policy()  # video-guided rollouts act with the latest EMA weights
+            done = self.collector.step(self.iteration)
+            if done["video"] or done["random"]:
+                metrics["time/collect_s"] = time.perf_counter() - tic
+                for task, s in self.collector.summary().items():
+                    metrics[f"explore/{task}/video_success_rate"] = s["video_success_rate"]
+                metrics["frames"] = self.frames()
+        return metrics
+
+    def finish_step(self, metrics: dict[str, float]) -> None:
+        """A step's bookkeeping, inside :meth:`steps`: its wall time, its ``metrics`` logged (every ``log_every`` updates
+        and at every collection), an evaluation every ``eval_every`` iterations and a checkpoint every ``ckpt_every``
+        updates (both also at the last step and at the end of the time budget). See the class's example of the phases."""
+        self.wall_time = time.perf_counter() - self._start_time
+        if self.step % self.log_every == 0 or metrics.keys() - {"loss", "grad_norm"}:
+            metrics["iteration"] = self.iteration
+            self._log(metrics, self.step)
+        out_of_time = self._budget_used_up()
+        last = self.step == self.total_steps or out_of_time
+        evaluate_now = self.evaluate_fn is not None and self.eval_every and (
+            (self.step >= self.warm_start_steps and self.iteration % self.eval_every == 0) or last
+        )
+        if evaluate_now:
+            self._last_rate = self.run_evaluation()["success_rate"]
+        saved = bool(self.ckpt_every and (self.step % self.ckpt_every == 0 or last))
+        if saved:
+            self.save_checkpoint()
+        self._step_end = {"metrics": metrics, "saved": saved, "out_of_time": out_of_time}
 
     def request_stop(self) -> None:
         """Asks a running :meth:`train` to stop at the end of the current step (after an evaluation that
