@@ -4,7 +4,7 @@ Everything the robot saw is stored as whole episodes, and training relabels in h
 ``(x_t, a_t .. a_{t+h-1}, x_{t+h})`` teaches "to get from x_t to x_{t+h}, do these actions", whatever
 goal was used when the episode was collected.
 
-Layout (one pool; the paper's release keeps two, random and video-guided)::
+Layout of one pool (the paper's release keeps two, random and video-guided)::
 
     frames storage (uint8, memory or memmap)   x_0  x_1  ...  x_T   | next episode ...
     index storage  (small, in memory)          e,a0 e,a1 ... e,pad  | (e = episode id)
@@ -12,41 +12,42 @@ Layout (one pool; the paper's release keeps two, random and video-guided)::
                                                x_t = start, x_{t+h} = goal, a_t..a_{t+h-1}
 
 An episode of T steps is stored as its T + 1 observations; the action stored with frame t is a_t
-(the last frame carries a zero pad that is never read). TorchRL's ``SliceSampler`` draws slices of
-``h + 1`` consecutive frames of one episode (``strict_length``: shorter episodes are never drawn)
-from the small index storage only, and just the two frames a sample needs are read from the frames
-storage. Why two storages: ``SliceSampler.sample`` reads every key of the storage at the sampled
-indices, which on the pixel storage would copy ``h + 1`` images per slice (~100 ms a batch at
-128x128) instead of 2.
+(the last frame carries a zero pad that is never read). Built from TorchRL's replay parts: each pool
+is a ``ReplayBuffer`` over the index storage, whose ``SliceSampler`` draws slices of ``h + 1``
+consecutive frames of one episode (``strict_length``: shorter episodes are never drawn) and whose
+:class:`EpisodeWriter` writes whole episodes; the pools are the members of a ``ReplayBufferEnsemble``:
+one generator seeds them all (``set_rng``), its ``SamplerEnsemble`` draws which pool serves each
+slice, its ``dumps``/``loads`` checkpoint them.
 
-Why the episode bookkeeping is ours: TorchRL's storages and writers are FIFO by frames, which cuts
-episodes; here the oldest *whole* episode goes when a pool is over capacity. Episodes are written
-contiguously in a ring (never wrapping around its end); an evicted episode's index slots get unique
-negative ids, so that they form runs of one frame that ``SliceSampler`` never draws.
+Why two storages: ``SliceSampler.sample`` reads every key of its storage at the sampled indices,
+which on the pixel storage would copy ``h + 1`` images per slice (~100 ms a batch at 128x128)
+instead of the 2 a sample needs; the writer keeps the pixels in a second storage at the same slots.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import LazyMemmapStorage, LazyTensorStorage, SliceSampler
+from torchrl.data import LazyMemmapStorage, LazyTensorStorage, ReplayBuffer, ReplayBufferEnsemble, SliceSampler, Storage, Writer
 
 from torchrl_vg import keys
 
 logger = logging.getLogger(__name__)
 
 Source = Literal["random", "video"]
-_EPISODE_FIELDS = 5  # uid, start, length, task id, source id
 _SOURCES = ("random", "video")
+_CHECKPOINT_FILE = "replay_buffer.pt"
+_FORMAT = 2  # 1: one torch.save file (before the buffer was assembled from TorchRL parts)
 
 
-def _bytes_per_slot(storage) -> int:
+def _bytes_per_slot(storage: Storage) -> int:
     if not storage.initialized or len(storage) == 0:
         return 0
     written = storage[:]
@@ -67,140 +68,138 @@ def _per_pool(value: int | Mapping[str, int], names: tuple[str, ...], arg: str, 
     return values
 
 
-class _EpisodePool:
-    """One FIFO pool of whole episodes: a frames storage and an index storage with shared slots."""
+class EpisodeWriter(Writer):
+    """A TorchRL ``Writer`` of whole episodes, FIFO by episodes rather than by frames.
 
-    def __init__(
-        self,
-        name: str,
-        capacity_episodes: int,
-        *,
-        max_episode_frames: int,
-        horizon: int,
-        storage: str,
-        path: Path | None,
-        generator: torch.Generator,
-    ) -> None:
-        self.name = name
+    Each :meth:`extend` writes one episode (a TensorDict of its frames with ``"pixels"``,
+    ``"action"``, ``"episode"`` and ``"task_id"``) contiguously in a ring of slots, never wrapping
+    around the ring's end: its pixels go to the ``frames`` storage, the rest to the storage the
+    writer is registered to (the index storage that the ``SliceSampler`` reads). When the pool holds
+    ``capacity_episodes`` episodes, or the next one would overlap the oldest, the oldest *whole*
+    episode goes: its index slots get unique negative ids, runs of one frame that ``SliceSampler``
+    never draws. TorchRL's ``RoundRobinWriter`` is FIFO by frames, which would cut episodes.
+
+    Args:
+        capacity_episodes: episodes kept.
+        max_episode_frames: the most frames (steps + 1) of an episode; the ring holds
+            ``capacity_episodes + 1`` of them, so that the gap left when an episode does not fit
+            before the ring's end never forces an extra eviction.
+
+    Keyword Args:
+        frames: the storage of the pixels, ``capacity_frames`` slots.
+        min_frames: episodes with fewer frames are kept but counted as not sampleable.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import LazyTensorStorage, ReplayBuffer, SliceSampler
+        >>> writer = EpisodeWriter(2, 5, frames=LazyTensorStorage(15))
+        >>> pool = ReplayBuffer(storage=LazyTensorStorage(15), writer=writer,
+        ...                     sampler=SliceSampler(slice_len=3, traj_key="episode", strict_length=True, truncated_key=None))
+        >>> def episode(uid, n):
+        ...     return TensorDict({"pixels": torch.zeros(n, 3, 2, 2, dtype=torch.uint8), "action": torch.zeros(n, 1),
+        ...                        "episode": torch.full((n,), uid), "task_id": torch.zeros(n, dtype=torch.long)}, [n])
+        >>> for uid in range(3):
+        ...     _ = pool.extend(episode(uid, 5))
+        >>> [e[0] for e in writer.episodes], writer.n_evicted  # uid, start, length, task id
+        ([1, 2], 1)
+    """
+
+    def __init__(self, capacity_episodes: int, max_episode_frames: int, *, frames: Storage, min_frames: int = 1) -> None:
+        super().__init__()
         self.capacity_episodes = capacity_episodes
         self.max_episode_frames = max_episode_frames
-        # One spare episode of slots: the gap left when a new episode does not fit before the ring's
-        # end never forces an extra eviction.
         self.capacity_frames = (capacity_episodes + 1) * max_episode_frames
-        if storage == "memmap":
-            self.frames = LazyMemmapStorage(self.capacity_frames, scratch_dir=path / name if path else None)
-        else:
-            self.frames = LazyTensorStorage(self.capacity_frames)
-        self.index = LazyTensorStorage(self.capacity_frames)
-        self.horizon = horizon
-        self.sampler = SliceSampler(
-            slice_len=horizon + 1,
-            traj_key=keys.EPISODE,
-            strict_length=True,
-            cache_values=True,
-            truncated_key=None,
-        )
-        # TorchRL's ReplayBuffer.set_rng does the same: seeded, resumable slice draws.
-        self.sampler._rng = generator
-        self.episodes: deque[list[int]] = deque()
-        self.cursor = 0
-        self.n_added = 0
-        self.n_evicted = 0
+        self.frames = frames
+        self.min_frames = min_frames
+        self._empty()
 
-    # -- writing -------------------------------------------------------------------------------
-    def add(self, uid: int, pixels: torch.Tensor, actions: torch.Tensor, task_id: int, source: int) -> None:
-        length = pixels.shape[0]
+    @property
+    def index(self) -> Storage:
+        """The index storage (episode ids, actions, task ids) that the sampler reads."""
+        return self._storage
+
+    def register_storage(self, storage: Storage) -> None:
+        for name, s in (("index", storage), ("frames", self.frames)):
+            if s.max_size != self.capacity_frames:
+                raise ValueError(f"the {name} storage holds {s.max_size} slots; this writer needs "
+                                 f"(capacity_episodes + 1) * max_episode_frames = {self.capacity_frames}")
+        super().register_storage(storage)
+
+    def add(self, data: Any) -> int:
+        raise NotImplementedError("EpisodeWriter stores whole episodes: extend() with the frames of one episode")
+
+    def extend(self, data: TensorDictBase) -> torch.Tensor:
+        length = data.shape[0]
+        if length > self.max_episode_frames:
+            raise ValueError(f"an episode of {length} frames is longer than max_episode_frames={self.max_episode_frames}")
         if self.cursor + length > self.capacity_frames:
             self.cursor = 0
         while len(self.episodes) >= self.capacity_episodes:
             self._evict_oldest()
         while self.episodes and self._overlaps(self.episodes[0], self.cursor, length):
             self._evict_oldest()
-        if not self.index.initialized:
+        if len(self._storage) == 0:
             # Every slot starts dead: lazily allocated slots hold arbitrary values (often zeros,
             # which would read as one long episode 0), and SliceSampler looks at all of them.
             every = torch.arange(self.capacity_frames)
-            self.index.set(every, self._index_row(-(every + 1), actions.new_zeros(self.capacity_frames, actions.shape[-1]), -1))
+            dead = data.exclude(keys.PIXELS)[:1].expand(self.capacity_frames).clone().zero_()
+            dead.set(keys.EPISODE, -(every + 1))
+            dead.get(keys.TASK_ID).fill_(-1)
+            self._storage.set(every, dead)
         slots = torch.arange(self.cursor, self.cursor + length)
-        self.frames.set(slots, TensorDict({keys.PIXELS: pixels}, [length]))
-        padded = torch.cat([actions, actions.new_zeros(1, actions.shape[-1])])
-        self.index.set(slots, self._index_row(torch.full((length,), uid, dtype=torch.int64), padded, task_id))
-        self.sampler.extend(slots)  # clears the sampler's cached trajectory boundaries
-        self.episodes.append([uid, self.cursor, length, task_id, source])
+        self.frames.set(slots, data.select(keys.PIXELS))
+        self._storage.set(slots, data.exclude(keys.PIXELS))
+        self.episodes.append([int(data.get(keys.EPISODE)[0]), self.cursor, length, int(data.get(keys.TASK_ID)[0])])
         self.cursor += length
         self.n_added += 1
-
-    @staticmethod
-    def _index_row(episode: torch.Tensor, actions: torch.Tensor, task_id: int) -> TensorDict:
-        n = episode.shape[0]
-        return TensorDict(
-            {keys.EPISODE: episode, keys.ACTION: actions, keys.TASK_ID: torch.full((n,), task_id, dtype=torch.int64)},
-            [n],
-        )
+        self.n_sampleable += int(length >= self.min_frames)
+        return slots
 
     @staticmethod
     def _overlaps(episode: list[int], start: int, length: int) -> bool:
         return episode[1] < start + length and episode[1] + episode[2] > start
 
     def _evict_oldest(self) -> None:
-        _, start, length, _, _ = self.episodes.popleft()
+        _, start, length, _ = self.episodes.popleft()
         slots = torch.arange(start, start + length)
-        self.index.set(slots, TensorDict({keys.EPISODE: -(slots + 1)}, [length]))
-        self.sampler.extend(slots)
+        self._storage.set(slots, TensorDict({keys.EPISODE: -(slots + 1)}, [length]))
         self.n_evicted += 1
+        self.n_sampleable -= int(length >= self.min_frames)
 
-    # -- reading -------------------------------------------------------------------------------
-    @property
-    def n_sampleable(self) -> int:
-        return sum(1 for e in self.episodes if e[2] >= self.horizon + 1)
+    def _empty(self, empty_write_count: bool = True) -> None:
+        self.episodes: deque[list[int]] = deque()
+        self.cursor = self.n_added = self.n_evicted = self.n_sampleable = 0
 
-    def sample(self, n: int) -> TensorDict:
-        flat, _ = self.sampler.sample(self.index, n * (self.horizon + 1))
-        slots = (flat[0] if isinstance(flat, tuple) else flat).view(n, self.horizon + 1)
-        index = self.index[:]
-        pixels = self.frames[:].get(keys.PIXELS)
-        start, goal = slots[:, 0], slots[:, self.horizon]
-        return TensorDict(
-            {
-                keys.PIXELS: pixels[start],
-                keys.GOAL_PIXELS: pixels[goal],
-                keys.ACTION_CHUNK: index.get(keys.ACTION)[slots[:, : self.horizon]],
-                keys.TASK_ID: index.get(keys.TASK_ID)[start],
-                keys.EPISODE: index.get(keys.EPISODE)[start],
-            },
-            [n],
-        )
+    # -- checkpointing (ReplayBuffer.state_dict / dumps call these) --------------------------------
+    def _counters(self) -> dict[str, Any]:
+        return {"episodes": [list(e) for e in self.episodes], "cursor": self.cursor, "n_added": self.n_added, "n_evicted": self.n_evicted}
 
-    def stats(self) -> dict[str, int]:
-        lengths = [e[2] for e in self.episodes]
-        return {
-            "episodes": len(lengths),
-            "frames": sum(lengths),
-            "sampleable_episodes": self.n_sampleable,
-            "too_short_episodes": len(lengths) - self.n_sampleable,
-            "evicted_episodes": self.n_evicted,
-            # TorchRL's lazy storages allocate every slot at the first write (memmap: on disk).
-            "bytes_per_frame": _bytes_per_slot(self.frames) + _bytes_per_slot(self.index),
-            "bytes": (_bytes_per_slot(self.frames) + _bytes_per_slot(self.index)) * self.capacity_frames,
-            "capacity_frames": self.capacity_frames,
-        }
+    def _set_counters(self, state: Mapping) -> None:
+        self.episodes = deque([int(v) for v in e] for e in state["episodes"])
+        self.cursor, self.n_added, self.n_evicted = int(state["cursor"]), int(state["n_added"]), int(state["n_evicted"])
+        self.n_sampleable = sum(1 for e in self.episodes if e[2] >= self.min_frames)
 
-    # -- checkpointing -------------------------------------------------------------------------
-    def state_dict(self) -> dict:
-        return {
-            "frames": self.frames.state_dict(),
-            "index": self.index.state_dict(),
-            "episodes": torch.tensor(list(self.episodes), dtype=torch.int64).reshape(-1, _EPISODE_FIELDS),
-            "counters": torch.tensor([self.cursor, self.n_added, self.n_evicted]),
-        }
+    def state_dict(self) -> dict[str, Any]:
+        return {**self._counters(), "frames": self.frames.state_dict() if self.frames.initialized else None}
 
-    def load_state_dict(self, state: Mapping) -> None:
-        if state["frames"].get("initialized"):
-            self.frames.load_state_dict(state["frames"])
-            self.index.load_state_dict(state["index"])
-        self.episodes = deque(row.tolist() for row in state["episodes"])
-        self.cursor, self.n_added, self.n_evicted = (int(v) for v in state["counters"])
-        self.sampler.extend(torch.arange(0))
+    def load_state_dict(self, state_dict: Mapping) -> None:
+        if state_dict["frames"] is not None:
+            self.frames.load_state_dict(state_dict["frames"])
+        self._set_counters(state_dict)
+
+    def dumps(self, path) -> None:
+        path = Path(path)
+        path.mkdir(parents=True, exist_ok=True)
+        if self.frames.initialized:
+            self.frames.dumps(path / "frames")
+        (path / "episodes.json").write_text(json.dumps(self._counters()))
+
+    def loads(self, path) -> None:
+        path = Path(path)
+        if (path / "frames").exists():
+            self.frames.loads(path / "frames")
+        self._set_counters(json.loads((path / "episodes.json").read_text()))
 
 
 class HindsightReplayBuffer:
@@ -222,7 +221,13 @@ class HindsightReplayBuffer:
         max_episode_steps: the longest episode accepted (its frames size the storages); an int, or
             a dict per pool like ``capacity_episodes`` (video-guided episodes follow a whole plan
             and are longer than the random ones: ``{"random": 120, "video": 336}``).
-        seed: seeds the pool choice and the slice draws.
+        seed: seeds the pool choice and the slice draws (one generator, set on every TorchRL part
+            with ``set_rng``).
+
+    Attributes:
+        pools: pool name (``"all"``, or ``"random"`` and ``"video"``) -> its :class:`EpisodeWriter`,
+            which holds the pool's ``episodes``, its ``frames`` and ``index`` storages.
+        replay: the TorchRL ``ReplayBufferEnsemble`` whose members are the pools.
 
     Examples:
         >>> import torch
@@ -270,30 +275,33 @@ class HindsightReplayBuffer:
         self.horizon, self.batch_size, self.random_fraction = horizon, batch_size, random_fraction
         #: the longest episode each pool accepts
         self.max_episode_steps = lengths
-        self.generator = torch.Generator()
+        generator = torch.Generator()
         if seed is None:
-            self.generator.seed()
+            generator.seed()
         else:
-            self.generator.manual_seed(seed)
+            generator.manual_seed(seed)
         root = Path(path) if path is not None else None
-        self.pools = {
-            name: _EpisodePool(
-                name,
-                cap,
-                max_episode_frames=lengths[name] + 1,
-                horizon=horizon,
-                storage=storage,
-                path=root,
-                generator=self.generator,
-            )
-            for name, cap in capacities.items()
-        }
+        members = []
+        for name in names:
+            n = (capacities[name] + 1) * (lengths[name] + 1)  # EpisodeWriter.capacity_frames
+            frames = LazyMemmapStorage(n, scratch_dir=root / name if root else None) if storage == "memmap" else LazyTensorStorage(n)
+            writer = EpisodeWriter(capacities[name], lengths[name] + 1, frames=frames, min_frames=horizon + 1)
+            sampler = SliceSampler(slice_len=horizon + 1, traj_key=keys.EPISODE, strict_length=True, cache_values=True, truncated_key=None)
+            members.append(ReplayBuffer(storage=LazyTensorStorage(n), sampler=sampler, writer=writer))
+        self.replay = ReplayBufferEnsemble(*members, generator=generator)  # sets the generator on every part (set_rng)
+        self.pools: dict[str, EpisodeWriter] = {name: member.writer for name, member in zip(names, members)}
+        self._members = dict(zip(names, members))
         self.tasks: list[str] = []
         self._staged: dict[tuple, list[TensorDictBase]] = {}
         self._next_uid = 0
         self._warned_short = False
         self._image_shape: tuple[int, ...] | None = None
         self._action_dim: int | None = None
+
+    @property
+    def generator(self) -> torch.Generator:
+        """The generator of the pool choice and the slice draws (a new object after :meth:`loads`)."""
+        return self.replay._rng
 
     # -- writing -------------------------------------------------------------------------------
     def extend(self, tensordict: TensorDictBase, *, source: Source | None = None, task: str | None = None) -> int:
@@ -328,31 +336,31 @@ class HindsightReplayBuffer:
             else:
                 groups = [(("stream", row_index), row)]
             for stream, steps in groups:
-                added += self._add_steps((pool.name, task_id, *stream), steps, pool, task_id, source)
+                added += self._add_steps((pool, task_id, *stream), steps, pool, task_id)
         return added
 
-    def _add_steps(self, key: tuple, steps: TensorDictBase, pool: _EpisodePool, task_id: int, source) -> int:
+    def _add_steps(self, key: tuple, steps: TensorDictBase, pool: str, task_id: int) -> int:
         done = steps.get(("next", keys.DONE)).reshape(-1)
         ends = done.nonzero().reshape(-1).tolist()
         begin, added = 0, 0
         for end in ends:
             pieces = self._staged.pop(key, []) + [steps[begin : end + 1]]
-            self._store(torch.cat(pieces) if len(pieces) > 1 else pieces[0], pool, task_id, source)
+            self._store(torch.cat(pieces) if len(pieces) > 1 else pieces[0], pool, task_id)
             begin, added = end + 1, added + 1
         if begin < steps.shape[0]:
             self._staged.setdefault(key, []).append(steps[begin:].clone())
         return added
 
-    def _store(self, steps: TensorDictBase, pool: _EpisodePool, task_id: int, source) -> None:
+    def _store(self, steps: TensorDictBase, pool: str, task_id: int) -> None:
         pixels = torch.cat([steps.get(keys.PIXELS), steps.get(("next", keys.PIXELS))[-1:]])
         actions = steps.get(keys.ACTION).reshape(steps.shape[0], -1).float()
         if pixels.dtype != torch.uint8:
             raise TypeError(f"pixels must be uint8 (got {pixels.dtype}): store the env's raw frames, not floats")
-        limit = self.max_episode_steps[pool.name]
+        limit = self.max_episode_steps[pool]
         if steps.shape[0] > limit:
             raise ValueError(
                 f"an episode of {steps.shape[0]} steps is longer than max_episode_steps={limit} of the "
-                f"{pool.name!r} pool; create the buffer with a larger max_episode_steps"
+                f"{pool!r} pool; create the buffer with a larger max_episode_steps"
             )
         if self._image_shape is None:
             self._image_shape, self._action_dim = tuple(pixels.shape[1:]), actions.shape[-1]
@@ -366,18 +374,27 @@ class HindsightReplayBuffer:
             logger.warning("an episode of %d steps is shorter than horizon=%d: it is stored but never sampled (warned once)",
                            steps.shape[0], self.horizon)
             self._warned_short = True
-        source_id = -1 if source is None else _SOURCES.index(source)
-        pool.add(self._next_uid, pixels, actions, task_id, source_id)
+        n = pixels.shape[0]
+        episode = TensorDict(
+            {
+                keys.PIXELS: pixels,
+                keys.ACTION: torch.cat([actions, actions.new_zeros(1, actions.shape[-1])]),
+                keys.EPISODE: torch.full((n,), self._next_uid, dtype=torch.int64),
+                keys.TASK_ID: torch.full((n,), task_id, dtype=torch.int64),
+            },
+            [n],
+        )
+        self._members[pool].extend(episode)
         self._next_uid += 1
 
-    def _pool_for(self, source: Source | None) -> _EpisodePool:
+    def _pool_for(self, source: Source | None) -> str:
         if source is not None and source not in _SOURCES:
             raise ValueError(f"source={source!r} must be 'random', 'video' or None")
         if self.random_fraction is None:
-            return self.pools["all"]
+            return "all"
         if source is None:
             raise ValueError("this buffer keeps a random and a video pool (random_fraction is set): pass source='random' or 'video'")
-        return self.pools[source]
+        return source
 
     def _task_id(self, task: str | None) -> int:
         if task is None:
@@ -397,43 +414,82 @@ class HindsightReplayBuffer:
             ``"from_random_pool"`` (bool).
         """
         n = self.batch_size if batch_size is None else batch_size
-        if self.random_fraction is None:
-            counts = {"all": n}
-        else:
-            n_random = int(torch.binomial(torch.tensor(float(n)), torch.tensor(self.random_fraction), generator=self.generator))
-            counts = {"random": n_random, "video": n - n_random}
-            empty = [name for name in counts if self.pools[name].n_sampleable == 0]
-            if len(empty) == 1:
-                other = next(name for name in counts if name not in empty)
-                counts = {other: n, empty[0]: 0}
-        parts, from_random = [], []
-        for name, count in counts.items():
-            if count == 0:
-                continue
-            pool = self.pools[name]
-            if pool.n_sampleable == 0:
-                raise RuntimeError(
-                    f"no episode to sample: episodes need at least horizon + 1 = {self.horizon + 1} frames; "
-                    f"stats: {self.stats()}"
-                )
-            parts.append(pool.sample(count))
-            from_random.append(torch.full((count,), name == "random"))
-        batch = torch.cat(parts) if len(parts) > 1 else parts[0]
-        batch.set(keys.FROM_RANDOM_POOL, torch.cat(from_random))
-        return batch
+        sampleable = {name: writer.n_sampleable > 0 for name, writer in self.pools.items()}
+        if not any(sampleable.values()):
+            raise RuntimeError(
+                f"no episode to sample: episodes need at least horizon + 1 = {self.horizon + 1} frames; stats: {self.stats()}"
+            )
+        slices = self._draw_slices(n, sampleable)
+        parts = [self._relabel(name, slots) for name, slots in slices.items() if slots.shape[0]]
+        return torch.cat(parts) if len(parts) > 1 else parts[0]
+
+    def _draw_slices(self, n: int, sampleable: dict[str, bool]) -> dict[str, torch.Tensor]:
+        """The slots ``[k, h + 1]`` of the slices each pool serves."""
+        width = self.horizon + 1
+        if len(self.pools) == 1:
+            # The pool's own SliceSampler: the ensemble's per-slice draw below costs ~0.8 ms a batch
+            # (64 slices), which one pool does not need.
+            member = self._members["all"]
+            flat, _ = member.sampler.sample(member.storage, n * width)
+            return {"all": flat[0].view(n, width)}
+        # TorchRL's SamplerEnsemble: each slice's pool drawn with probability p (a multinomial over
+        # the batch), then one SliceSampler call per pool. When one pool has nothing to sample, the
+        # other serves the whole batch.
+        mix = self.replay.sampler
+        mix.p = [self.random_fraction, 1 - self.random_fraction] if all(sampleable.values()) else [float(v) for v in sampleable.values()]
+        mix.num_buffer_sampled = n
+        drawn, _ = mix.sample(self.replay.storage, n * width)
+        slots, pool_ids = drawn.get("index").view(n, width), drawn.get("buffer_ids")
+        return {name: slots[pool_ids == i] for i, name in enumerate(self.pools)}
+
+    def _relabel(self, pool: str, slots: torch.Tensor) -> TensorDict:
+        """Start frame, goal frame h steps later, the h actions between: only 2 frames read per slice.
+
+        Not ``ReplayBufferEnsemble.sample``: it reads each slice from its member storage one by one
+        (64 reads a batch), 11.2 ms a batch against 1.6 ms for the SamplerEnsemble's draw alone.
+        """
+        writer = self.pools[pool]
+        index = writer.index[:]
+        pixels = writer.frames[:].get(keys.PIXELS)
+        start, goal = slots[:, 0], slots[:, self.horizon]
+        return TensorDict(
+            {
+                keys.PIXELS: pixels[start],
+                keys.GOAL_PIXELS: pixels[goal],
+                keys.ACTION_CHUNK: index.get(keys.ACTION)[slots[:, : self.horizon]],
+                keys.TASK_ID: index.get(keys.TASK_ID)[start],
+                keys.EPISODE: index.get(keys.EPISODE)[start],
+                keys.FROM_RANDOM_POOL: torch.full((slots.shape[0],), pool == "random"),
+            },
+            [slots.shape[0]],
+        )
 
     @property
     def n_sampleable(self) -> int:
         """Stored episodes long enough (``horizon + 1`` frames) to sample from, over all pools."""
-        return sum(p.n_sampleable for p in self.pools.values())
+        return sum(writer.n_sampleable for writer in self.pools.values())
 
     def __len__(self) -> int:
         """Stored episodes over all pools."""
-        return sum(len(p.episodes) for p in self.pools.values())
+        return sum(len(writer.episodes) for writer in self.pools.values())
 
     def stats(self) -> dict:
         """Episodes, frames and bytes per pool; episodes too short to sample; staged steps."""
-        pools = {name: pool.stats() for name, pool in self.pools.items()}
+        pools = {}
+        for name, writer in self.pools.items():
+            lengths = [e[2] for e in writer.episodes]
+            # TorchRL's lazy storages allocate every slot at the first write (memmap: on disk).
+            per_frame = _bytes_per_slot(writer.frames) + _bytes_per_slot(writer.index)
+            pools[name] = {
+                "episodes": len(lengths),
+                "frames": sum(lengths),
+                "sampleable_episodes": writer.n_sampleable,
+                "too_short_episodes": len(lengths) - writer.n_sampleable,
+                "evicted_episodes": writer.n_evicted,
+                "bytes_per_frame": per_frame,
+                "bytes": per_frame * writer.capacity_frames,
+                "capacity_frames": writer.capacity_frames,
+            }
         return {
             "pools": pools,
             "episodes": sum(p["episodes"] for p in pools.values()),
@@ -443,47 +499,72 @@ class HindsightReplayBuffer:
         }
 
     # -- checkpointing -------------------------------------------------------------------------
-    def state_dict(self) -> dict:
-        """Everything needed to resume (stored and staged steps, RNG, task names), as tensors and
-        plain containers that ``torch.load(..., weights_only=True)`` reads back."""
+    def _own_state(self) -> dict:
+        """What the TorchRL parts do not hold: the staged steps, task names and shapes."""
         return {
-            "pools": {name: pool.state_dict() for name, pool in self.pools.items()},
+            "format": _FORMAT,
+            "pools": {name: [w.capacity_episodes, w.max_episode_frames] for name, w in self.pools.items()},
             "staged": [
                 {"key": list(k), "steps": [t.to_dict() for t in v], "sizes": [t.shape[0] for t in v]}
                 for k, v in self._staged.items()
             ],
             "tasks": list(self.tasks),
             "next_uid": self._next_uid,
-            "generator": self.generator.get_state(),
             "shapes": {"image": list(self._image_shape or ()), "action_dim": self._action_dim or 0},
         }
 
-    def load_state_dict(self, state: Mapping) -> None:
-        """Restores a :meth:`state_dict` into a buffer built with the same arguments."""
-        if set(state["pools"]) != set(self.pools):
-            raise ValueError(f"state has pools {sorted(state['pools'])}, this buffer has {sorted(self.pools)}")
-        for name, pool in self.pools.items():
-            pool.load_state_dict(state["pools"][name])
+    def _check_state(self, state: Any, where: str) -> None:
+        if not (isinstance(state, Mapping) and "format" in state):
+            if isinstance(state, Mapping) and "pools" in state and "generator" in state:
+                raise ValueError(f"{where} is a replay buffer of an older torchrl_vg (one file, before the buffer was built from "
+                                 "TorchRL parts), which this version cannot load: start the run afresh (without resume), or "
+                                 "resume it with the torchrl_vg that wrote it")
+            raise ValueError(f"{where} is not a replay buffer checkpoint (no 'format' entry): pass a folder written by dumps()")
+        if state["format"] != _FORMAT:
+            raise ValueError(f"{where} has replay buffer format {state['format']!r}; this torchrl_vg reads format {_FORMAT}")
+        theirs = {name: list(v) for name, v in state["pools"].items()}
+        mine = {name: [w.capacity_episodes, w.max_episode_frames] for name, w in self.pools.items()}
+        if set(theirs) != set(mine):
+            raise ValueError(f"{where} has pools {sorted(theirs)}, this buffer has {sorted(mine)}: build the buffer with "
+                             "the random_fraction of the run that wrote it (None: one pool)")
+        if theirs != mine:
+            raise ValueError(f"{where} holds pools of [capacity_episodes, max_episode_steps + 1] {theirs}, this buffer {mine}: "
+                             "build the buffer with the capacity_episodes and max_episode_steps of the run that wrote it")
+
+    def _load_own_state(self, state: Mapping) -> None:
         self._staged = {
             tuple(entry["key"]): [TensorDict(d, [size]) for d, size in zip(entry["steps"], entry["sizes"])]
             for entry in state["staged"]
         }
         self.tasks = list(state["tasks"])
         self._next_uid = int(state["next_uid"])
-        self.generator.set_state(state["generator"])
-        image = tuple(state["shapes"]["image"])
-        self._image_shape = image or None
+        self._image_shape = tuple(state["shapes"]["image"]) or None
         self._action_dim = state["shapes"]["action_dim"] or None
 
+    def state_dict(self) -> dict:
+        """Everything needed to resume (stored and staged steps, RNG, task names), as tensors and
+        plain containers that ``torch.load(..., weights_only=True)`` reads back."""
+        return {**self._own_state(), "replay": self.replay.state_dict()}
+
+    def load_state_dict(self, state: Mapping) -> None:
+        """Restores a :meth:`state_dict` into a buffer built with the same arguments."""
+        self._check_state(state, "state")
+        self.replay.load_state_dict(state["replay"])
+        self._load_own_state(state)
+
     def dumps(self, path: str | Path) -> None:
-        """Saves the buffer to a folder (``torch.save`` of :meth:`state_dict`)."""
+        """Saves the buffer to a folder: the pools with TorchRL's ``ReplayBufferEnsemble.dumps``
+        (memory-mapped files under ``pools/``), the rest in ``replay_buffer.pt``."""
         folder = Path(path)
         folder.mkdir(parents=True, exist_ok=True)
-        torch.save(self.state_dict(), folder / "replay_buffer.pt")
+        self.replay.dumps(folder / "pools")
+        torch.save(self._own_state(), folder / _CHECKPOINT_FILE)
 
     def loads(self, path: str | Path) -> None:
-        """Loads a folder written by :meth:`dumps` (``weights_only=True``)."""
-        file = Path(path) / "replay_buffer.pt"
+        """Loads a folder written by :meth:`dumps` (``weights_only=True``) into a buffer built with
+        the same capacities and episode lengths."""
+        folder = Path(path)
+        file = folder / _CHECKPOINT_FILE
         try:
             state = torch.load(file, map_location="cpu", weights_only=True)  # the storages live on the CPU
         except FileNotFoundError as err:
@@ -491,4 +572,10 @@ class HindsightReplayBuffer:
                                     "(an eval_only run scores without it)") from err
         except Exception as err:  # noqa: BLE001 - any unreadable file gets the same message
             raise ValueError(f"{file} is not a readable replay buffer checkpoint ({type(err).__name__}: {err})") from err
-        self.load_state_dict(state)
+        self._check_state(state, str(file))
+        try:
+            self.replay.loads(folder / "pools")
+        except Exception as err:  # noqa: BLE001 - a missing or damaged file of TorchRL's layout, named
+            raise ValueError(f"{folder / 'pools'} is not a readable replay buffer checkpoint ({type(err).__name__}: {err}); "
+                             "a resume needs the run's checkpoint folder whole") from err
+        self._load_own_state(state)
