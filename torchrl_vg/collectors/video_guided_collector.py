@@ -34,7 +34,7 @@ from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
 from torchrl_vg.exploration.chunked_random_policy import ChunkedRandomPolicy
-from torchrl_vg.video.video_model import VideoModel
+from torchrl_vg.video_model import VideoModel
 
 logger = logging.getLogger(__name__)
 

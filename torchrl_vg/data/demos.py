@@ -2,24 +2,36 @@
 
 The video model learns from the frames of these episodes only; the behaviour-cloning baselines also
 ask for their actions (``keep_actions=True``). Episodes run with fresh object layouts, stop at the
-first success, and only successful ones are kept.
+first success, and only successful ones are kept. The episode containers and their file format live
+in :mod:`torchrl_vg.expert_episode` (re-exported here); loading sits here because it resolves
+Meta-World task names.
 """
 
 from __future__ import annotations
 
 import logging
 import zipfile
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tqdm.auto import tqdm
 
 from torchrl_vg import keys
+from torchrl_vg.envs.metaworld import make_metaworld_env, resolve_task
+from torchrl_vg.expert_episode import ExpertDemos, ExpertEpisode, save_expert_episode
+
+__all__ = [
+    "ExpertDemos",
+    "ExpertEpisode",
+    "ScriptedExpertPolicy",
+    "load_expert_episodes",
+    "record_expert_episodes",
+    "save_expert_episode",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -46,8 +58,6 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
         super().__init__()
         from metaworld.policies import ENV_POLICY_MAP
 
-        from torchrl_vg.envs.metaworld import resolve_task
-
         self.task = resolve_task(task)
         self._expert = ENV_POLICY_MAP[self.task]()
         self.in_keys = [keys.OBSERVATION]
@@ -65,77 +75,6 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
         action = torch.from_numpy(actions).reshape(*state.shape[:-1], -1).to(state.device)
         tensordict.set(keys.ACTION, action)
         return tensordict
-
-
-@dataclass
-class ExpertEpisode:
-    """One successful expert episode.
-
-    Attributes:
-        frames: uint8 ``[T + 1, 3, H, W]``: the first observation to the success frame.
-        task: the task name; ``task_text`` its description.
-        actions: float32 ``[T, A]`` (``actions[t]`` leads from ``frames[t]`` to ``frames[t + 1]``),
-            or ``None`` when actions were not kept.
-
-    Examples:
-        >>> import torch
-        >>> ep = ExpertEpisode(torch.zeros(6, 3, 8, 8, dtype=torch.uint8), "door-open-v3", "open the door")
-        >>> len(ep), ep.actions is None
-        (6, True)
-    """
-
-    frames: torch.Tensor
-    task: str
-    task_text: str
-    actions: torch.Tensor | None = None
-
-    def __len__(self) -> int:
-        return self.frames.shape[0]
-
-    def as_steps(self) -> TensorDict:
-        """The episode as collected steps ``[T]`` (``pixels``, ``action``, ``("next", "pixels")``,
-        ``("next", "done")``), ready for :meth:`HindsightReplayBuffer.extend`; needs the actions.
-
-        Examples:
-            >>> import torch
-            >>> ep = ExpertEpisode(torch.zeros(5, 3, 8, 8, dtype=torch.uint8), "t", "task", torch.zeros(4, 2))
-            >>> steps = ep.as_steps()
-            >>> steps.shape, steps["next", "done"].flatten().tolist()
-            (torch.Size([4]), [False, False, False, True])
-        """
-        if self.actions is None:
-            raise ValueError(f"this {self.task} episode has no actions: record it with keep_actions=True")
-        t = self.actions.shape[0]
-        done = torch.zeros(t, 1, dtype=torch.bool)
-        done[-1] = True
-        return TensorDict(
-            {keys.PIXELS: self.frames[:-1], keys.ACTION: self.actions, "next": {keys.PIXELS: self.frames[1:], keys.DONE: done}}, [t]
-        )
-
-
-@dataclass
-class ExpertDemos:
-    """The episodes of :func:`record_expert_episodes` and how many attempts failed.
-
-    Examples:
-        >>> import torch
-        >>> ep = ExpertEpisode(torch.zeros(6, 3, 8, 8, dtype=torch.uint8), "door-open-v3", "open the door")
-        >>> demos = ExpertDemos([ep, ep], n_failed=1)
-        >>> len(demos), demos[0].task, [len(e) for e in demos]
-        (2, 'door-open-v3', [6, 6])
-    """
-
-    episodes: list[ExpertEpisode] = field(default_factory=list)
-    n_failed: int = 0
-
-    def __len__(self) -> int:
-        return len(self.episodes)
-
-    def __iter__(self) -> Iterator[ExpertEpisode]:
-        return iter(self.episodes)
-
-    def __getitem__(self, index: int) -> ExpertEpisode:
-        return self.episodes[index]
 
 
 def record_expert_episodes(
@@ -176,8 +115,6 @@ def record_expert_episodes(
         >>> len(demos), demos[0].frames.dtype, demos[0].task_text, demos[0].actions is None
         (1, torch.uint8, 'press the handle down', True)
     """
-    from torchrl_vg.envs.metaworld import make_metaworld_env
-
     if not (isinstance(n_episodes, int) and n_episodes >= 1):
         raise ValueError(f"n_episodes={n_episodes!r} must be a positive int")
     max_attempts = 2 * n_episodes + 10 if max_attempts is None else max_attempts
@@ -231,27 +168,6 @@ def record_expert_episodes(
     return demos
 
 
-def save_expert_episode(episode: ExpertEpisode, path: str | Path) -> None:
-    """Saves one episode as a compressed ``.npz`` (uint8 frames, optional float32 actions).
-
-    Examples:
-        >>> import tempfile, torch
-        >>> ep = ExpertEpisode(torch.zeros(3, 3, 8, 8, dtype=torch.uint8), "reach-v3", "reach the goal")
-        >>> with tempfile.TemporaryDirectory() as d:
-        ...     save_expert_episode(ep, f"{d}/ep.npz")
-        ...     load_expert_episodes(d)[0].frames.shape
-        torch.Size([3, 3, 8, 8])
-    """
-    arrays = {
-        "frames": episode.frames.numpy(),
-        "task": np.array(episode.task),
-        "task_text": np.array(episode.task_text),
-    }
-    if episode.actions is not None:
-        arrays["actions"] = episode.actions.numpy()
-    np.savez_compressed(path, **arrays)
-
-
 def load_expert_episodes(path: str | Path, *, task: str | None = None) -> ExpertDemos:
     """Loads the ``.npz`` episodes of a folder (optionally of one task), in file-name order.
 
@@ -273,8 +189,6 @@ def load_expert_episodes(path: str | Path, *, task: str | None = None) -> Expert
     files = sorted(folder.glob("*.npz"))
     if not files:
         raise FileNotFoundError(f"no expert episodes (*.npz) in {folder}; record them with record_expert_episodes")
-    from torchrl_vg.envs.metaworld import resolve_task  # the envs import this module
-
     wanted = None if task is None else resolve_task(task)  # door-open names door-open-v3's files
     demos, seen = ExpertDemos(), set()
     for file in files:

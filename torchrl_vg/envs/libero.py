@@ -26,7 +26,9 @@ import numpy as np
 import torch
 
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
-from torchrl_vg.envs.rendering import MujocoPixelRenderer, as_image_size
+from torchrl_vg.envs.rendering import MujocoPixelRenderer
+from torchrl_vg.expert_episode import ExpertDemos, ExpertEpisode
+from torchrl_vg.image_size import as_image_size
 
 logger = logging.getLogger(__name__)
 
@@ -247,8 +249,6 @@ def read_libero_demos(path: str | Path, *, image_key: str = "agentview_rgb", kee
         (torch.Size([5, 3, 16, 16]), torch.Size([4, 7]), 'put the red mug on the left plate')
     """
     import h5py
-
-    from torchrl_vg.data.demos import ExpertDemos, ExpertEpisode
 
     file = Path(path)
     try:

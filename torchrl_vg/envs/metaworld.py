@@ -17,7 +17,8 @@ import torch
 
 from torchrl_vg import keys
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
-from torchrl_vg.envs.rendering import MujocoPixelRenderer, as_image_size
+from torchrl_vg.envs.rendering import MujocoPixelRenderer
+from torchrl_vg.image_size import as_image_size
 
 #: Natural-language descriptions of the Meta-World v3 tasks, given to video models.
 TASK_TEXTS: dict[str, str] = {

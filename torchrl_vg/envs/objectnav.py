@@ -15,15 +15,22 @@ then turn to face the target and say done), for action-free demos and the oracle
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import math
 import os
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
+
+from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
+from torchrl_vg.expert_episode import ExpertDemos, ExpertEpisode, save_expert_episode
+from torchrl_vg.image_size import as_image_size
+from torchrl_vg.video_model import VideoModel
 
 os.environ.setdefault("PYGLET_HEADLESS", "true")  # EGL, no display; read when pyglet loads
 
@@ -229,8 +236,6 @@ def make_objectnav_gym_env(scene: str, target: str, *, image_size: int | Sequenc
         raise ValueError(f"unknown scene {scene!r}; use one of {sorted(SCENES)}")
     if target not in SCENES[scene]:
         raise ValueError(f"scene {scene!r} has no target {target!r}; its targets: {sorted(SCENES[scene])}")
-    from torchrl_vg.envs.rendering import as_image_size
-
     try:
         if _WORLD_CLASS is None:
             _WORLD_CLASS = _make_world_class()
@@ -270,8 +275,6 @@ def make_objectnav_env(
         (torch.Size([3, 3, 32, 32]), torch.int64, 'go to the red box', 4)
         >>> env.close()
     """
-    from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
-
     world = make_objectnav_gym_env(scene, target, image_size=image_size, max_episode_steps=max_episode_steps)
     wrapped = PixelTaskWrapper(
         world,
@@ -291,8 +294,6 @@ def make_objectnav_envs(scene: str, **kwargs) -> dict:
         >>> sorted(make_objectnav_envs("studio", image_size=32))
         ['go to the medkit', 'go to the office chair', 'go to the red box']
     """
-    import functools
-
     if scene not in SCENES:
         raise ValueError(f"unknown scene {scene!r}; use one of {sorted(SCENES)}")
     return {f"go to the {t}": functools.partial(make_objectnav_env, scene, t, **kwargs) for t in SCENES[scene]}
@@ -457,10 +458,6 @@ def record_objectnav_demos(
         >>> len(demos), demos[0].frames.dtype, demos[0].task_text, int(demos[0].actions[-1, 0])
         (2, torch.uint8, 'go to the medkit', 3)
     """
-    from pathlib import Path
-
-    from torchrl_vg.data.demos import ExpertDemos, ExpertEpisode, save_expert_episode
-
     world = make_objectnav_gym_env(scene, target, image_size=image_size, max_episode_steps=max_episode_steps)
     demos, attempt, limit = ExpertDemos(), 0, max_attempts or 3 * n_episodes + 10
     while len(demos) < n_episodes and attempt < limit:
@@ -481,9 +478,8 @@ def record_objectnav_demos(
     return demos
 
 
-class ObjectNavOracle:
-    """The oracle video model of navigation (it implements :class:`~torchrl_vg.video.VideoModel`'s
-    ``generate``; a plain class so that the envs package does not import the video package): :class:`ObjectNavExpert` in a copy of the scene, from the
+class ObjectNavOracle(VideoModel):
+    """The oracle video model of navigation: :class:`ObjectNavExpert` in a copy of the scene, from the
     env's ``"sim_state"``, frames spaced to its success (the ``done`` view last).
 
     Examples:
@@ -503,8 +499,6 @@ class ObjectNavOracle:
         self.last_success: list[bool] = []
 
     def generate(self, pixels: torch.Tensor, tasks: Sequence[str], *, num_frames: int | None = None, generator=None, sim_state=None) -> torch.Tensor:
-        from torchrl_vg.video.video_model import VideoModel
-
         VideoModel.check_inputs(pixels, tasks)
         if sim_state is None:
             raise ValueError("the oracle needs the env's sim_state: make the env with make_objectnav_env(..., sim_state=True)")

@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 from torchrl_vg import keys
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
 from torchrl_vg.media import write_video
-from torchrl_vg.video.video_model import VideoModel
+from torchrl_vg.video_model import VideoModel
 
 logger = logging.getLogger(__name__)
 

@@ -31,7 +31,7 @@ from torchrl.data import Bounded, TensorSpec
 from torchrl.modules.tensordict_module.actors import MultiStepActorWrapper
 
 from torchrl_vg import keys
-from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.image_size import as_image_size
 from torchrl_vg.modules.action_normalizer import ActionNormalizer, action_bounds
 from torchrl_vg.modules.conditional_unet1d import ConditionalUnet1D
 from torchrl_vg.modules.image_encoder import ImageEncoder

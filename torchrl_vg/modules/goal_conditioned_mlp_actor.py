@@ -17,7 +17,7 @@ from torch import nn
 from torchrl.data import Bounded, Categorical, OneHot, TensorSpec
 
 from torchrl_vg import keys
-from torchrl_vg.envs.rendering import as_image_size
+from torchrl_vg.image_size import as_image_size
 from torchrl_vg.modules.action_normalizer import ActionNormalizer, action_bounds
 from torchrl_vg.modules.image_encoder import ENCODERS, ImageEncoder
 

@@ -7,6 +7,6 @@ from torchrl_vg.video.oracle import OracleVideoModel
 from torchrl_vg.video.resized import ResizedVideoModel
 from torchrl_vg.video.retrieval_edit import RetrievalEditVideoModel
 from torchrl_vg.video.text import CLIPTextEncoder, MiniLMTextEncoder
-from torchrl_vg.video.video_model import VideoModel
+from torchrl_vg.video_model import VideoModel
 
 __all__ = ["AVDCUnet", "AVDCUnetConfig", "AVDCVideoModel", "CLIPTextEncoder", "MiniLMTextEncoder", "NearestDemoVideoModel", "OracleVideoModel", "ResizedVideoModel", "RetrievalEditVideoModel", "VideoModel"]

@@ -22,10 +22,11 @@ import torch
 from diffusers import DDIMScheduler, DDPMScheduler
 from torch import nn
 
-from torchrl_vg.envs.rendering import as_image_size
 from torchrl_vg.acceleration import autocast, resolve_autocast_dtype
+from torchrl_vg.image_size import as_image_size
 from torchrl_vg.video.avdc_unet import AVDCUnet, AVDCUnetConfig
-from torchrl_vg.video.video_model import VideoModel
+from torchrl_vg.video.text import MiniLMTextEncoder
+from torchrl_vg.video_model import VideoModel
 
 logger = logging.getLogger(__name__)
 
@@ -229,8 +230,6 @@ class AVDCVideoModel(nn.Module, VideoModel):
                     f"this model needs {self.net.config.text_dim}-d text embeddings: pass text_encoder= "
                     "(CLIPTextEncoder(path) for the avdc preset)"
                 )
-            from torchrl_vg.video.text import MiniLMTextEncoder
-
             self.text_encoder = MiniLMTextEncoder()
         emb = self.text_encoder(list(tasks)).to(self.loss_weight.device)
         if emb.ndim != 3 or emb.shape[-1] != self.net.config.text_dim:

@@ -2,7 +2,7 @@
 
 A non-parametric video model of the same action-free demos the diffusion model trains on: for a start
 frame it finds the most similar frame of any demo of the task (pixel distance at a low resolution)
-and returns that demo's frames from there to its success, spaced as :func:`episode_keyframes` spaces a
+and returns that demo's frames from there to its success, spaced as :func:`~torchrl_vg.expert_episode.episode_keyframes` spaces a
 training clip. Its plans are real frames, sharp, and of the nearest layout seen, never of the start's
 own: it sits between the oracle (the exact layout, from the simulator) and a generative model (any
 layout, blurred by too little training), and needs no training. Use it to check that a task can be
@@ -19,9 +19,8 @@ from collections.abc import Iterable, Sequence
 import torch
 import torch.nn.functional as F
 
-from torchrl_vg.data.demos import ExpertEpisode
-from torchrl_vg.video.training import episode_keyframes
-from torchrl_vg.video.video_model import VideoModel
+from torchrl_vg.expert_episode import ExpertEpisode, episode_keyframes
+from torchrl_vg.video_model import VideoModel
 
 
 def _keys(frames: torch.Tensor, key_size: int) -> torch.Tensor:

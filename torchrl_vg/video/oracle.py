@@ -16,7 +16,7 @@ import torch
 
 from torchrl_vg import keys
 from torchrl_vg.envs.metaworld import TASK_TEXTS, make_metaworld_gym_env, resolve_task, set_sim_state
-from torchrl_vg.video.video_model import VideoModel
+from torchrl_vg.video_model import VideoModel
 
 logger = logging.getLogger(__name__)
 _TEXT_TO_TASK = {text: name for name, text in TASK_TEXTS.items()}

@@ -15,8 +15,8 @@ from collections.abc import Sequence
 import torch
 import torch.nn.functional as F
 
-from torchrl_vg.envs.rendering import as_image_size
-from torchrl_vg.video.video_model import VideoModel
+from torchrl_vg.image_size import as_image_size
+from torchrl_vg.video_model import VideoModel
 
 
 def resize_frames(frames: torch.Tensor, size: int | Sequence[int]) -> torch.Tensor:

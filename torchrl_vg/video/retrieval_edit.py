@@ -25,7 +25,7 @@ import torch
 
 from torchrl_vg.video.avdc_video_model import AVDCVideoModel
 from torchrl_vg.video.nearest_demo import NearestDemoVideoModel
-from torchrl_vg.video.video_model import VideoModel
+from torchrl_vg.video_model import VideoModel
 
 
 class RetrievalEditVideoModel(VideoModel):

@@ -20,11 +20,13 @@ import torch
 import torch.nn.functional as F
 from tqdm.auto import tqdm
 
-from torchrl_vg.data.demos import ExpertEpisode
+from torchrl_vg.expert_episode import ExpertEpisode, episode_keyframes
+from torchrl_vg.image_size import as_image_size
 from torchrl_vg.media import save_image_grid
 from torchrl_vg.modules.ema import PolicyEMA
 from torchrl_vg.video.avdc_unet import AVDCUnetConfig
 from torchrl_vg.video.avdc_video_model import AVDCVideoModel
+from torchrl_vg.video.nearest_demo import NearestDemoVideoModel
 
 logger = logging.getLogger(__name__)
 
@@ -95,8 +97,6 @@ class LeaveOneOutPlans:
     """
 
     def __init__(self, episodes: Sequence[ExpertEpisode], num_frames: int) -> None:
-        from torchrl_vg.video.nearest_demo import NearestDemoVideoModel  # it imports this module
-
         counts = collections.Counter(ep.task_text for ep in episodes)
         if not counts or min(counts.values()) < 2:
             raise ValueError(
@@ -118,19 +118,6 @@ class LeaveOneOutPlans:
                 self._matches[row] = match
         self.last_match = [self._matches[i] for i in index]
         return torch.stack([episode_keyframes(self.episodes[e], self.num_frames, s)[1:] for e, s in self.last_match])
-
-
-def episode_keyframes(episode: ExpertEpisode, num_frames: int, start: int = 0) -> torch.Tensor:
-    """Frame ``start`` of ``episode`` and ``num_frames`` frames spaced uniformly from it to the last
-    (the success frame): uint8 ``[num_frames + 1, 3, H, W]``, a start frame and its real plan.
-
-    Examples:
-        >>> import torch
-        >>> ep = ExpertEpisode(torch.arange(9, dtype=torch.uint8).view(9, 1, 1, 1).expand(9, 3, 2, 2).contiguous(), "t", "task")
-        >>> episode_keyframes(ep, 4)[:, 0, 0, 0].tolist()
-        [0, 2, 4, 6, 8]
-    """
-    return episode.frames[torch.linspace(start, episode.frames.shape[0] - 1, num_frames + 1).round().long()]
 
 
 def train_video_model(
@@ -411,8 +398,6 @@ def check_video_model(video_model, image_size, *, name: str, text_fix: str) -> N
         ...
         ValueError: the video model plans (8, 8) frames but env.image_size=16: give env.image_size=8 (or preset=...) or a video model of that size
     """
-    from torchrl_vg.envs.rendering import as_image_size
-
     inner = getattr(video_model, "model", video_model)  # an edit or resize wrapper's diffusion model
     size = getattr(video_model, "image_size", getattr(inner, "image_size", None))  # a resize wrapper plans at its own
     if size is not None and as_image_size(size) != as_image_size(image_size):
