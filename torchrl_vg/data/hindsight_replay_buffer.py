@@ -16,8 +16,8 @@ An episode of T steps is stored as its T + 1 observations; the action stored wit
 is a ``ReplayBuffer`` over the index storage, whose ``SliceSampler`` draws slices of ``h + 1``
 consecutive frames of one episode (``strict_length``: shorter episodes are never drawn) and whose
 :class:`EpisodeWriter` writes whole episodes; the pools are the members of a ``ReplayBufferEnsemble``:
-one generator seeds them all (``set_rng``), its ``SamplerEnsemble`` draws which pool serves each
-slice, its ``dumps``/``loads`` checkpoint them.
+one generator seeds every part (``set_rng``), its ``dumps``/``loads`` checkpoint them. Which pool
+serves each slice is a binomial draw of ours (``HindsightReplayBuffer._draw_slices`` says why).
 
 Why two storages: ``SliceSampler.sample`` reads every key of its storage at the sampled indices,
 which on the pixel storage would copy ``h + 1`` images per slice (~100 ms a batch at 128x128)
@@ -419,34 +419,35 @@ class HindsightReplayBuffer:
             raise RuntimeError(
                 f"no episode to sample: episodes need at least horizon + 1 = {self.horizon + 1} frames; stats: {self.stats()}"
             )
-        slices = self._draw_slices(n, sampleable)
-        parts = [self._relabel(name, slots) for name, slots in slices.items() if slots.shape[0]]
+        parts = [self._relabel(name, slots) for name, slots in self._draw_slices(n, sampleable).items()]
         return torch.cat(parts) if len(parts) > 1 else parts[0]
 
     def _draw_slices(self, n: int, sampleable: dict[str, bool]) -> dict[str, torch.Tensor]:
-        """The slots ``[k, h + 1]`` of the slices each pool serves."""
-        width = self.horizon + 1
-        if len(self.pools) == 1:
-            # The pool's own SliceSampler: the ensemble's per-slice draw below costs ~0.8 ms a batch
-            # (64 slices), which one pool does not need.
-            member = self._members["all"]
-            flat, _ = member.sampler.sample(member.storage, n * width)
-            return {"all": flat[0].view(n, width)}
-        # TorchRL's SamplerEnsemble: each slice's pool drawn with probability p (a multinomial over
-        # the batch), then one SliceSampler call per pool. When one pool has nothing to sample, the
-        # other serves the whole batch.
-        mix = self.replay.sampler
-        mix.p = [self.random_fraction, 1 - self.random_fraction] if all(sampleable.values()) else [float(v) for v in sampleable.values()]
-        mix.num_buffer_sampled = n
-        drawn, _ = mix.sample(self.replay.storage, n * width)
-        slots, pool_ids = drawn.get("index").view(n, width), drawn.get("buffer_ids")
-        return {name: slots[pool_ids == i] for i, name in enumerate(self.pools)}
+        """The slots ``[k, h + 1]`` of the slices each pool serves, drawn by the pool's SliceSampler."""
+        counts = {"all": n}
+        if len(self.pools) == 2:
+            # Not TorchRL's SamplerEnsemble.sample: a pool per slice needs num_buffer_sampled = batch
+            # size, and its per-slice bookkeeping took 1.9 ms a batch of 64 against 0.9 ms for the
+            # two SliceSampler calls (two pools at 128x128: 18.96 vs 17.35 ms a sample, 1.09x; at 16x16
+            # 2.95 vs 1.90 ms). This binomial draw keeps the same seed's batches those of before.
+            n_random = int(torch.binomial(torch.tensor(float(n)), torch.tensor(self.random_fraction), generator=self.generator))
+            counts = {"random": n_random, "video": n - n_random}
+            if not all(sampleable.values()):  # the other pool serves the whole batch
+                counts = {name: n if sampleable[name] else 0 for name in counts}
+        slices = {}
+        for name, count in counts.items():
+            if count:
+                member = self._members[name]
+                flat, _ = member.sampler.sample(member.storage, count * (self.horizon + 1))
+                slices[name] = flat[0].view(count, self.horizon + 1)
+        return slices
 
     def _relabel(self, pool: str, slots: torch.Tensor) -> TensorDict:
         """Start frame, goal frame h steps later, the h actions between: only 2 frames read per slice.
 
-        Not ``ReplayBufferEnsemble.sample``: it reads each slice from its member storage one by one
-        (64 reads a batch), 11.2 ms a batch against 1.6 ms for the SamplerEnsemble's draw alone.
+        Not ``ReplayBufferEnsemble.sample``: it reads each slice's index rows from its member storage
+        one by one, 11.2 ms a batch of 64 (two pools, the index storages alone) against 1.6 ms for its
+        SamplerEnsemble's draw.
         """
         writer = self.pools[pool]
         index = writer.index[:]
