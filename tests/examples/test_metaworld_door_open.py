@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from torchrl_vg.experiment import load_run_config, save_config
+
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.metaworld
 
@@ -102,7 +104,7 @@ def test_example_rejects_bad_words(tmp_path):
     with pytest.raises(FileExistsError, match="already holds a run: add resume=true"):
         example.main(["preset=smoke", f"out_dir={tmp_path}"])
     # a resumed run keeps what its weights were built for; door-open and door-open-v3 are the same task
-    example.save_config(example.load_experiment_config(example.CONFIG, ["preset=smoke"], shorthands=example.SHORTHANDS), tmp_path / "config.json")
+    save_config(load_run_config(example.CONFIG, ["preset=smoke"]), tmp_path / "config.json")
     with pytest.raises(ValueError, match="task=handle-press-v3 differs from the run's own door-open-v3"):
         example.main(["task=handle-press", "resume=true", f"out_dir={tmp_path}"])
     with pytest.raises(ValueError, match=r"env.image_size=64 differs from the run's own 32"):

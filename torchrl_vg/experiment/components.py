@@ -1,0 +1,177 @@
+"""Every part of a run of Algorithm 1, built from its config's sections (``env``, ``video``, ``policy``, ``explore``,
+``buffer``, ``train``, ``eval``, ``log``), each by the torchrl_vg component its section names.
+
+=============  ====================================================================================
+part           built by
+=============  ====================================================================================
+envs           :func:`~torchrl_vg.envs.make_metaworld_env`, one factory per episode kind: ``random``
+               (``env.max_episode_steps``), ``video`` (a whole plan) and ``eval``
+video_model    :func:`~torchrl_vg.experiment.make_video_model` (frozen)
+policy         :func:`~torchrl_vg.experiment.make_policy` (actor, loss, EMA, env policy)
+buffer         :class:`~torchrl_vg.data.HindsightReplayBuffer` (a random and a video-guided pool)
+collector      :class:`~torchrl_vg.collectors.VideoGuidedCollector` (the paper's schedule)
+trainer        :class:`~torchrl_vg.trainers.VideoGuidedTrainer`, evaluating with
+               :func:`~torchrl_vg.evaluation.evaluate_tasks` into ``eval/iter_<iteration>/``
+=============  ====================================================================================
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torchrl.envs import EnvBase
+
+from torchrl_vg.collectors import VideoGuidedCollector
+from torchrl_vg.data import HindsightReplayBuffer
+from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.evaluation import evaluate_tasks
+from torchrl_vg.experiment.policy import Policy, make_policy
+from torchrl_vg.experiment.video_models import make_video_model
+from torchrl_vg.trainers import VideoGuidedTrainer
+from torchrl_vg.video import VideoModel
+from torchrl_vg.video.training import check_video_model
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class Experiment:
+    """The parts of a run (see the module's table); :meth:`evaluate_into` scores a policy as the trainer's evaluations do.
+
+    Examples:
+        See :func:`make_experiment`.
+    """
+
+    cfg: dict[str, Any]
+    task_text: str
+    envs: dict[str, Callable[[], EnvBase]]
+    video_model: VideoModel
+    policy: Policy
+    buffer: HindsightReplayBuffer
+    collector: VideoGuidedCollector
+    trainer: VideoGuidedTrainer
+
+    def evaluate_into(self, policy, folder: str | Path) -> dict:
+        """The ``eval`` section's evaluation of ``policy`` on fixed new layouts, its videos and ``eval.json`` in ``folder``.
+        See :func:`make_experiment`."""
+        e = self.cfg["eval"]
+        return evaluate_tasks(policy, {self.task_text: self.envs["eval"]}, self.video_model, n_episodes=e["n_episodes"],
+                              max_steps=e["max_episode_steps"], seed=e["seed"], steps_per_subgoal=steps_per_subgoal(e["steps_per_subgoal"]),
+                              n_videos=e["n_videos"], out_dir=folder)
+
+
+def steps_per_subgoal(value) -> int | tuple[int, int]:
+    """A config's env steps per plan frame: an int, or a ``[low, high]`` range (a tuple).
+
+    Examples:
+        >>> steps_per_subgoal([32, 48]), steps_per_subgoal(40)
+        ((32, 48), 40)
+    """
+    return tuple(value) if isinstance(value, list) else value
+
+
+def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu") -> Experiment:
+    """Builds every part of a run from a checked config (:func:`~torchrl_vg.experiment.load_run_config`), seeded by
+    ``run.seed``, in the order that fixes what a seed gives: envs, video model, policy, buffer, collector, trainer.
+    The policy and a diffusion video model live on ``device``; the trainer writes to ``run.out_dir``.
+
+    Examples:
+        >>> import tempfile, torchrl_vg
+        >>> from torchrl_vg.experiment import load_run_config
+        >>> config = Path(torchrl_vg.__file__).parents[1] / "configs" / "metaworld_door_open.yaml"  # the main example's
+        >>> words = ["preset=smoke", "explore.n_random_init=1", "train.warm_start_steps=1", "train.iterations=2", "train.eval_every=2",
+        ...          "eval.n_episodes=1", "eval.n_videos=0"]
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     x = make_experiment(load_run_config(config, [*words, f"out_dir={d}"]))
+        ...     history = x.trainer.train()  # bootstrap, warm start, Algorithm 1, evaluations
+        ...     x.collector.shutdown()
+        >>> x.task_text, x.trainer.step, [h["iteration"] for h in history], type(x.policy.actor).__name__
+        ('open the door', 3, [0, 2], 'ChunkedDiffusionActor')
+    """
+    run, env, ex, e, p = cfg["run"], cfg["env"], cfg["explore"], cfg["eval"], cfg["policy"]
+    out, seed = Path(run["out_dir"]), run["seed"]
+    torch.manual_seed(seed)
+    # the env of each episode kind: random episodes last env.max_episode_steps; video-guided and evaluation episodes
+    # follow a whole plan, so they are longer (the oracle plans in a copy of the simulator: it needs its state)
+    oracle = cfg["video"]["model"] == "oracle"
+    envs = {
+        mode: functools.partial(make_metaworld_env, env["task"], image_size=env["image_size"], camera=env["camera"],
+                                max_episode_steps=steps, sim_state=oracle, state="full" if oracle else None)
+        for mode, steps in (("random", env["max_episode_steps"]), ("video", ex["video_episode_steps"]), ("eval", e["max_episode_steps"]))
+    }
+    probe = envs["random"]()
+    task_text, action_spec = probe.task_text, probe.action_spec
+    probe.close()
+
+    tic = time.perf_counter()
+    video_model = make_video_model(cfg, device)
+    check_video_model(video_model, env["image_size"], name=f"video={cfg['video']['model']}",
+                      text_fix="set video.text_encoder=<the folder of the CLIP text model it was trained with>")
+    logger.info("video model ready (%.0f s): %s", time.perf_counter() - tic, type(video_model).__name__)
+
+    policy = make_policy(action_spec, image_size=env["image_size"], device=device, **p)
+    logger.info("policy: %s, %.1fM parameters, goal size %s, goal augmentation %s", p["kind"], sum(q.numel() for q in policy.actor.parameters()) / 1e6,
+                p["goal_size"] or env["image_size"], policy.loss.goal_augment or "none")
+
+    b, tr = cfg["buffer"], cfg["train"]
+    buffer = HindsightReplayBuffer(
+        {"random": b["capacity"], "video": b["capacity"]}, horizon=p["horizon"], batch_size=tr["batch_size"], storage=b["storage"],
+        path=out / "replay_memmap", random_fraction=b["random_fraction"],
+        max_episode_steps={"random": env["max_episode_steps"], "video": ex["video_episode_steps"]}, seed=seed,
+    )
+    collector = VideoGuidedCollector(
+        {task_text: envs["random"]}, video_model, policy.env_policy, buffer, make_video_envs={task_text: envs["video"]},
+        episode_steps=env["max_episode_steps"], video_episode_steps=ex["video_episode_steps"],
+        n_random_init=ex["n_random_init"], n_random_extra=ex["n_random_extra"], random_every=ex["random_every"], video_every=ex["video_every"],
+        random_policy_kwargs={"chunk_len": ex["chunk_len"], "sigma": ex["sigma"], "gripper_dims": tuple(ex["gripper_dims"])},
+        steps_per_subgoal=steps_per_subgoal(ex["steps_per_subgoal"]), seed=seed,
+    )
+    experiment = Experiment(cfg, task_text, envs, video_model, policy, buffer, collector, trainer=None)
+
+    def evaluate_fn(acting, iteration: int) -> dict:
+        return experiment.evaluate_into(acting, out / "eval" / f"iter_{iteration:06d}")
+
+    experiment.trainer = VideoGuidedTrainer(
+        policy.loss, collector, buffer, policy.ema, env_policy=policy.env_policy, warm_start_steps=tr["warm_start_steps"],
+        iterations=tr["iterations"], lr=tr["lr"], grad_clip=tr["grad_clip"], evaluate_fn=evaluate_fn, eval_every=tr["eval_every"],
+        ckpt_every=tr["ckpt_every"], out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"],
+        time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"], precision=tr["precision"],
+    )
+    return experiment
+
+
+def make_loggers(cfg: dict[str, Any], out: str | Path) -> list:
+    """TorchRL loggers of the ``log`` section into ``out/logs``: CSV (no setup) and wandb (offline unless
+    ``log.wandb_mode=online``; when wandb is missing or unusable, a warning and CSV alone).
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     [type(lg).__name__ for lg in make_loggers({"log": {"backends": ["csv"], "wandb_mode": "offline"}}, d)]
+        ['CSVLogger']
+    """
+    from torchrl.record.loggers import CSVLogger
+
+    loggers, name, out = [], "train", Path(out)
+    for backend in cfg["log"]["backends"]:
+        if backend == "csv":
+            loggers.append(CSVLogger(name, log_dir=str(out / "logs")))
+        elif backend == "wandb":
+            try:
+                from torchrl.record.loggers import WandbLogger
+
+                loggers.append(WandbLogger(name, offline=cfg["log"]["wandb_mode"] != "online", save_dir=str(out / "logs"),
+                                           project=cfg["log"]["wandb_project"], config=cfg))
+            except Exception as err:  # noqa: BLE001 - wandb missing or unusable: CSV still logs everything
+                logger.warning("wandb logging is off (%s: %s); the CSV logger keeps the scalars", type(err).__name__, err)
+        else:
+            raise ValueError(f"log.backends has {backend!r}; use csv and/or wandb")
+    return loggers
+

@@ -1,0 +1,97 @@
+"""The policy of a run or a baseline, built once: the network trained, its loss, its EMA and the policy acting in envs."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+from torchrl.data import TensorSpec
+from torchrl.objectives.common import LossModule
+
+from torchrl_vg.modules import PRESETS, ChunkedDiffusionActor, GoalAugmentation, GoalConditionedMLPActor, PolicyEMA
+from torchrl_vg.modules.goal_augmentation import parse_goal_augment
+from torchrl_vg.objectives import ChunkedDiffusionLoss, GoalConditionedBCLoss
+
+#: the policy kinds: the goal-conditioned chunked diffusion policy, or a single-action MLP
+POLICY_KINDS = ("diffusion", "mlp")
+
+
+@dataclass
+class Policy:
+    """A policy's pieces: ``actor`` (the network trained), its ``loss``, its ``ema`` and ``env_policy`` (the EMA
+    weights acting in envs: 8 actions of each 16-action chunk for the diffusion actor).
+
+    Examples:
+        >>> from torchrl.data import Bounded
+        >>> p = make_policy(Bounded(-1.0, 1.0, shape=(4,)), kind="mlp", image_size=16)
+        >>> type(p.actor).__name__, type(p.loss).__name__, p.env_policy is p.ema.module
+        ('GoalConditionedMLPActor', 'GoalConditionedBCLoss', True)
+    """
+
+    actor: nn.Module
+    loss: LossModule
+    ema: PolicyEMA
+    env_policy: TensorDictModuleBase
+
+
+def make_policy(
+    action_spec: TensorSpec,
+    *,
+    image_size: int | Sequence[int],
+    kind: str = "diffusion",
+    preset: str = "small",
+    horizon: int = 16,
+    n_action_steps: int = 8,
+    num_inference_steps: int = 8,
+    goal_size: int | None = None,
+    goal_augment: str | None = "none",
+    goal_augment_p: float = 0.5,
+    goal_conditioned: bool = True,
+    device: torch.device | str = "cpu",
+) -> Policy:
+    """Builds a policy: its keywords are the ``policy`` section of the configs (``make_policy(spec, image_size=64,
+    **cfg["policy"])``).
+
+    Args:
+        action_spec: the env's (bounded) action spec.
+
+    Keyword Args:
+        image_size: the env's image size.
+        kind: ``"diffusion"`` (:class:`~torchrl_vg.modules.ChunkedDiffusionActor` with
+            :class:`~torchrl_vg.objectives.ChunkedDiffusionLoss`) or ``"mlp"`` (the single-action
+            :class:`~torchrl_vg.modules.GoalConditionedMLPActor` with its BC loss).
+        preset: ``"paper"`` (ResNet18 encoders, the paper's sizes) or ``"small"`` (a CPU).
+        horizon, n_action_steps, num_inference_steps: the diffusion actor's chunk (predicted, executed) and DDIM steps.
+        goal_size: the diffusion actor's goal encoder sees the goal averaged down to this size (``None``: the paper).
+        goal_augment, goal_augment_p: training goals corrupted by :class:`~torchrl_vg.modules.GoalAugmentation`
+            (``"shift+blur+noise"``, ...; ``"none"``: the paper) with this probability.
+        goal_conditioned: ``False`` for the baselines without goals (BC, DP BC).
+        device: where the networks live.
+
+    Examples:
+        >>> from torchrl.data import Bounded
+        >>> p = make_policy(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, goal_size=16, goal_augment="shift+noise")
+        >>> type(p.actor).__name__, type(p.env_policy).__name__, p.actor.n_action_steps
+        ('ChunkedDiffusionActor', 'ChunkExecutor', 8)
+    """
+    if kind not in POLICY_KINDS:
+        raise ValueError(f"policy.kind={kind!r} must be 'diffusion' or 'mlp'")
+    if preset not in PRESETS:
+        raise ValueError(f"policy.preset={preset!r} is unknown; use one of {sorted(PRESETS)}")
+    if kind == "mlp" and goal_size is not None:
+        raise ValueError(f"policy.goal_size={goal_size} is an option of the diffusion actor: use policy.kind=diffusion or goal_size=null")
+    augment = GoalAugmentation(goal_augment, p=goal_augment_p) if parse_goal_augment(goal_augment) else None
+    if kind == "diffusion":
+        actor = ChunkedDiffusionActor(action_spec, image_size=image_size, horizon=horizon, n_action_steps=n_action_steps, preset=preset,
+                                      num_inference_steps=num_inference_steps, goal_conditioned=goal_conditioned, goal_size=goal_size).to(device)
+        loss = ChunkedDiffusionLoss(actor, goal_augment=augment)
+        ema = PolicyEMA(actor)
+        return Policy(actor, loss, ema, ema.module.as_multistep())
+    encoder = "resnet18" if preset == "paper" else "small"
+    actor = GoalConditionedMLPActor(action_spec, image_size=image_size, encoder=encoder, goal_conditioned=goal_conditioned).to(device)
+    loss = GoalConditionedBCLoss(actor, goal_augment=augment)
+    ema = PolicyEMA(actor)
+    return Policy(actor, loss, ema, ema.module)

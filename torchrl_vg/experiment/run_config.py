@@ -1,0 +1,127 @@
+"""The config of a run of the main example: its words, a resumed run's own ``config.json``, the checks.
+
+A run is configured by a flat YAML file (``configs/metaworld_door_open.yaml``), its presets and
+ablations, and ``section.key=value`` words (see :func:`torchrl_vg.config.load_experiment_config`).
+A resumed or re-scored run (``resume=true`` / ``eval_only=true``) starts from the ``config.json`` it
+was started with and refuses words that change what its checkpoint was built for
+(:data:`FIXED_ON_RESUME`). Every value that would fail late (after demos, a video model or hours of
+training) is checked here, with the fix in the message.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchrl_vg.config import load_experiment_config
+from torchrl_vg.envs import resolve_task
+from torchrl_vg.modules import PRESETS
+
+#: what a checkpoint's weights were built for: a resumed or re-scored run refuses words that change them
+FIXED_ON_RESUME = ("env.image_size", "env.camera", "policy.kind", "policy.preset", "policy.horizon", "policy.goal_size")
+#: the short command-line words and the keys they set
+SHORTHANDS = {
+    "preset": "run.preset",
+    "ablation": "run.ablation",
+    "video": "video.model",
+    "task": "env.task",
+    "out_dir": "run.out_dir",
+    "resume": "run.resume",
+    "eval_only": "run.eval_only",
+    "device": "run.device",
+    "seed": "run.seed",
+}
+VIDEO_CHOICES = ("trained", "oracle", "nearest")
+
+
+def default_preset() -> str:
+    """The preset of ``preset=auto``: ``paper`` where CUDA is available, ``small`` otherwise.
+
+    Examples:
+        >>> default_preset() in ("paper", "small")
+        True
+    """
+    return "paper" if torch.cuda.is_available() else "small"
+
+
+def load_run_config(path: str | Path, argv: Sequence[str] = (), *, choose_preset: Callable[[], str] = default_preset) -> dict[str, Any]:
+    """The checked config of a run: the YAML at ``path``, its preset and ablation, then the words ``argv``
+    (a resumed or re-scored run: its own ``config.json`` in ``run.out_dir``, then the words). ``env.task``
+    comes back resolved (``door-open`` -> ``door-open-v3``), one name for the caches and the demos' files.
+
+    Raises:
+        ValueError: an unknown word, key, preset, task, video model or logging mode, or a word that
+            changes a resumed run's task or one of :data:`FIXED_ON_RESUME`.
+
+    Examples:
+        >>> import tempfile, torchrl_vg
+        >>> config = Path(torchrl_vg.__file__).parents[1] / "configs" / "metaworld_door_open.yaml"  # the main example's
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     cfg = load_run_config(config, ["preset=smoke", "task=door-open", f"out_dir={d}"])
+        ...     save_config(cfg, Path(d) / "config.json")
+        ...     again = load_run_config(config, ["resume=true", f"out_dir={d}"])  # the run's own config.json, then the words
+        ...     try:
+        ...         load_run_config(config, ["resume=true", "policy.preset=paper", f"out_dir={d}"])
+        ...     except ValueError as err:
+        ...         print(err)
+        policy.preset='paper' differs from the run's own 'small' (in its config.json): its checkpoint was built with that; drop the word or use another out_dir
+        >>> cfg["env"]["task"], again["run"]["preset"], again["run"]["resume"]
+        ('door-open-v3', 'smoke', True)
+    """
+    cfg = load_experiment_config(path, argv, shorthands=SHORTHANDS, choose_preset=choose_preset)
+    saved = Path(cfg["run"]["out_dir"]) / "config.json"
+    own = json.loads(saved.read_text()) if (cfg["run"]["resume"] or cfg["run"]["eval_only"]) and saved.is_file() else None
+    if own is not None:
+        # a resumed or re-scored run keeps the config it was started with; this command line's words go on top
+        cfg = load_experiment_config(path, argv, shorthands=SHORTHANDS, choose_preset=choose_preset, saved=own, fixed=FIXED_ON_RESUME)
+    check_run_config(cfg, own)
+    return cfg
+
+
+def check_run_config(cfg: dict[str, Any], own: Mapping[str, Any] | None = None) -> None:
+    """Resolves ``cfg["env"]["task"]`` in place and checks the values that would fail late; ``own`` is a resumed
+    run's saved config (its task must be the same).
+
+    Examples:
+        >>> cfg = {"env": {"task": "door-open"}, "video": {"model": "orcale"}, "policy": {"preset": "small"}, "log": {"wandb_mode": "offline"}}
+        >>> try:
+        ...     check_run_config(cfg)
+        ... except ValueError as err:
+        ...     print(str(err)[:45])
+        video='orcale' is neither a choice nor a file
+        >>> cfg["env"]["task"]
+        'door-open-v3'
+    """
+    env = cfg["env"]
+    try:
+        env["task"] = resolve_task(env["task"])
+    except ValueError:
+        raise ValueError(f"task={env['task']!r} is not a Meta-World v3 task; e.g. door-open-v3, handle-press-v3") from None
+    if own is not None and env["task"] != resolve_task(own["env"]["task"]):  # compared once both names are resolved (door-open = door-open-v3)
+        raise ValueError(f"task={env['task']} differs from the run's own {own['env']['task']} (in its config.json); drop the word or use another out_dir")
+    choice = str(cfg["video"]["model"])
+    if choice not in VIDEO_CHOICES and not choice.startswith(("nearest:", "avdc:")) and not Path(choice).is_file():
+        raise ValueError(f"video={choice!r} is neither a choice nor a file: use trained | oracle | nearest[:<demo dir>] | "
+                         "avdc:<model-24.pt> | <a checkpoint of examples/train_video_model.py>")
+    if cfg["policy"]["preset"] not in PRESETS:
+        raise ValueError(f"policy.preset={cfg['policy']['preset']!r} is unknown; use one of {sorted(PRESETS)}")
+    if cfg["log"]["wandb_mode"] not in ("offline", "online"):
+        raise ValueError(f"log.wandb_mode={cfg['log']['wandb_mode']!r} must be offline or online (drop wandb from log.backends to turn it off)")
+
+
+def save_config(cfg: Mapping[str, Any], path: str | Path) -> None:
+    """Writes a run's ``config.json``, without the one-call words (resume, eval_only) that a later call gives again.
+
+    Examples:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     save_config({"run": {"resume": True, "eval_only": False, "seed": 1}}, Path(d) / "config.json")
+        ...     json.loads((Path(d) / "config.json").read_text())
+        {'run': {'resume': False, 'eval_only': False, 'seed': 1}}
+    """
+    Path(path).write_text(json.dumps({**cfg, "run": {**cfg["run"], "resume": False, "eval_only": False}}, indent=2))
+

@@ -1,0 +1,199 @@
+"""The video model a run's config asks for (``video.*``), and the cache of the ones trained here.
+
+``video.model`` is ``trained`` (an AVDC-style diffusion model trained on the task's action-free demos,
+kept in ``video.cache_dir`` under a folder named after its options and reused by later runs), a
+checkpoint, ``avdc:<model-24.pt>`` (AVDC's release), ``oracle`` (the scripted expert) or
+``nearest[:<demo dir>]`` (retrieval from demos). ``video.edit`` / ``reference_plan`` models edit the
+retrieved plan; ``video.model_size`` plans at a size of its own (:class:`~torchrl_vg.video.ResizedVideoModel`).
+A trained model's folder holds ``trained.json`` (its options) once its budget is used: a later run
+with other options is refused, naming the words that reuse it; an unfinished one trains on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchrl_vg.acceleration import resolve_compile
+from torchrl_vg.experiment.demo_cache import demo_episodes
+from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
+from torchrl_vg.video.avdc_video_model import preset_config
+from torchrl_vg.video.resized import ResizedVideoModel, resize_frames
+from torchrl_vg.video.text import make_text_encoder
+from torchrl_vg.video.training import load_video_model, train_video_model
+
+logger = logging.getLogger(__name__)
+
+
+def own_size(cfg: dict[str, Any]) -> int | None:
+    """``video.model_size`` when the video model plans at a size of its own (not the env's), else ``None``.
+
+    Examples:
+        >>> own_size({"video": {"model_size": 32}, "env": {"image_size": 64}}), own_size({"video": {"model_size": 64}, "env": {"image_size": 64}})
+        (32, None)
+    """
+    size = cfg["video"]["model_size"]
+    return None if size in (None, cfg["env"]["image_size"]) else size
+
+
+def trained_video_dir(cfg: dict[str, Any]) -> Path:
+    """The cache folder of the video model ``video=trained`` trains (its options are in the name).
+
+    Examples:
+        >>> v = {"cache_dir": "runs/video_models", "preset": "small_p2", "residual": True, "prediction_type": "sample",
+        ...      "reference_plan": False, "first_frame_prob": 0.5, "text_encoder": "minilm", "minutes": 60, "model_size": 32}
+        >>> trained_video_dir({"video": v, "env": {"task": "door-open-v3", "image_size": 64}}).as_posix()
+        'runs/video_models/door-open-v3_small_p2_residual_x0_first0.5_64px_at32_60min'
+    """
+    v, env = cfg["video"], cfg["env"]
+    options = (f"{'_residual' * bool(v['residual'])}{'_x0' * (v['prediction_type'] == 'sample')}{'_ref' * bool(v['reference_plan'])}"
+               f"{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}{'_clip' * (v['text_encoder'] != 'minilm')}")
+    at = f"_at{own_size(cfg)}" if own_size(cfg) else ""  # trained at its own size
+    return Path(v["cache_dir"]) / f"{env['task']}_{v['preset']}{options}_{env['image_size']}px{at}_{v['minutes']}min"
+
+
+def nearest_demo_dir(cfg: dict[str, Any]) -> Path:
+    """Where ``video=nearest`` and ``video.edit`` find (or first record) their demos: ``nearest:<dir>``,
+    else ``video.edit_demos``, else the demos a trained model was trained on, else the task's cache.
+
+    Examples:
+        >>> v = {"model": "nearest", "edit_demos": None, "cache_dir": "runs/video_models"}
+        >>> nearest_demo_dir({"video": v, "env": {"task": "door-open-v3", "image_size": 64}}).as_posix()
+        'runs/video_models/door-open-v3_demos_64px'
+        >>> nearest_demo_dir({"video": {**v, "model": "nearest:my/demos"}, "env": {}}).as_posix()
+        'my/demos'
+    """
+    v, env = cfg["video"], cfg["env"]
+    choice = str(v["model"])
+    if choice.startswith("nearest:"):
+        return Path(choice.removeprefix("nearest:"))
+    if v["edit_demos"]:
+        return Path(v["edit_demos"])
+    if choice not in ("nearest", "oracle"):
+        own = trained_video_dir(cfg) / "demos" if choice == "trained" else Path(choice.removeprefix("avdc:")).parent / "demos"
+        if any(own.glob("*.npz")):
+            return own
+    return Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px"
+
+
+def make_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
+    """The video model the config asks for (``video.model``), editing retrieved plans when ``video.edit`` is set;
+    a diffusion model is trained (when it is trained here) and samples on ``device``.
+
+    Examples:
+        >>> v = {"model": "oracle", "model_size": None, "edit": None, "reference_plan": False}
+        >>> type(make_video_model({"video": v, "env": {"image_size": 16, "camera": "corner"}})).__name__
+        'OracleVideoModel'
+    """
+    size, env_size = own_size(cfg), cfg["env"]["image_size"]
+    if size and (cfg["video"]["edit"] is not None or cfg["video"]["reference_plan"]):  # before any training
+        raise ValueError(f"video.model_size={size} plans at its own size, which video.edit and reference_plan models do not: "
+                         "add video.model_size=null for them")
+    model, strength = _base_video_model(cfg, device), cfg["video"]["edit"]
+    if strength is None and getattr(model, "reference_plan", False):
+        strength = 1.0  # a model trained beside retrieved plans plans from one: sample from noise beside it
+    if size and isinstance(model, AVDCVideoModel):
+        if strength is not None:
+            raise ValueError(f"video.model_size={size} plans at its own size, which a reference_plan checkpoint does not: "
+                             "add video.model_size=null for it")
+        if model.image_size != (size, size):
+            raise ValueError(f"video.model_size={size} but the video model plans {model.image_size} frames: give video.model_size={model.image_size[0]}")
+        logger.info("video model: planning at %dx%d, plans resized to %dx%d", size, size, env_size, env_size)
+        return ResizedVideoModel(model, env_size)
+    if strength is None:
+        return model
+    if not isinstance(model, AVDCVideoModel):
+        raise ValueError(
+            f"video.edit={strength} edits retrieved plans with a diffusion video model, but video.model={cfg['video']['model']!r} "
+            "is not one: use trained, a checkpoint or avdc:<model-24.pt>, or leave video.edit=null"
+        )
+    retrieval = NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)), num_frames=model.num_frames)
+    if model.reference_plan and strength == 1.0:
+        logger.info("video model: sampling beside the nearest demo's plan (a reference_plan model, %d DDIM steps)", model.num_inference_steps)
+    else:
+        logger.info("video model: editing the nearest demo's plan (strength %g: %d of its %d DDIM steps)", strength,
+                 max(1, round(model.num_inference_steps * strength)), model.num_inference_steps)
+    return RetrievalEditVideoModel(model, retrieval, strength=strength)
+
+
+def _base_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
+    """The video model of ``video.model``: trained here (cached), a checkpoint, AVDC's, the oracle or retrieval
+    (the diffusion models on ``device``)."""
+    v, env = cfg["video"], cfg["env"]
+    choice = str(v["model"])
+    if choice == "oracle":
+        return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
+    if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
+        return NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)))
+    text = make_text_encoder(v["text_encoder"])
+    steps = dict(num_inference_steps=v["num_inference_steps"], precision=v["precision"])
+    if choice.startswith("avdc:"):
+        if text is None:
+            raise ValueError(f"video={choice} reads CLIP ViT-B/32 text embeddings: set video.text_encoder=<a folder with "
+                             "openai/clip-vit-base-patch32 saved by save_pretrained> (nothing is downloaded)")
+        return AVDCVideoModel.from_avdc_checkpoint(choice.removeprefix("avdc:"), text_encoder=text, **steps).to(device)
+    if choice != "trained":
+        return load_video_model(choice, text_encoder=text, **steps).to(device)
+    return _trained_video_model(cfg, text, steps, device)
+
+
+def _trained_video_model(cfg: dict[str, Any], text, steps: dict, device: torch.device | str):
+    """``video=trained``: the cached model when its ``trained.json`` matches the options, else trained (on)."""
+    v, env = cfg["video"], cfg["env"]
+    cached = trained_video_dir(cfg)
+    done = cached / "trained.json"  # written when the training has used its whole budget
+    options = {k: v[k] for k in ("preset", "residual", "prediction_type", "reference_plan", "first_frame_prob", "minutes", "batch_size",
+                                 "lr", "text_encoder")} | {"image_size": env["image_size"]}
+    if own_size(cfg):  # only then: older trained.json files have no such key
+        options["model_size"] = own_size(cfg)
+    if not done.exists() and (cached / "video_model.pt").exists() and "train_seconds" not in _checkpoint_keys(cached / "video_model.pt"):
+        logger.info("video model: %s predates trained.json (its options are in the folder's name): taken as finished", cached)
+        done.write_text(json.dumps(options, indent=2))
+    if done.exists():
+        trained = json.loads(done.read_text())
+        changed = sorted(k for k in options if trained.get(k) != options[k])
+        if changed:
+            # the words that reuse it (image_size is in the folder's name, so it is never among them; a key an older
+            # trained.json lacks has no value to give)
+            keep = " ".join(f"video.{k}={trained[k]}" for k in changed if k in trained)
+            raise ValueError(f"{cached} holds a video model trained with other {', '.join(f'{k}={trained.get(k)!r}' for k in changed)}: "
+                             f"{f'pass {keep} to use it, ' if keep else ''}delete the folder to train one with these, "
+                             "or set video.cache_dir=<another folder>")
+        logger.info("video model: reusing %s", cached / "video_model.pt")
+        return load_video_model(cached / "video_model.pt", text_encoder=text, **steps).to(device)
+    demos = demo_episodes(cfg, cached / "demos")
+    size = own_size(cfg) or env["image_size"]
+    if own_size(cfg):  # the demos stay at the env's size on disk (retrieval reads them); the model trains on copies
+        demos = [dataclasses.replace(ep, frames=resize_frames(ep.frames, size)) for ep in demos]
+    # the preset's UNet with the text encoder's width: MiniLM's 384 (the default) or CLIP's
+    model = AVDCVideoModel(preset_config(v["preset"], text), image_size=size, residual=v["residual"], prediction_type=v["prediction_type"],
+                           reference_plan=v["reference_plan"], text_encoder=text, **steps)
+    if (cached / "video_model.pt").exists():
+        logger.info("video model: %s was not finished (killed?): training it on to its %s min", cached / "video_model.pt", v["minutes"])
+    logger.info("training the %s video model on %d demos for up to %s min (cached in %s)", v["preset"], len(demos), v["minutes"], cached)
+    try:
+        train_video_model(
+            model, demos, steps=10**9, out_dir=cached, batch_size=v["batch_size"], lr=v["lr"], resume=True,
+            max_total_seconds=60 * v["minutes"], sample_every=250, ckpt_every=500, seed=cfg["run"]["seed"],
+            first_frame_prob=v["first_frame_prob"], compile=resolve_compile(v["compile"], device), device=device,
+        )
+    except ValueError as err:
+        if "cannot resume" not in str(err):
+            raise
+        raise ValueError(f"{cached / 'video_model.pt'} is an unfinished video model of another architecture: delete the folder "
+                         "or set video.cache_dir=<another folder>") from err
+    done.write_text(json.dumps(options, indent=2))
+    return load_video_model(cached / "video_model.pt", text_encoder=text, **steps).to(device)
+
+
+def _checkpoint_keys(file: Path) -> set[str]:
+    """The keys of a cached video model checkpoint; a corrupt one is named with the fix."""
+    try:
+        return set(torch.load(file, map_location="cpu", weights_only=True))
+    except Exception as err:  # noqa: BLE001
+        raise ValueError(f"{file} cannot be read ({type(err).__name__}: {err}): delete its folder to train the video model again") from err
