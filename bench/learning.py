@@ -110,6 +110,7 @@ def main(argv: list[str]) -> None:
             print(f"curves: {png.resolve()}")
         return
     example = load_example()
+    from torchrl_vg.experiment import SHORTHANDS  # here: a table alone needs no torch
 
     if any(word in HELP_WORDS for word in argv):
         print(__doc__)
@@ -119,7 +120,7 @@ def main(argv: list[str]) -> None:
         if "=" not in word:
             raise SystemExit(f"bench/learning.py: {word!r} is not a key=value word (e.g. video=oracle, train.minutes=60)")
         name = word.split("=", 1)[0]
-        return example.SHORTHANDS.get(name, name)
+        return SHORTHANDS.get(name, name)
 
     given = {key(w): w for w in argv}
     # A resumed or re-scored run keeps its own config.json: the defaults here would overwrite it (video=oracle, ...).

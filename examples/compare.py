@@ -6,7 +6,7 @@
 
 For every task: expert demos with actions (the same the video model sees, 20 per task) feed BC,
 GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; ours explores without any
-action label (examples/metaworld_door_open.py). Every method is evaluated by
+action label (the main example's run, examples/metaworld_door_open.py, from torchrl_vg.experiment). Every method is evaluated by
 torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
 comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
 holds an evaluation with the same settings (a call that was stopped, or the same call with more
@@ -17,7 +17,6 @@ config.json is the config this call would give it); other settings there are an 
 from __future__ import annotations
 
 import functools
-import importlib.util
 import json
 import logging
 import sys
@@ -26,12 +25,14 @@ from pathlib import Path
 import torch
 
 import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
+from torchrl_vg.acceleration import resolve_device
 from torchrl_vg.baselines import BASELINES, make_baseline, train_baseline
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.modules import PRESETS
 from torchrl_vg.evaluation import evaluate, write_comparison_table
+from torchrl_vg.experiment import RunFolder, load_run_config, make_experiment
 from torchrl_vg.trainers import checkpoint_folder
 from torchrl_vg.video import OracleVideoModel
 from torchrl_vg.video.training import check_video_model, load_video_model
@@ -39,19 +40,17 @@ from torchrl_vg.video.training import check_video_model, load_video_model
 log = logging.getLogger("compare")
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "compare.yaml"
+OURS_CONFIG = ROOT / "configs" / "metaworld_door_open.yaml"  # the main example's
 SHORTHANDS = {k: f"run.{k}" for k in ("preset", "tasks", "methods", "seeds", "minutes", "video", "out_dir")}
 
 
 def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
-    """Our method through the main example at the same budget; returns its final success rate."""
+    """Our method as the main example runs it (its config file and words), at the same budget; returns its final success rate."""
     reuse = cfg["ours"]["results"].get(task)
     if reuse:
         final = json.loads(Path(reuse).read_text())["final"]
         log.info("ours on %s: reusing %s (iteration %s)", task, reuse, final.get("iteration"))
         return float(final["success_rate"])
-    spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
     r = cfg["run"]
     words = [f"preset={r['preset']}", f"task={task}", f"video={r['video']}", f"seed={seed}", f"out_dir={out}", f"train.minutes={r['minutes']}"]
     # the sections every method shares, so that ours is built and scored as the baselines are
@@ -61,15 +60,20 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
     words += cfg["ours"]["words"]
     finished, stopped = out / "results.json", checkpoint_folder(out) is not None
     if finished.exists() or stopped:  # a run of an earlier call: reused only if it was made with the same config
-        expected = json.loads(json.dumps(load_experiment_config(example.CONFIG, words, shorthands=example.SHORTHANDS)))
+        expected = json.loads(json.dumps(load_run_config(OURS_CONFIG, words)))
         check_reusable(out / "config.json", expected, f"a {'finished' if finished.exists() else 'stopped'} run of ours with another config")
     if finished.exists():
         log.info("ours on %s (seed %d): reusing %s", task, seed, finished)
         return float(json.loads(finished.read_text())["final"]["success_rate"])
     if stopped:  # a run a killed call left: go on from its checkpoint
         words.append("resume=true")
-    summary = example.main(words)
-    return float(summary["final"]["success_rate"])
+    # the main example's run, from the same library parts: its config, its folder, its parts, Algorithm 1, results.json
+    ours = load_run_config(OURS_CONFIG, words)
+    folder = RunFolder.open(ours)
+    trainer = make_experiment(ours, resolve_device(ours["run"]["device"])).trainer
+    folder.resume(trainer)
+    trainer.train()
+    return float(folder.finish(trainer)["final"]["success_rate"])
 
 
 def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run with other settings") -> None:

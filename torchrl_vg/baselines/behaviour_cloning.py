@@ -30,11 +30,8 @@ from torchrl.objectives.common import LossModule
 
 from torchrl_vg.data.demos import ExpertEpisode
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
-from torchrl_vg.modules.chunked_diffusion_actor import PRESETS, ChunkedDiffusionActor
+from torchrl_vg.experiment.policy import make_policy
 from torchrl_vg.modules.ema import PolicyEMA
-from torchrl_vg.modules.goal_conditioned_mlp_actor import GoalConditionedMLPActor
-from torchrl_vg.objectives.chunked_diffusion_loss import ChunkedDiffusionLoss
-from torchrl_vg.objectives.goal_conditioned_bc_loss import GoalConditionedBCLoss
 from torchrl_vg.trainers.video_guided_trainer import VideoGuidedTrainer
 
 #: the baselines, in the paper's table order
@@ -68,7 +65,8 @@ def make_baseline(
     horizon: int = 16,
     n_action_steps: int = 8,
 ) -> Baseline:
-    """Builds one baseline's network, loss, EMA and env policy.
+    """Builds one baseline's network, loss, EMA and env policy with :func:`~torchrl_vg.experiment.make_policy`, the
+    factory of our policy: the same networks, without goals for ``bc`` and ``dp_bc``.
 
     Args:
         name: one of :data:`BASELINES`.
@@ -87,20 +85,9 @@ def make_baseline(
     """
     if name not in BASELINES:
         raise ValueError(f"baseline {name!r} is unknown; use one of {BASELINES}")
-    if preset not in PRESETS:
-        raise ValueError(f"preset={preset!r} is unknown; use one of {sorted(PRESETS)}")
-    goal = name.endswith("gcbc")
-    if name.startswith("dp_"):
-        actor = ChunkedDiffusionActor(action_spec, image_size=image_size, horizon=horizon, n_action_steps=n_action_steps, preset=preset, goal_conditioned=goal)
-        loss = ChunkedDiffusionLoss(actor)
-        ema = PolicyEMA(actor)
-        policy = ema.module.as_multistep()
-    else:
-        actor = GoalConditionedMLPActor(action_spec, image_size=image_size, encoder="resnet18" if preset == "paper" else "small", goal_conditioned=goal)
-        loss = GoalConditionedBCLoss(actor)
-        ema = PolicyEMA(actor)
-        policy = ema.module
-    return Baseline(name, actor, loss, ema, policy)
+    policy = make_policy(action_spec, kind="diffusion" if name.startswith("dp_") else "mlp", image_size=image_size, preset=preset,
+                         horizon=horizon, n_action_steps=n_action_steps, goal_conditioned=name.endswith("gcbc"))
+    return Baseline(name, policy.actor, policy.loss, policy.ema, policy.env_policy)
 
 
 def demo_replay_buffer(
