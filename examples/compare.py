@@ -24,7 +24,6 @@ from pathlib import Path
 
 import torch
 
-import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.acceleration import resolve_device
 from torchrl_vg.baselines import BASELINES, make_baseline, train_baseline
 from torchrl_vg.config import load_experiment_config

@@ -25,7 +25,6 @@ import logging
 import sys
 from pathlib import Path
 
-import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
 from torchrl_vg.acceleration import resolve_device
 from torchrl_vg.experiment import RunFolder, load_run_config, make_experiment, score_checkpoint
 
