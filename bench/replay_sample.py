@@ -8,7 +8,7 @@ frames (which reads h + 1 images per slice), and prints bytes per stored frame a
 before a change) in turns with this one, on the same episodes. The policy's train step, for the
 "<= 10 % of a train step" figure, is timed by bench/policy_speed.py.
 
-    python bench/replay_sample.py [--episodes 500] [--sizes 64 128] [--against /tmp/old_hrb.py]
+    python bench/replay_sample.py [--episodes 500] [--sizes 64 128] [--against /tmp/old_hrb.py] [--threads 1]
 """
 
 from __future__ import annotations
@@ -40,12 +40,14 @@ def episode(length: int, size: int, uid: int) -> TensorDict:
 
 
 def in_turns(fns: list[Callable[[], object]], repeats: int) -> list[float]:
-    """Median wall time of each function, called in turns so that the machine's load hits all alike."""
+    """Median wall time of each function, called in turns (each round in the reverse order of the
+    last) so that the machine's load and the caches hit all alike."""
     for fn in fns:
         fn()
     times: list[list[float]] = [[] for _ in fns]
-    for _ in range(repeats):
-        for fn, spent in zip(fns, times):
+    for round_ in range(repeats):
+        turns = list(zip(fns, times))
+        for fn, spent in turns if round_ % 2 == 0 else reversed(turns):
             start = time.perf_counter()
             fn()
             spent.append(time.perf_counter() - start)
@@ -93,15 +95,16 @@ def main() -> None:
     parser.add_argument("--horizon", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=30)
     parser.add_argument("--against", default=None, help="a module file whose HindsightReplayBuffer is timed in turns with ours")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads (1 beside other jobs: OpenMP waits for its slowest thread)")
     args = parser.parse_args()
-    torch.set_num_threads(2)
+    torch.set_num_threads(args.threads)
     against = None
     if args.against:
         spec = importlib.util.spec_from_file_location("against_replay_buffer", args.against)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         against = module.HindsightReplayBuffer
-    print(f"episodes={args.episodes} x {args.steps} steps, batch={args.batch}, horizon={args.horizon}"
+    print(f"episodes={args.episodes} x {args.steps} steps, batch={args.batch}, horizon={args.horizon}, threads={args.threads}"
           + (f", against {args.against}" if against else ""))
     print(f"{'size':>5} {'pools':>5} {'ours ms':>8} {'against ms':>11} {'ours/against':>13} {'plain slice ms':>15} "
           f"{'plain/ours':>11} {'bytes/frame':>12} {'/ 3HW':>7}")
