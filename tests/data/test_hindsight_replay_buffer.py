@@ -235,3 +235,70 @@ def test_real_metaworld_steps_from_a_collector():
         assert torch.equal(frames[t + 4], sample["goal_pixels"][i])
         assert torch.allclose(actions[t : t + 4], sample["action_chunk"][i])
     assert rb.tasks == ["open the door"]
+
+
+def test_built_from_torchrl_parts_with_one_generator(tmp_path):
+    from torchrl.data import ReplayBufferEnsemble, SliceSampler, Writer
+
+    rb = HindsightReplayBuffer({"random": 2, "video": 2}, horizon=3, batch_size=8, random_fraction=0.5, max_episode_steps=10, seed=0)
+    assert isinstance(rb.replay, ReplayBufferEnsemble) and all(isinstance(w, Writer) for w in rb.pools.values())
+    rb.extend(episode(0, 10), source="random")
+    rb.dumps(tmp_path)
+    for buffer in (rb, HindsightReplayBuffer({"random": 2, "video": 2}, horizon=3, batch_size=8, random_fraction=0.5, max_episode_steps=10)):
+        buffer.loads(tmp_path)  # loads sets a new generator on every part
+        samplers = [member.sampler for member in buffer.replay._rbs]
+        assert all(isinstance(s, SliceSampler) and s._rng is buffer.generator for s in samplers)
+    assert (rb.sample() == buffer.sample()).all()
+
+
+def test_state_dict_round_trip_with_an_empty_pool(tmp_path):
+    make = lambda: HindsightReplayBuffer({"random": 2, "video": 3}, horizon=3, batch_size=16, random_fraction=0.3,  # noqa: E731
+                                         max_episode_steps=10, seed=0)
+    rb = make()
+    rb.extend(episode(0, 10), source="random")  # the video pool stays empty
+    torch.save(rb.state_dict(), tmp_path / "state.pt")
+    restored = make()
+    restored.load_state_dict(torch.load(tmp_path / "state.pt", weights_only=True))
+    assert restored.stats() == rb.stats() and (restored.sample() == rb.sample()).all()
+    for buffer in (rb, restored):
+        buffer.extend(episode(1, 10), source="video")
+    a, b = rb.sample(), restored.sample()
+    assert (a == b).all() and set(check_relabel(a, 3).tolist()) == {0, 1}
+
+
+def test_loaded_memmap_buffer_does_not_read_the_checkpoint_files(tmp_path):
+    import shutil
+
+    rb = HindsightReplayBuffer(3, horizon=3, batch_size=32, storage="memmap", path=tmp_path / "live", max_episode_steps=12, seed=0)
+    for uid in range(4):
+        rb.extend(episode(uid, 12, size=8))
+    rb.dumps(tmp_path / "checkpoint")
+    restored = HindsightReplayBuffer(3, horizon=3, batch_size=32, storage="memmap", path=tmp_path / "restored", max_episode_steps=12, seed=0)
+    restored.loads(tmp_path / "checkpoint")
+    shutil.rmtree(tmp_path / "checkpoint")  # the trainer deletes an older checkpoint once a newer one is written
+    a, b = rb.sample(), restored.sample()
+    assert (a == b).all() and set(check_relabel(b, 3).tolist()) == {1, 2, 3}
+    assert [e[0] for e in restored.pools["all"].episodes] == [1, 2, 3]
+
+
+def test_checkpoint_errors_name_the_problem(tmp_path):
+    old = tmp_path / "old"
+    old.mkdir()
+    # the single-file layout of torchrl_vg before the buffer was built from TorchRL parts
+    torch.save({"pools": {"all": {}}, "staged": [], "tasks": [], "next_uid": 0, "generator": torch.Generator().get_state(),
+                "shapes": {"image": [], "action_dim": 0}}, old / "replay_buffer.pt")
+    rb = HindsightReplayBuffer(3, horizon=3, max_episode_steps=12)
+    with pytest.raises(ValueError, match=r"replay_buffer.pt is a replay buffer of an older torchrl_vg .*start the run afresh") as err:
+        rb.loads(old)
+    assert "\n" not in str(err.value)
+    with pytest.raises(FileNotFoundError, match="no replay buffer at"):
+        rb.loads(tmp_path / "nowhere")
+    rb.extend(episode(0, 12))
+    rb.dumps(tmp_path / "new")
+    with pytest.raises(ValueError, match=r"holds pools of .*\{'all': \[3, 13\]\}, this buffer \{'all': \[4, 13\]\}"):
+        HindsightReplayBuffer(4, horizon=3, max_episode_steps=12).loads(tmp_path / "new")
+    with pytest.raises(ValueError, match=r"has pools \['all'\], this buffer has \['random', 'video'\]"):
+        HindsightReplayBuffer(3, horizon=3, random_fraction=0.3, max_episode_steps=12).loads(tmp_path / "new")
+    (tmp_path / "new" / "pools" / "writer" / "0" / "episodes.json").unlink()
+    with pytest.raises(ValueError, match="pools is not a readable replay buffer checkpoint .*folder whole"):
+        HindsightReplayBuffer(3, horizon=3, max_episode_steps=12).loads(tmp_path / "new")

@@ -429,7 +429,7 @@ class HindsightReplayBuffer:
             # Not TorchRL's SamplerEnsemble.sample: a pool per slice needs num_buffer_sampled = batch
             # size, and its per-slice bookkeeping took 1.9 ms a batch of 64 against 0.9 ms for the
             # two SliceSampler calls (two pools at 128x128: 18.96 vs 17.35 ms a sample, 1.09x; at 16x16
-            # 2.95 vs 1.90 ms). This binomial draw keeps the same seed's batches those of before.
+            # 2.95 vs 1.90 ms). This binomial draw also gives a seed the batches it gave before.
             n_random = int(torch.binomial(torch.tensor(float(n)), torch.tensor(self.random_fraction), generator=self.generator))
             counts = {"random": n_random, "video": n - n_random}
             if not all(sampleable.values()):  # the other pool serves the whole batch
