@@ -1,9 +1,9 @@
 # python examples/compare.py [word=value ...] [section.key=value ...]
 #   words: preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3]
 #          methods=[bc,gcbc,dp_bc,dp_gcbc,ours]  seeds=[0,1]  minutes=<budget per method and task>  out_dir=<folder>
-# Ours runs examples/metaworld_door_open.py with the same preset, video model, wall-time budget and the
-# env, policy and eval keys below
-# (or reuses finished runs: ours.results); the baselines train on expert demos with actions.
+# Ours runs as the main example does (configs/metaworld_door_open.yaml, through torchrl_vg.experiment) with the
+# same preset, video model, wall-time budget and the env, policy and eval keys below (or reuses finished runs:
+# ours.results); the baselines train on expert demos with actions.
 
 run:
   out_dir: runs/compare
