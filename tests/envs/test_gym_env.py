@@ -114,3 +114,22 @@ class FloatDotEnv(DotEnv):
 def test_float_frames_are_refused_not_cast_to_black():
     with pytest.raises(ValueError, match="env.render\\(\\) returned float32 frames; render uint8 RGB"):
         make_gym_env(FloatDotEnv(), image_size=(40, 60), task_text="reach", seed=0).reset()
+
+
+def test_max_episode_steps_truncates_ids_and_instances():
+    by_id = make_gym_env("FetchReach-v4", image_size=16, task_text="reach", max_episode_steps=4, seed=0)
+    td = by_id.rollout(20)
+    assert td.shape == (4,) and td["next", "truncated"][:, 0].tolist() == [False, False, False, True]
+    by_id.close()
+    own = make_gym_env(DotEnv(), image_size=(40, 60), task_text="x", success_fn=lambda i: False, max_episode_steps=3, seed=0)
+    td = own.rollout(20)  # DotEnv has no limit of its own
+    assert td.shape == (3,) and td["next", "truncated"][-1].item() and td["next", "done"][-1].item()
+    assert not td["next", "terminated"].any()
+    own.close()
+
+
+def test_max_episode_steps_bad_values_and_conflicts():
+    with pytest.raises(ValueError, match="max_episode_steps=0 must be a positive int"):
+        make_gym_env(DotEnv(), image_size=32, task_text="x", max_episode_steps=0)
+    with pytest.raises(ValueError, match="max_episode_steps=5 and make_kwargs\\['max_episode_steps'\\]=7"):
+        make_gym_env("FetchReach-v4", image_size=32, task_text="x", max_episode_steps=5, make_kwargs={"max_episode_steps": 7})

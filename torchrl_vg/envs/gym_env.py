@@ -18,7 +18,8 @@ import torch
 import torch.nn.functional as F
 
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, SuccessFn, to_torchrl
-from torchrl_vg.envs.rendering import CameraLike, MujocoPixelRenderer, as_image_size
+from torchrl_vg.envs.rendering import CameraLike, MujocoPixelRenderer
+from torchrl_vg.image_size import as_image_size
 
 logger = logging.getLogger(__name__)
 
@@ -88,6 +89,7 @@ def make_gym_env(
     rotate180: bool = False,
     renderer: Literal["auto", "mujoco", "env"] = "auto",
     max_mesh_faces: int | None = None,
+    max_episode_steps: int | None = None,
     state: bool = False,
     terminate_on_success: bool = False,
     seed: int | None = None,
@@ -112,6 +114,9 @@ def make_gym_env(
             ``env.render()``; ``"mujoco"``/``"env"`` force one.
         max_mesh_faces: for the MuJoCo renderer: draw meshes with at most this many triangles
             each (``None``: as they are); see :class:`~torchrl_vg.envs.rendering.MujocoPixelRenderer`.
+        max_episode_steps: the step limit (``truncated`` after that many steps), as in
+            :func:`~torchrl_vg.envs.make_metaworld_env`: given to ``gymnasium.make`` for an id, a
+            gymnasium ``TimeLimit`` around an env instance; ``None`` keeps the env's own limit.
         state: also return the env's observation, flattened to float32, under ``"observation"``.
         terminate_on_success: set ``terminated`` at the first success.
         seed: seeds the env (``env.set_seed``).
@@ -122,62 +127,19 @@ def make_gym_env(
     Examples:
         >>> import gymnasium_robotics, gymnasium as gym
         >>> gym.register_envs(gymnasium_robotics)
-        >>> env = make_gym_env("FetchReach-v4", image_size=64, task_text="reach the red dot", seed=0)
-        >>> td = env.rollout(3)
-        >>> td["pixels"].shape, td["next", "success"].shape
-        (torch.Size([3, 3, 64, 64]), torch.Size([3, 1]))
+        >>> env = make_gym_env("FetchReach-v4", image_size=64, task_text="reach the red dot", max_episode_steps=3, seed=0)
+        >>> td = env.rollout(10)
+        >>> td["pixels"].shape, td["next", "success"].shape, td["next", "truncated"][-1].item()
+        (torch.Size([3, 3, 64, 64]), torch.Size([3, 1]), True)
         >>> env.close()
     """
     hw = as_image_size(image_size)
     if renderer not in ("auto", "mujoco", "env"):
         raise ValueError(f"renderer={renderer!r} must be 'auto', 'mujoco' or 'env'")
-    if isinstance(env_or_id, str):
-        try:
-            gym_env = gym.make(env_or_id, render_mode="rgb_array", **dict(make_kwargs or {}))
-        except gym.error.Error as err:
-            raise ValueError(
-                f"gymnasium cannot make {env_or_id!r} ({err}); register it first (e.g. "
-                "gym.register_envs(gymnasium_robotics)) or pass an env instance"
-            ) from err
-        name = task_name or env_or_id
-    elif isinstance(env_or_id, gym.Env):
-        if make_kwargs:
-            raise ValueError("make_kwargs is only used with an env id, not with an env instance")
-        gym_env = env_or_id
-        name = task_name or (gym_env.spec.id if gym_env.spec is not None else type(gym_env.unwrapped).__name__)
-    else:
-        raise TypeError(f"env_or_id must be a gymnasium env or an env id, got {type(env_or_id).__name__}")
-
-    parts = _mujoco_parts(gym_env)
-    if renderer == "mujoco" and parts is None:
-        raise ValueError(f"renderer='mujoco' needs a MuJoCo-based env; {name!r} has no MjModel/MjData")
-    close_fn: Callable[[], None] | None = None
-    if parts is not None and renderer in ("auto", "mujoco"):
-        model, data = parts
-        fast = MujocoPixelRenderer(
-            model,
-            hw,
-            camera=camera if camera is not None else _default_camera(gym_env),
-            rotate180=rotate180,
-            max_mesh_faces=max_mesh_faces,
-        )
-        render_pixels = lambda: fast.render_pixels(data)  # noqa: E731
-        close_fn = fast.close
-    else:
-        if camera is not None:
-            raise ValueError("camera is only used by the MuJoCo renderer; configure the env's own camera")
-        if max_mesh_faces is not None:
-            raise ValueError(
-                f"max_mesh_faces={max_mesh_faces!r} is only used by the MuJoCo renderer; pass None with renderer='env'"
-            )
-        if gym_env.render_mode != "rgb_array":
-            raise ValueError(
-                f"env {name!r} has render_mode={gym_env.render_mode!r}; create it with render_mode='rgb_array'"
-            )
-        render_pixels = _ResizedRender(gym_env, hw)
-        if rotate180:
-            plain = render_pixels
-            render_pixels = lambda: np.ascontiguousarray(plain()[:, ::-1, ::-1])  # noqa: E731
+    gym_env, name = _gym_env(env_or_id, task_name, max_episode_steps, make_kwargs)
+    render_pixels, close_fn = _pixel_source(
+        gym_env, name, hw, camera=camera, rotate180=rotate180, renderer=renderer, max_mesh_faces=max_mesh_faces
+    )
     state_fn = None
     if state:
         space = gym_env.observation_space
@@ -193,3 +155,79 @@ def make_gym_env(
         close_fn=close_fn,
     )
     return to_torchrl(wrapped, device=device, seed=seed)
+
+
+def _gym_env(
+    env_or_id: str | gym.Env, task_name: str | None, max_episode_steps: int | None, make_kwargs: Mapping[str, Any] | None
+) -> tuple[gym.Env, str]:
+    """The gymnasium env of :func:`make_gym_env` (made from an id, or the instance) and its task name."""
+    if max_episode_steps is not None and not (
+        isinstance(max_episode_steps, (int, np.integer)) and not isinstance(max_episode_steps, bool) and max_episode_steps >= 1
+    ):
+        raise ValueError(f"max_episode_steps={max_episode_steps!r} must be a positive int, or None for the env's own limit")
+    if isinstance(env_or_id, str):
+        kwargs = dict(make_kwargs or {})
+        if max_episode_steps is not None:
+            if "max_episode_steps" in kwargs:
+                raise ValueError(
+                    f"max_episode_steps={max_episode_steps!r} and make_kwargs['max_episode_steps']="
+                    f"{kwargs['max_episode_steps']!r} both set the step limit: pass only max_episode_steps"
+                )
+            kwargs["max_episode_steps"] = int(max_episode_steps)
+        try:
+            gym_env = gym.make(env_or_id, render_mode="rgb_array", **kwargs)
+        except gym.error.Error as err:
+            raise ValueError(
+                f"gymnasium cannot make {env_or_id!r} ({err}); register it first (e.g. "
+                "gym.register_envs(gymnasium_robotics)) or pass an env instance"
+            ) from err
+        return gym_env, task_name or env_or_id
+    if isinstance(env_or_id, gym.Env):
+        if make_kwargs:
+            raise ValueError("make_kwargs is only used with an env id, not with an env instance")
+        name = task_name or (env_or_id.spec.id if env_or_id.spec is not None else type(env_or_id.unwrapped).__name__)
+        if max_episode_steps is not None:
+            return gym.wrappers.TimeLimit(env_or_id, max_episode_steps=int(max_episode_steps)), name
+        return env_or_id, name
+    raise TypeError(f"env_or_id must be a gymnasium env or an env id, got {type(env_or_id).__name__}")
+
+
+def _pixel_source(
+    gym_env: gym.Env,
+    name: str,
+    hw: tuple[int, int],
+    *,
+    camera: CameraLike,
+    rotate180: bool,
+    renderer: str,
+    max_mesh_faces: int | None,
+) -> tuple[Callable[[], np.ndarray], Callable[[], None] | None]:
+    """``(render_pixels, close_fn)`` of :func:`make_gym_env`: the fast MuJoCo renderer, or the env's own ``render()``."""
+    parts = _mujoco_parts(gym_env)
+    if renderer == "mujoco" and parts is None:
+        raise ValueError(f"renderer='mujoco' needs a MuJoCo-based env; {name!r} has no MjModel/MjData")
+    if parts is not None and renderer in ("auto", "mujoco"):
+        model, data = parts
+        fast = MujocoPixelRenderer(
+            model,
+            hw,
+            camera=camera if camera is not None else _default_camera(gym_env),
+            rotate180=rotate180,
+            max_mesh_faces=max_mesh_faces,
+        )
+        return (lambda: fast.render_pixels(data)), fast.close
+    if camera is not None:
+        raise ValueError("camera is only used by the MuJoCo renderer; configure the env's own camera")
+    if max_mesh_faces is not None:
+        raise ValueError(
+            f"max_mesh_faces={max_mesh_faces!r} is only used by the MuJoCo renderer; pass None with renderer='env'"
+        )
+    if gym_env.render_mode != "rgb_array":
+        raise ValueError(
+            f"env {name!r} has render_mode={gym_env.render_mode!r}; create it with render_mode='rgb_array'"
+        )
+    render_pixels = _ResizedRender(gym_env, hw)
+    if rotate180:
+        plain = render_pixels
+        return (lambda: np.ascontiguousarray(plain()[:, ::-1, ::-1])), None
+    return render_pixels, None
