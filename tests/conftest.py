@@ -3,7 +3,11 @@ import gc
 import pytest
 import torch
 
-import torchrl_vg  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
+import torchrl_vg
+
+# the env factories set up headless rendering themselves; the tests that build MuJoCo or pyglet
+# contexts by hand need it before anything loads them
+torchrl_vg.setup_headless()
 
 
 @pytest.fixture(autouse=True)

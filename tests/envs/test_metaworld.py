@@ -170,9 +170,18 @@ def _run(code, env):
 
 
 def test_headless_egl_by_default():
+    """Importing changes nothing; the factory sets EGL up itself, after mujoco was imported."""
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY")}
-    out = _run("import os, torchrl_vg; print(os.environ['MUJOCO_GL'])", env)
-    assert out.stdout.strip() == "egl", out.stderr
+    code = (
+        "import os\n"
+        "from torchrl_vg.envs import make_metaworld_env\n"
+        "assert 'MUJOCO_GL' not in os.environ\n"
+        "env = make_metaworld_env('door-open', image_size=32, seed=0)\n"
+        "print(os.environ['MUJOCO_GL'], bool(env.reset()['pixels'].float().std() > 5))\n"
+        "env.close()\n"
+    )
+    out = _run(code, env)
+    assert out.stdout.strip().splitlines()[-1:] == ["egl True"], out.stderr[-2000:]
 
 
 def test_no_gl_backend_gives_one_clear_error():

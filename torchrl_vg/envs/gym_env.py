@@ -19,6 +19,7 @@ import torch.nn.functional as F
 
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, SuccessFn, to_torchrl
 from torchrl_vg.envs.rendering import CameraLike, MujocoPixelRenderer
+from torchrl_vg.headless import setup_headless
 from torchrl_vg.image_size import as_image_size
 
 logger = logging.getLogger(__name__)
@@ -134,6 +135,7 @@ def make_gym_env(
         >>> env.close()
     """
     hw = as_image_size(image_size)
+    setup_headless()  # before gymnasium makes a MuJoCo env (and its own renderer reads MUJOCO_GL)
     if renderer not in ("auto", "mujoco", "env"):
         raise ValueError(f"renderer={renderer!r} must be 'auto', 'mujoco' or 'env'")
     gym_env, name = _gym_env(env_or_id, task_name, max_episode_steps, make_kwargs)

@@ -17,6 +17,7 @@ import gymnasium as gym
 import torch
 
 from torchrl_vg.envs.gym_env import make_gym_env
+from torchrl_vg.headless import setup_headless
 
 #: the kitchen's subtasks and the text given to video models
 KITCHEN_TASK_TEXTS: dict[str, str] = {
@@ -40,6 +41,7 @@ def make_kitchen_gym_env(task: str, *, max_episode_steps: int = 280) -> gym.Env:
     """The raw gymnasium ``FrankaKitchen-v1`` asking for one subtask, which stays in the goal set."""
     if task not in KITCHEN_TASK_TEXTS:
         raise ValueError(f"unknown kitchen task {task!r}; use one of {sorted(KITCHEN_TASK_TEXTS)}")
+    setup_headless()
     import gymnasium_robotics
 
     gym.register_envs(gymnasium_robotics)
@@ -76,8 +78,8 @@ def make_kitchen_env(
         max_episode_steps: the step limit (280, the kitchen's default).
         camera: a free-camera dict or a model camera name (default :data:`KITCHEN_CAMERA`).
         max_mesh_faces: triangles per drawn mesh (the Franka's visual meshes have ~130k in all);
-            2000 renders 1.8x faster at 128 px (76 vs 42 fps, one core) with frames within ~1 grey
-            level on average; ``None``: exact.
+            2000 renders faster with frames within ~1 grey level on average
+            (``bench/other_envs_throughput.py``); ``None``: exact.
         state: also return the 59-D robot + object state as ``"observation"``.
         terminate_on_success: end the episode at the first success.
         seed: seeds the initial-state noise of every reset.

@@ -28,6 +28,7 @@ import torch
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
 from torchrl_vg.envs.rendering import MujocoPixelRenderer
 from torchrl_vg.expert_episode import ExpertDemos, ExpertEpisode
+from torchrl_vg.headless import setup_headless
 from torchrl_vg.image_size import as_image_size
 
 logger = logging.getLogger(__name__)
@@ -90,6 +91,7 @@ class LiberoGymEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, task: str, *, suite: str = "libero_90", image_size=128, camera: str = "agentview", max_episode_steps: int = 120, max_mesh_faces: int | None = None) -> None:
+        setup_headless()  # robosuite reads MUJOCO_GL when it loads
         bench = _benchmark(suite)
         names = list(bench.get_task_names())
         if task not in names:
@@ -188,8 +190,8 @@ def make_libero_env(
         max_episode_steps: the step limit (120 in the paper).
         max_mesh_faces: triangles per drawn untextured mesh (``None``, the default: exact meshes,
             the frames LIBERO's demos show). The scene has ~250k, most in the Franka and the mugs,
-            yet 2000 renders only 1.0-1.1x faster on an idle core at 128 px (41 vs 41 fps; the
-            textured room and table dominate).
+            yet 2000 renders hardly faster: the textured room and table, never simplified,
+            dominate (``bench/other_envs_throughput.py``).
         terminate_on_success: end the episode at the first success.
         seed: seeds which initial state each reset starts from.
 

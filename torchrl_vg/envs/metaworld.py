@@ -18,6 +18,7 @@ import torch
 from torchrl_vg import keys
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
 from torchrl_vg.envs.rendering import MujocoPixelRenderer
+from torchrl_vg.headless import setup_headless
 from torchrl_vg.image_size import as_image_size
 
 #: Natural-language descriptions of the Meta-World v3 tasks, given to video models.
@@ -160,6 +161,7 @@ def make_metaworld_gym_env(
         ((3, 32, 32), 'open the door')
         >>> env.close()
     """
+    setup_headless()
     from metaworld.env_dict import ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE
 
     name = resolve_task(task)
@@ -263,8 +265,8 @@ def make_metaworld_env(
             :class:`~torchrl_vg.video.OracleVideoModel` replay the scripted expert from here.
         terminate_on_success: set ``terminated`` at the first success (evaluation); exploration
             keeps going until the step limit.
-        max_mesh_faces: draw each mesh with at most this many triangles (2000: 1.65x faster at
-            128 px, 210 vs 127 fps on one core, frames within ~0.4 grey levels on average);
+        max_mesh_faces: draw each mesh with at most this many triangles (2000: faster, with
+            frames within ~0.4 grey levels on average; ``bench/env_throughput.py``);
             ``None`` (default) renders the exact frames that video models trained on Meta-World
             (AVDC's) saw.
         device: the TorchRL env's device; None (the default) keeps its tensors on the CPU without

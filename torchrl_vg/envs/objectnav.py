@@ -29,10 +29,9 @@ import torch
 
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
 from torchrl_vg.expert_episode import ExpertDemos, ExpertEpisode, save_expert_episode
+from torchrl_vg.headless import setup_headless
 from torchrl_vg.image_size import as_image_size
 from torchrl_vg.video_model import VideoModel
-
-os.environ.setdefault("PYGLET_HEADLESS", "true")  # EGL, no display; read when pyglet loads
 
 #: our discrete actions
 MOVE_AHEAD, TURN_LEFT, TURN_RIGHT, DONE = 0, 1, 2, 3
@@ -82,9 +81,9 @@ def _segments_cross(p, q, a, b) -> np.ndarray:
 def _load_texture_fast(cls, tex_path):
     """MiniWorld's ``Texture.load`` with the PNG decoded by Pillow.
 
-    pyglet converts pixel formats with a Python regex over every pixel: ~10 s per texture here, most
-    of an env's build time. The same bytes (RGBA, rows bottom-up as pyglet orders them) go to the
-    same GL calls.
+    pyglet converts pixel formats with a Python regex over every pixel, most of an env's build time
+    (figures in CONTRIBUTING.md's pitfalls). The same bytes (RGBA, rows bottom-up as pyglet orders
+    them) go to the same GL calls.
     """
     import pyglet
     from PIL import Image
@@ -104,16 +103,30 @@ def _load_texture_fast(cls, tex_path):
     return tex
 
 
-def _make_world_class():
+@contextlib.contextmanager
+def _fast_textures():
+    """MiniWorld loads textures with :func:`_load_texture_fast` inside this block, and with its own
+    loader again after it (MiniWorld has no hook for it: ``Texture.load`` is swapped for the block).
+    ``TORCHRL_VG_PYGLET_TEXTURES=1`` keeps pyglet's loader, to compare."""
+    from miniworld import opengl
+
+    if os.environ.get("TORCHRL_VG_PYGLET_TEXTURES") == "1":
+        yield
+        return
+    own = opengl.Texture.__dict__["load"]
+    opengl.Texture.load = classmethod(_load_texture_fast)
+    try:
+        yield
+    finally:
+        opengl.Texture.load = own
+
+
+def _make_world_class():  # long: it holds the whole MiniWorld env class, defined once miniworld is imported
     """The MiniWorld env class (built lazily: importing miniworld opens pyglet)."""
     from gymnasium import spaces
-    from miniworld import opengl
     from miniworld.entity import Ball, Box, Key, MeshEnt
     from miniworld.miniworld import MiniWorldEnv
     from miniworld.params import DEFAULT_PARAMS
-
-    if os.environ.get("TORCHRL_VG_PYGLET_TEXTURES") != "1":  # set it to compare with pyglet's loader
-        opengl.Texture.load = classmethod(_load_texture_fast)
 
     class ObjectNavWorld(MiniWorldEnv):
         """One scene with its three objects; the task is to find ``target``."""
@@ -124,7 +137,8 @@ def _make_world_class():
             params.set("forward_step", FORWARD_STEP)
             params.set("forward_drift", 0.0)
             params.set("turn_step", TURN_DEGREES)
-            super().__init__(max_episode_steps=max_episode_steps, obs_width=image_size[1], obs_height=image_size[0], params=params, domain_rand=False)
+            with _fast_textures():  # the first reset, inside, builds the scene and loads its textures
+                super().__init__(max_episode_steps=max_episode_steps, obs_width=image_size[1], obs_height=image_size[0], params=params, domain_rand=False)
             self.action_space = spaces.Discrete(4)
             self.last_obs: np.ndarray | None = None
 
@@ -206,7 +220,8 @@ def _make_world_class():
 
         # -- gymnasium API --------------------------------------------------------------------
         def reset(self, *, seed=None, options=None):
-            obs, info = super().reset(seed=seed, options=options)
+            with _fast_textures():  # a new layout may load textures not loaded yet
+                obs, info = super().reset(seed=seed, options=options)
             self.last_obs = obs
             return obs, {**info, "success": False}
 
@@ -236,6 +251,7 @@ def make_objectnav_gym_env(scene: str, target: str, *, image_size: int | Sequenc
         raise ValueError(f"unknown scene {scene!r}; use one of {sorted(SCENES)}")
     if target not in SCENES[scene]:
         raise ValueError(f"scene {scene!r} has no target {target!r}; its targets: {sorted(SCENES[scene])}")
+    setup_headless()  # PYGLET_HEADLESS=true before pyglet loads (EGL, no display)
     try:
         if _WORLD_CLASS is None:
             _WORLD_CLASS = _make_world_class()

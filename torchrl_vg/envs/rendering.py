@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from torchrl_vg.envs.mesh_simplification import simplify_meshes
+from torchrl_vg.headless import setup_headless
 from torchrl_vg.image_size import as_image_size  # noqa: F401  (also importable from here)
 
 CameraLike = Union[str, int, Mapping, None]
@@ -109,8 +110,8 @@ class MujocoPixelRenderer(mujoco.Renderer):
         max_mesh_faces: draw every untextured mesh with at most this many triangles (see
             :func:`~torchrl_vg.envs.mesh_simplification.simplify_meshes`); ``None`` draws the meshes
             as they are. Only the uploaded copy is simplified: physics and the live model are not.
-            Software GL spends much of a frame on triangles: 2000 renders the kitchen 1.8x faster
-            at 128 px (76 vs 42 fps, one idle core) with frames within ~1 grey level on average.
+            Software GL spends much of a frame on triangles: 2000 renders the kitchen faster with
+            frames within ~1 grey level on average (``bench/other_envs_throughput.py``).
 
     Raises:
         RuntimeError: no GL backend works; the message names the apt packages to install.
@@ -139,6 +140,7 @@ class MujocoPixelRenderer(mujoco.Renderer):
         max_mesh_faces: int | None = None,
     ) -> None:
         height, width = as_image_size(image_size)
+        setup_headless()  # MUJOCO_GL=egl unless chosen, and triton loaded before the GL context
         for group in hidden_geom_groups:
             if not (isinstance(group, (int, np.integer)) and 0 <= int(group) < mujoco.mjNGROUP):
                 raise ValueError(
