@@ -230,6 +230,16 @@ def test_package_has_no_import_cycles():
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(cycle) for cycle in cycles)
 
 
+#: the bottom layer: utilities and interfaces that every other part may import (they import only each other)
+BOTTOM = {f"{PACKAGE}.{name}" for name in ("keys", "image_size", "headless", "expert_episode", "video_model", "progress", "media", "acceleration")}
+
+
+def test_bottom_layer_imports_only_itself():
+    graph = import_graph(PACKAGE_DIR)
+    above = {module: sorted(graph[module] - BOTTOM - {PACKAGE}) for module in sorted(BOTTOM)}
+    assert all(not targets for targets in above.values()), {m: t for m, t in above.items() if t}
+
+
 def test_pending_edges_still_exist():
     graph = import_graph(PACKAGE_DIR)
     gone = sorted(edge for edge in PENDING if edge[1] not in graph.get(edge[0], ()))

@@ -77,7 +77,7 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
         return tensordict
 
 
-def record_expert_episodes(
+def record_expert_episodes(  # over 80 lines with its 24-line docstring: one recording loop
     task: str,
     n_episodes: int,
     *,

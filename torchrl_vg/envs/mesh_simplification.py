@@ -2,9 +2,9 @@
 
 Software rendering (llvmpipe, the headless GL here) spends much of a frame on mesh triangles, and
 robot models ship visual meshes far finer than a 64-128 px camera can show: the Franka arm of
-FrankaKitchen is ~130k triangles (76 vs 42 fps at 128 px simplified to 2000 per mesh), Meta-World's
-Sawyer scene ~68k (210 vs 127 fps). LIBERO's scene is dominated by its textured room and table,
-which are never simplified (1.0-1.1x). :func:`simplify_meshes`
+FrankaKitchen is ~130k triangles, Meta-World's Sawyer scene ~68k. LIBERO's scene is dominated by
+its textured room and table, which are never simplified (speeds: ``bench/env_throughput.py``,
+``bench/other_envs_throughput.py`` and CONTRIBUTING.md's pitfalls). :func:`simplify_meshes`
 returns a copy of a model whose large meshes have at most ``max_faces`` triangles each; the renderer
 builds its GL context (the uploaded meshes) from that copy while the scene keeps coming from the
 live model and data, so physics and everything else are untouched.

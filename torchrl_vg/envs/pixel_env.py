@@ -184,8 +184,8 @@ class PixelTaskEnv(EnvBase):
 
     Written by hand instead of TorchRL's ``GymWrapper`` because the wrapper's generic path (reading
     observations through spec encoding, an info-dict reader for ``"success"``, gym-version dispatch)
-    cost 0.43 ms per step against 0.30 ms for this one on the 180-fps navigation env, a third of
-    the 10 % that the env contract allows over the bare loop (bench/other_envs_throughput.py).
+    cost a third of the 10 % that the env contract allows over the bare loop on the navigation env
+    (``bench/other_envs_throughput.py``; figures in CONTRIBUTING.md's pitfalls).
     Like ``GymWrapper``, it forwards unknown attributes to the gymnasium env (``env.task_text``,
     ``env.task_name``, and, as lists, on ``SerialEnv``/``ParallelEnv`` of it), keeps that env under
     ``env._env``, and ``set_seed(seed)`` resets the env with ``seed`` (later resets continue its
@@ -298,7 +298,8 @@ def to_torchrl(
     ``env.set_seed(seed)`` when ``seed`` is given. Discrete action spaces become ``Categorical`` int
     actions with ``categorical_actions=True``, else one-hot. ``device=None`` (the default) leaves
     the tensors on the CPU where they are made: an explicit ``"cpu"`` moves every step's tensordict
-    to it, a copy that cost ~40 % of TorchRL's per-step overhead on the 600-fps navigation env.
+    to it, a copy that is a large share of TorchRL's per-step overhead on a fast env
+    (``bench/other_envs_throughput.py``).
 
     Examples:
         >>> import gymnasium as gym, numpy as np

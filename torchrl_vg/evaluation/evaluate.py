@@ -86,21 +86,9 @@ def evaluate(
     out = Path(out_dir) if out_dir is not None else None
     successes, lengths = [], []
     for episode in tqdm(range(n_episodes), desc=f"eval {task_text}", disable=not progress):
-        td = env.reset()
-        goals, frames, success = [td[keys.GOAL_PIXELS]], [td[keys.PIXELS]], False
-        for step in range(max_steps):
-            td = env.step(policy(td))
-            nxt = td["next"]
-            frames.append(nxt[keys.PIXELS])
-            goals.append(nxt[keys.GOAL_PIXELS])
-            if bool(nxt[keys.SUCCESS].any()):
-                success = True
-                break
-            if bool(nxt[keys.DONE].any()):
-                break
-            td = step_mdp(td)
+        success, steps, goals, frames = _run_episode(env, policy, max_steps)
         successes.append(success)
-        lengths.append(step + 1)
+        lengths.append(steps)
         if out is not None and episode < n_videos:
             side_by_side = torch.cat([torch.stack(goals), torch.stack(frames)], dim=-1)
             write_video(side_by_side, out / f"episode_{episode:02d}_{'success' if success else 'failure'}.mp4", fps=10)
@@ -118,6 +106,24 @@ def evaluate(
         (out / "eval.json").write_text(json.dumps(result, indent=2))
     logger.info("eval %r: %d/%d successes", task_text, sum(successes), n_episodes)
     return result
+
+
+def _run_episode(env: EnvBase, policy: TensorDictModuleBase, max_steps: int) -> tuple[bool, int, list, list]:
+    """One episode to its first success, its end or ``max_steps``: ``(success, steps, goal frames, frames)``."""
+    td = env.reset()
+    goals, frames, success = [td[keys.GOAL_PIXELS]], [td[keys.PIXELS]], False
+    for step in range(max_steps):
+        td = env.step(policy(td))
+        nxt = td["next"]
+        frames.append(nxt[keys.PIXELS])
+        goals.append(nxt[keys.GOAL_PIXELS])
+        if bool(nxt[keys.SUCCESS].any()):
+            success = True
+            break
+        if bool(nxt[keys.DONE].any()):
+            break
+        td = step_mdp(td)
+    return success, step + 1, goals, frames
 
 
 def evaluate_tasks(

@@ -34,12 +34,13 @@ import numpy as np
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.objectives.common import LossModule
-from tqdm.auto import tqdm
 
 from torchrl_vg.acceleration import autocast, resolve_autocast_dtype
 from torchrl_vg.collectors.video_guided_collector import VideoGuidedCollector
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
+from torchrl_vg.evaluation.evaluate import plot_success_curves
 from torchrl_vg.modules.ema import PolicyEMA
+from torchrl_vg.progress import BudgetProgress
 
 logger = logging.getLogger(__name__)
 
@@ -297,8 +298,6 @@ class VideoGuidedTrainer:
         self._log({f"eval/{k}": v for k, v in result.items() if isinstance(v, (int, float))}, self.step)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         (self.out_dir / "history.json").write_text(json.dumps(self.history, indent=2))
-        from torchrl_vg.evaluation import plot_success_curves
-
         plot_success_curves(self.history, self.out_dir / "success_curve.png")
         logger.info("eval at iteration %d (%d frames): success %.0f%%", self.iteration, entry["frames"], 100 * result["success_rate"])
         return entry
@@ -344,7 +343,9 @@ class VideoGuidedTrainer:
         stop = self.total_steps if max_steps is None else min(max_steps, self.total_steps)
         self._start_time = self._clock_start if self._clock_start is not None else time.perf_counter() - self.wall_time
         self._clock_start = None
-        bar = tqdm(total=self.total_steps, initial=self.step, desc="train", disable=not self.progress, dynamic_ncols=True)
+        # steps out of total_steps, or the time budget's minutes when the steps would outlast it
+        bar = BudgetProgress(self.total_steps, step=self.step, budget_s=self.time_budget_s,
+                             elapsed_s=time.perf_counter() - self._start_time, desc="train", disable=not self.progress)
         self._last_rate = self.history[-1]["success_rate"] if self.history else float("nan")
         self._stop_requested = False
         previous_handlers = _stop_on_signals(self.request_stop)
@@ -353,10 +354,10 @@ class VideoGuidedTrainer:
                 self.step += 1
                 self._step_end = {"metrics": {}, "saved": False, "out_of_time": False}
                 yield self.step
-                bar.update(1)
+                bar.update(elapsed_s=time.perf_counter() - self._start_time)
                 phase = "warm" if self.step <= self.warm_start_steps else f"it {self.iteration}"
                 loss = self._step_end["metrics"].get("loss", float("nan"))
-                bar.set_postfix_str(f"{phase} loss {loss:.4f} success {100 * self._last_rate:.0f}%", refresh=False)
+                bar.set_postfix_str(f"step {self.step} {phase} loss {loss:.4f} success {100 * self._last_rate:.0f}%", refresh=False)
                 if self._stop_requested:  # at a step's end, so that the checkpoint is one an uninterrupted run passes through
                     folder = self.checkpoint_dir if self._step_end["saved"] else self.save_checkpoint()
                     logger.warning("stopped at step %d (iteration %d) on request; %s holds it: resume (resume=true) continues from there",

@@ -135,9 +135,8 @@ class AVDCVideoModel(nn.Module, VideoModel):
         precision: the UNet's forward pass: ``"fp32"``, ``"bf16"`` (autocast; the weights, the
             loss and the sampler's arithmetic stay float32) or ``"auto"`` (default: bf16 where the
             CPU or GPU runs it in hardware; see :mod:`torchrl_vg.acceleration`). Not stored in
-            checkpoints; settable later (``model.precision = "fp32"``). ``small_p2`` train step of
-            8 clips on one Sapphire Rapids core: 1.01 s in bf16 vs 1.82 s in fp32
-            (``bench/video_speed.py --train --threads 1``).
+            checkpoints; settable later (``model.precision = "fp32"``). bf16 vs fp32 train steps:
+            ``bench/video_speed.py --train --threads 1``.
 
     Examples:
         >>> import torch

@@ -18,12 +18,12 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
-from tqdm.auto import tqdm
 
 from torchrl_vg.expert_episode import ExpertEpisode, episode_keyframes
 from torchrl_vg.image_size import as_image_size
 from torchrl_vg.media import save_image_grid
 from torchrl_vg.modules.ema import PolicyEMA
+from torchrl_vg.progress import BudgetProgress
 from torchrl_vg.video.avdc_unet import AVDCUnetConfig
 from torchrl_vg.video.avdc_video_model import AVDCVideoModel
 from torchrl_vg.video.nearest_demo import NearestDemoVideoModel
@@ -120,7 +120,7 @@ class LeaveOneOutPlans:
         return torch.stack([episode_keyframes(self.episodes[e], self.num_frames, s)[1:] for e, s in self.last_match])
 
 
-def train_video_model(
+def train_video_model(  # over 80 lines with its 45-line docstring; the body is one loop, read top to bottom
     model: AVDCVideoModel,
     episodes: Sequence[ExpertEpisode],
     *,
@@ -156,8 +156,9 @@ def train_video_model(
     moved there first; the uint8 clips are drawn on the CPU and moved once per batch (from pinned memory
     on CUDA). ``compile``:
     ``torch.compile`` the training network in place (state dict names unchanged; the EMA copy that
-    draws the sample grids stays eager): ``small_p2`` in bf16 on 2 cores, 0.54 vs ~0.76 s per step
-    after a compile of ~3 minutes (see :mod:`torchrl_vg.acceleration`).
+    draws the sample grids stays eager); its speed-up and compile time: ``bench/video_speed.py --train
+    --compile`` (see :mod:`torchrl_vg.acceleration`). With a time budget that the steps would outlast,
+    the progress bar counts the budget's minutes.
 
     Raises:
         ValueError: no episodes, ``sample_every`` / ``ckpt_every`` below 1, or ``resume=True`` on a checkpoint of
@@ -177,30 +178,15 @@ def train_video_model(
         >>> train_video_model(again, [ep], steps=3, out_dir=out, batch_size=2, resume=True, progress=False)["steps"]
         3
     """
-    if not episodes:
-        raise ValueError("no demo episodes to train on: record some with record_expert_episodes")
-    if not 0.0 <= first_frame_prob <= 1.0:
-        raise ValueError(f"first_frame_prob={first_frame_prob!r} must be in [0, 1]")
-    for name, value in (("sample_every", sample_every), ("ckpt_every", ckpt_every)):
-        if not (isinstance(value, int) and value >= 1):
-            raise ValueError(f"{name}={value!r} must be an int >= 1 (steps between {'sample grids' if name == 'sample_every' else 'checkpoints'})")
+    _check_training_options(episodes, first_frame_prob, sample_every, ckpt_every)
     out = Path(out_dir)
     if not resume and (out / "video_model.pt").exists():
         raise FileExistsError(f"{out / 'video_model.pt'} already exists: pass resume=True to train it on, or use another out_dir")
     (out / "samples").mkdir(parents=True, exist_ok=True)
-    generator = torch.Generator().manual_seed(seed)
-    torch.manual_seed(seed)
     if device is not None:
         model.to(device)
     pin = model.loss_weight.device.type == "cuda"
-    opt = torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.99))
-    ema = PolicyEMA(model, max_decay=0.999)
-    step, before = 0, 0.0  # steps and training seconds of earlier calls
-    if resume and (out / "video_model.pt").is_file():
-        step, before = _resume(out / "video_model.pt", model, ema, opt, generator, seed=seed)
-        for group in opt.param_groups:
-            group["lr"] = lr
-        logger.info("video model: resuming %s at step %d", out / "video_model.pt", step)
+    opt, ema, generator, step, before = _training_state(model, out / "video_model.pt", lr=lr, seed=seed, resume=resume)
     references = LeaveOneOutPlans(episodes, model.num_frames) if model.reference_plan else None
     grid_reference = None if references is None else references([(len(episodes) - 1, 0)])  # the grids' episode: the last
     model.train()
@@ -211,10 +197,8 @@ def train_video_model(
     left = None if max_total_seconds is None else max_total_seconds - before
     budget = min((b for b in (time_budget_s, left) if b is not None), default=float("inf"))  # seconds for this call
     total = lambda: before + time.perf_counter() - start_time  # noqa: E731
-    # a budget in time (steps=10**9 as the example gives): the bar counts the budget's seconds, not steps
-    by_time = budget < float("inf") and (steps - step) * 0.01 > budget  # even at 10 ms a step the steps would outlast it
-    bar = tqdm(total=round(budget) if by_time else steps, initial=0 if by_time else step, unit="s" if by_time else "it",
-               desc="video model", disable=not progress)
+    # a budget in time (steps=10**9 as the example gives): the bar counts the budget's minutes, not steps
+    bar = BudgetProgress(steps, step=step, budget_s=budget, desc="video model", disable=not progress)
     try:
         while step < steps and time.perf_counter() - start_time < budget:
             start, frames, tasks, index = sample_clips(
@@ -223,16 +207,10 @@ def train_video_model(
             reference = None if references is None else references(index)
             if pin:
                 frames, start = frames.pin_memory(), start.pin_memory()
-            loss = model.loss(frames, start, tasks, reference=reference)
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-            opt.step()
-            ema.step()
+            losses.append(_train_step(model, ema, opt, frames, start, tasks, reference))
             step += 1
-            losses.append(loss.item())
-            bar.update(min(round(time.perf_counter() - start_time), bar.total) - bar.n if by_time else 1)
-            bar.set_postfix(step=step, loss=f"{sum(losses[-50:]) / len(losses[-50:]):.4f}")
+            bar.update(elapsed_s=time.perf_counter() - start_time)
+            bar.set_postfix_str(f"step={step}, loss={sum(losses[-50:]) / len(losses[-50:]):.4f}")
             if step % sample_every == 0:
                 write_sample_grid(ema.module, episodes[-1], out / "samples" / f"step_{step:06d}.png", reference=grid_reference)
             if step % ckpt_every == 0:
@@ -245,6 +223,42 @@ def train_video_model(
              "final_loss": sum(losses[-50:]) / max(len(losses[-50:]), 1)}
     logger.info("video model: %d steps in %.0f s, loss %.4f; grid %s", step, stats["seconds"], stats["final_loss"], grid)
     return stats
+
+
+def _training_state(model: AVDCVideoModel, ckpt: Path, *, lr: float, seed: int, resume: bool):
+    """``(optimiser, EMA, clip generator, step, seconds of earlier calls)``: fresh, or from ``ckpt`` with ``resume``."""
+    generator = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)
+    opt = torch.optim.Adam(model.parameters(), lr=lr, betas=(0.9, 0.99))
+    ema = PolicyEMA(model, max_decay=0.999)
+    step, before = 0, 0.0  # steps and training seconds of earlier calls
+    if resume and ckpt.is_file():
+        step, before = _resume(ckpt, model, ema, opt, generator, seed=seed)
+        for group in opt.param_groups:
+            group["lr"] = lr
+        logger.info("video model: resuming %s at step %d", ckpt, step)
+    return opt, ema, generator, step, before
+
+
+def _check_training_options(episodes: Sequence[ExpertEpisode], first_frame_prob: float, sample_every: int, ckpt_every: int) -> None:
+    if not episodes:
+        raise ValueError("no demo episodes to train on: record some with record_expert_episodes")
+    if not 0.0 <= first_frame_prob <= 1.0:
+        raise ValueError(f"first_frame_prob={first_frame_prob!r} must be in [0, 1]")
+    for name, value in (("sample_every", sample_every), ("ckpt_every", ckpt_every)):
+        if not (isinstance(value, int) and value >= 1):
+            raise ValueError(f"{name}={value!r} must be an int >= 1 (steps between {'sample grids' if name == 'sample_every' else 'checkpoints'})")
+
+
+def _train_step(model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, frames, start, tasks, reference) -> float:
+    """One gradient step of the diffusion loss (gradient norm clipped at 1), then the EMA; returns the loss."""
+    loss = model.loss(frames, start, tasks, reference=reference)
+    opt.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+    opt.step()
+    ema.step()
+    return loss.item()
 
 
 def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, generator: torch.Generator,
