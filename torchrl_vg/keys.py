@@ -47,8 +47,6 @@ RANDOM_CHUNK_MEAN = "random_chunk_mean"
 RANDOM_CHUNK_STEP = "random_chunk_step"
 #: Meta-World's simulator state (layout, qpos, qvel, mocap), float64, for the oracle video model.
 SIM_STATE = "sim_state"
-#: The video model's current plan of subgoal frames ``[T, 3, H, W]`` (uint8), per env.
-VIDEO_PLAN = "video_plan"
 #: Index of the current subgoal frame in the plan, steps spent on it, and steps it is given.
 SUBGOAL_INDEX = "subgoal_index"
 SUBGOAL_STEPS = "subgoal_steps"

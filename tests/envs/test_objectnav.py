@@ -116,7 +116,8 @@ def test_demos_and_oracle_plans_end_at_success():
     )
     td = env.reset()
     oracle = env.transform[1].video_model
-    assert td["video_plan"].shape == (7, 3, 32, 32) and oracle.last_success == [True]
+    plan = env.transform[1].plans
+    assert plan.shape == (7, 3, 32, 32) and oracle.last_success == [True] and torch.equal(td["goal_pixels"], plan[0])
     # the oracle plans from the env's state: replaying its expert in the env ends in success too
     world = env.base_env._env.unwrapped
     expert = ObjectNavExpert(world)
@@ -125,5 +126,5 @@ def test_demos_and_oracle_plans_end_at_success():
         if terminated or truncated:
             break
     assert info["success"]
-    assert torch.equal(torch.from_numpy(world.last_obs).permute(2, 0, 1), td["video_plan"][-1])
+    assert torch.equal(torch.from_numpy(world.last_obs).permute(2, 0, 1), plan[-1])
     env.close()

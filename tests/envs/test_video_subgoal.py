@@ -2,7 +2,7 @@ import functools
 
 import pytest
 import torch
-from torchrl.envs import SerialEnv, TransformedEnv
+from torchrl.envs import RenameTransform, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_vg.envs import make_metaworld_env
@@ -83,7 +83,10 @@ def test_batched_envs_plan_and_reset_independently():
     assert model.calls[:2] == [2, 1]
     assert goals[0, :5].tolist() == [10, 10, 11, 11, 12] and goals[0, 5:7].tolist() == [30, 30]
     assert goals[1, :9].tolist() == [20, 20, 21, 21, 22, 22, 23, 23, 40]  # env 1 untouched by env 0's reset
-    assert td["video_plan"].shape == (2, 12, 4, 3, 16, 16)
+    assert "video_plan" not in td.keys() and env.transform.plans.shape == (2, 4, 3, 16, 16)  # plans stay in the transform
+    for i in range(2):  # each env's latest plan gives its last goal
+        last = td["next", "subgoal_index"][i, -1, 0]
+        assert torch.equal(env.transform.plans[i, last], td["next", "goal_pixels"][i, -1])
     env.close()
 
 
@@ -99,3 +102,36 @@ def test_wrong_video_model_output_is_named():
         VideoSubgoalTransform(Bad(), steps_per_subgoal=(5, 2))
     with pytest.raises(ValueError, match=r"steps_per_subgoal=\[32, 48, 64\] must be a positive int or a \(low, high\) range"):
         VideoSubgoalTransform(Bad(), steps_per_subgoal=[32, 48, 64])
+
+
+def test_keys_are_the_transforms_own():
+    model = CountingModel()
+    base = make_metaworld_env("door-open", image_size=16, max_episode_steps=50)
+    base = TransformedEnv(base, RenameTransform(["pixels"], ["camera"], create_copy=True))
+    env = TransformedEnv(base, VideoSubgoalTransform(model, steps_per_subgoal=2, in_keys=["camera"], out_keys=["target"]))
+    check_env_specs(env)
+    model.calls.clear()
+    td = env.rollout(5)
+    assert "goal_pixels" not in td.keys() and td["target"][..., 0, 0, 0].long().tolist()[:5] == [10, 10, 11, 11, 12]
+    step_keys = set(td.keys()) - {"next"}
+    assert step_keys >= {"target", "subgoal_index", "subgoal_steps", "subgoal_budget"}
+    assert max(td[k][0].numel() for k in step_keys if k != "camera" and k != "pixels") == 3 * 16 * 16  # no plan-sized entry per step
+    with pytest.raises(ValueError, match="must name one key each"):
+        VideoSubgoalTransform(model, in_keys=["a", "b"])
+    env.close()
+
+
+def test_reset_key_is_read_from_the_env():
+    model = CountingModel()
+    make = functools.partial(make_metaworld_env, "door-open", image_size=16, max_episode_steps=50)
+    env = TransformedEnv(SerialEnv(2, [make, make]), VideoSubgoalTransform(model, steps_per_subgoal=2))
+    td = env.reset()  # plans 1 and 2
+    assert env.transform.reset_key == "_reset"
+    assert model.calls == [2]
+    td = env.reset(td.set("_reset", torch.tensor([[False], [True]])))
+    assert model.calls == [2, 1] and td["goal_pixels"][1, 0, 0, 0] == 30  # only env 1 planned again (plan 3)
+    assert td["goal_pixels"][0, 0, 0, 0] == 10
+    with pytest.raises(RuntimeError, match="reset the env before stepping it"):
+        fresh = TransformedEnv(make(), VideoSubgoalTransform(CountingModel(), steps_per_subgoal=2))
+        fresh.transform._step(td[0], td[0].clone())
+    env.close()

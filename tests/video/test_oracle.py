@@ -58,5 +58,5 @@ def test_oracle_goals_in_a_parallel_env():
     check_env_specs(env)
     td = env.rollout(6, break_when_any_done=False)
     assert td["goal_pixels"].shape == (2, 6, 3, 32, 32)
-    assert not torch.equal(td["video_plan"][0, 0], td["video_plan"][1, 0])  # each env plans from its own layout
+    assert not torch.equal(env.transform.plans[0, 0], env.transform.plans[1, 0])  # each env plans from its own layout
     env.close()

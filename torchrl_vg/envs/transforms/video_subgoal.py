@@ -6,8 +6,11 @@ the next frame (a range draws a budget per frame, as the paper's release does: 4
 actions); when the plan is used up and ``replan`` is set, the model plans again from the latest
 frame (long-horizon replanning), otherwise the goal stays on the last frame.
 
-Per-env state (plan, frame index, steps on the frame, its budget) lives in the tensordict as
-observations, declared in the specs, so batched envs keep one plan each and reset independently.
+Only the current goal frame goes into each step's tensordict. The plans themselves (``[T, 3, H, W]``
+per env) stay in the transform (:attr:`VideoSubgoalTransform.plans`): written into every step, a
+7-frame plan would make each stored step 8x the size of its observation. The small per-env counters
+(frame index, steps on the frame, its budget) are observations declared in the specs, so batched
+envs keep one schedule each and reset independently.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from collections.abc import Sequence
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import Bounded, Composite, Unbounded
+from tensordict.utils import NestedKey
+from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from torchrl_vg import keys
@@ -36,6 +40,10 @@ class VideoSubgoalTransform(Transform):
         num_frames: frames per plan (default: the model's).
         tasks: task texts, one per env of the batch (default: the env's ``task_text``).
         seed: seeds the per-frame budgets and the video model's sampling.
+        in_keys: the observation the video model plans from (default ``["pixels"]``).
+        out_keys: where the current goal frame is written (default ``["goal_pixels"]``).
+        reset_key: the env's partial-reset key (default: the parent env's only reset key, as
+            TorchRL's own stateful transforms find it).
 
     Examples:
         >>> import torch
@@ -45,8 +53,12 @@ class VideoSubgoalTransform(Transform):
         >>> env = TransformedEnv(make_metaworld_env("handle-press", image_size=32, seed=0, sim_state=True),
         ...     VideoSubgoalTransform(OracleVideoModel(image_size=32), steps_per_subgoal=4))
         >>> td = env.rollout(6)
-        >>> td["goal_pixels"].shape, td["video_plan"].shape, td["subgoal_index"].flatten().tolist()
-        (torch.Size([6, 3, 32, 32]), torch.Size([6, 7, 3, 32, 32]), [0, 0, 0, 0, 1, 1])
+        >>> td["goal_pixels"].shape, td["subgoal_index"].flatten().tolist()
+        (torch.Size([6, 3, 32, 32]), [0, 0, 0, 0, 1, 1])
+        >>> env.transform.plans.shape  # the current plan, kept in the transform
+        torch.Size([7, 3, 32, 32])
+        >>> torch.equal(td["goal_pixels"][-1], env.transform.plans[1])
+        True
         >>> env.close()
     """
 
@@ -59,8 +71,15 @@ class VideoSubgoalTransform(Transform):
         num_frames: int | None = None,
         tasks: Sequence[str] | None = None,
         seed: int | None = None,
+        in_keys: Sequence[NestedKey] | None = None,
+        out_keys: Sequence[NestedKey] | None = None,
+        reset_key: NestedKey | None = None,
     ) -> None:
-        super().__init__(in_keys=[keys.PIXELS], out_keys=[keys.GOAL_PIXELS])
+        in_keys = [keys.PIXELS] if in_keys is None else list(in_keys)
+        out_keys = [keys.GOAL_PIXELS] if out_keys is None else list(out_keys)
+        if len(in_keys) != 1 or len(out_keys) != 1:
+            raise ValueError(f"in_keys={in_keys!r} and out_keys={out_keys!r} must name one key each: the frame planned from and the goal written")
+        super().__init__(in_keys=in_keys, out_keys=out_keys)
         if not callable(getattr(video_model, "generate", None)):
             raise TypeError(f"video_model must implement generate(pixels, tasks, ...), got {type(video_model).__name__}")
         pair = (steps_per_subgoal, steps_per_subgoal) if isinstance(steps_per_subgoal, int) else tuple(steps_per_subgoal)
@@ -71,6 +90,7 @@ class VideoSubgoalTransform(Transform):
         self.budget_range = (low, high)
         self.num_frames = num_frames or video_model.num_frames
         self._tasks = list(tasks) if tasks is not None else None
+        self.reset_key = reset_key
         self.generator = torch.Generator()
         if seed is None:
             self.generator.seed()
@@ -78,15 +98,35 @@ class VideoSubgoalTransform(Transform):
             self.generator.manual_seed(seed)
         #: how many plans were generated (resets and replans)
         self.n_plans = 0
+        self._plans: torch.Tensor | None = None  # [n_envs, T, 3, H, W] uint8, one row per env of the batch
+        self._batch: torch.Size = torch.Size()
+
+    @property
+    def reset_key(self) -> NestedKey:
+        """The partial-reset key read on reset (the parent env's, unless given)."""
+        if self._reset_key is None:
+            reset_keys = self.parent.reset_keys if self.parent is not None else ["_reset"]
+            if len(reset_keys) != 1:
+                raise RuntimeError(f"the env has reset keys {reset_keys}: pass reset_key= to VideoSubgoalTransform")
+            self._reset_key = reset_keys[0]
+        return self._reset_key
+
+    @reset_key.setter
+    def reset_key(self, value: NestedKey | None) -> None:
+        self._reset_key = value
+
+    @property
+    def plans(self) -> torch.Tensor:
+        """The current plan of every env, uint8 ``[*batch, T, 3, H, W]`` (after the first reset)."""
+        if self._plans is None:
+            raise RuntimeError("no plan yet: reset the env first")
+        return self._plans.reshape(*self._batch, *self._plans.shape[1:])
 
     # -- specs --------------------------------------------------------------------------------
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        pixels = observation_spec[keys.PIXELS]
+        pixels = observation_spec[self.in_keys[0]]
         batch = pixels.shape[:-3]
-        observation_spec[keys.GOAL_PIXELS] = pixels.clone()
-        observation_spec[keys.VIDEO_PLAN] = Bounded(
-            0, 255, shape=(*batch, self.num_frames, *pixels.shape[-3:]), dtype=torch.uint8, device=pixels.device
-        )
+        observation_spec[self.out_keys[0]] = pixels.clone()
         for key in (keys.SUBGOAL_INDEX, keys.SUBGOAL_STEPS, keys.SUBGOAL_BUDGET):
             observation_spec[key] = Unbounded(shape=(*batch, 1), dtype=torch.int64, device=pixels.device)
         return observation_spec
@@ -109,7 +149,7 @@ class VideoSubgoalTransform(Transform):
         return torch.randint(low, high + 1, (n, 1), generator=self.generator)
 
     def _plan(self, source: TensorDictBase, which: torch.Tensor, tasks: list[str]) -> torch.Tensor:
-        pixels = source.get(keys.PIXELS)
+        pixels = source.get(self.in_keys[0])
         extra = {k: source.get(k)[which] for k in getattr(self.video_model, "condition_keys", ())}
         plan = self.video_model.generate(
             pixels[which], [t for t, w in zip(tasks, which.tolist()) if w], num_frames=self.num_frames, generator=self.generator, **extra
@@ -124,41 +164,40 @@ class VideoSubgoalTransform(Transform):
     def _flat(td: TensorDictBase) -> TensorDictBase:
         return td.reshape(-1) if td.ndim else td.unsqueeze(0)
 
-    def _write(self, out: TensorDictBase, flat_state: dict[str, torch.Tensor]) -> None:
-        plan, index = flat_state[keys.VIDEO_PLAN], flat_state[keys.SUBGOAL_INDEX]
-        goal = plan[torch.arange(plan.shape[0]), index.squeeze(-1)]
+    def _write(self, out: TensorDictBase, index: torch.Tensor, steps: torch.Tensor, budget: torch.Tensor) -> None:
+        goal = self._plans[torch.arange(self._plans.shape[0]), index.squeeze(-1).to(self._plans.device)]
         batch = out.batch_size
-        for key, value in flat_state.items():
-            out.set(key, value.reshape(*batch, *value.shape[1:]))
-        out.set(keys.GOAL_PIXELS, goal.reshape(*batch, *goal.shape[1:]))
+        for key, value in ((keys.SUBGOAL_INDEX, index), (keys.SUBGOAL_STEPS, steps), (keys.SUBGOAL_BUDGET, budget)):
+            out.set(key, value.reshape(*batch, 1))
+        out.set(self.out_keys[0], goal.reshape(*batch, *goal.shape[1:]))
 
     # -- hooks --------------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase) -> TensorDictBase:
         flat_new = self._flat(tensordict_reset)
         n = flat_new.shape[0]
-        reset = tensordict.get("_reset", None) if tensordict is not None else None
-        which = torch.ones(n, dtype=torch.bool) if reset is None else reset.reshape(n).cpu()
-        # On a partial reset TorchRL keeps the other envs' entries from before and only takes the
-        # reset envs' rows of what this returns, so those rows are the only ones computed.
-        pixels = flat_new.get(keys.PIXELS)
-        state = {
-            keys.VIDEO_PLAN: torch.zeros(n, self.num_frames, *pixels.shape[1:], dtype=torch.uint8, device=pixels.device),
-            keys.SUBGOAL_INDEX: torch.zeros(n, 1, dtype=torch.int64),
-            keys.SUBGOAL_STEPS: torch.zeros(n, 1, dtype=torch.int64),
-            keys.SUBGOAL_BUDGET: torch.ones(n, 1, dtype=torch.int64),
-        }
+        reset = tensordict.get(self.reset_key, None) if tensordict is not None else None
+        which = torch.ones(n, dtype=torch.bool) if reset is None else reset.reshape(n, -1).any(-1).cpu()
+        pixels = flat_new.get(self.in_keys[0])
+        if self._plans is None or self._plans.shape[0] != n or self._plans.shape[2:] != pixels.shape[1:]:
+            self._plans = torch.zeros(n, self.num_frames, *pixels.shape[1:], dtype=torch.uint8, device=pixels.device)
+        self._batch = tensordict_reset.batch_size
+        # On a partial reset TorchRL keeps the other envs' entries from before and only takes the reset
+        # envs' rows of what this returns; the other rows' counters are placeholders.
+        index = torch.zeros(n, 1, dtype=torch.int64)
+        steps = torch.zeros(n, 1, dtype=torch.int64)
+        budget = torch.ones(n, 1, dtype=torch.int64)
         if which.any():
-            state[keys.VIDEO_PLAN][which] = self._plan(flat_new, which, self._task_list(n))
-            state[keys.SUBGOAL_INDEX][which] = 0
-            state[keys.SUBGOAL_STEPS][which] = 0
-            state[keys.SUBGOAL_BUDGET][which] = self._budgets(int(which.sum()))
-        self._write(tensordict_reset, state)
+            self._plans[which] = self._plan(flat_new, which, self._task_list(n))
+            budget[which] = self._budgets(int(which.sum()))
+        self._write(tensordict_reset, index, steps, budget)
         return tensordict_reset
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         flat_now, flat_next = self._flat(tensordict), self._flat(next_tensordict)
         n = flat_now.shape[0]
-        plan = flat_now.get(keys.VIDEO_PLAN)
+        if self._plans is None or self._plans.shape[0] != n:
+            raise RuntimeError(f"VideoSubgoalTransform has plans for {0 if self._plans is None else self._plans.shape[0]} envs, "
+                               f"the step has {n}: reset the env before stepping it")
         index = flat_now.get(keys.SUBGOAL_INDEX).clone()
         steps = flat_now.get(keys.SUBGOAL_STEPS) + 1
         budget = flat_now.get(keys.SUBGOAL_BUDGET).clone()
@@ -170,13 +209,11 @@ class VideoSubgoalTransform(Transform):
         exhausted = (index >= self.num_frames).reshape(n)
         if exhausted.any():
             if self.replan:
-                plan = plan.clone()
-                plan[exhausted] = self._plan(flat_next, exhausted, self._task_list(n))
+                self._plans[exhausted] = self._plan(flat_next, exhausted, self._task_list(n))
                 index[exhausted] = 0
             else:
                 index = index.clamp(max=self.num_frames - 1)
-        state = {keys.VIDEO_PLAN: plan, keys.SUBGOAL_INDEX: index, keys.SUBGOAL_STEPS: steps, keys.SUBGOAL_BUDGET: budget}
-        self._write(next_tensordict, state)
+        self._write(next_tensordict, index, steps, budget)
         return next_tensordict
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
