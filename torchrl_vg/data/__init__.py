@@ -1,5 +1,6 @@
 """Data: the hindsight replay buffer and expert demonstrations."""
 
+from torchrl_vg.data.episode_writer import EpisodeWriter
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.data.demos import (
     ExpertDemos,
@@ -12,6 +13,7 @@ from torchrl_vg.data.demos import (
 
 __all__ = [
     "ExpertDemos",
+    "EpisodeWriter",
     "ExpertEpisode",
     "HindsightReplayBuffer",
     "ScriptedExpertPolicy",
