@@ -20,6 +20,8 @@ def test_overrides_parse_yaml_values():
         ("image_size=64", "one section and one key"),
         ("model.size=3", "unknown section 'model'"),
         ("env.size=3", "unknown key 'size' in 'env'"),
+        ("env.imagesize=3", r"unknown key 'imagesize' in 'env' \(did you mean 'image_size'\?\); keys: \['image_size', 'task', 'tasks'\]"),
+        ("evn.task=x", r"unknown section 'evn' \(did you mean 'env'\?\)"),
         ("env.task=", "has no value: write env.task=<value>"),
         ("env.tasks=door-open-v3", r"env.tasks takes a list; write env.tasks=\[door-open-v3\]"),
     ],

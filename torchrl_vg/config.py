@@ -5,11 +5,18 @@ the ``make_*`` helpers they feed. Overrides are words like ``env.image_size=64``
 as YAML (``64`` is an int, ``[64, 96]`` a list, ``null`` is ``None``). Unknown sections or keys are
 errors that list the valid ones, so a typo never passes silently. ``-h`` / ``--help`` among the words
 prints the config file (its comments document the keys) and exits.
+
+Why not OmegaConf (TorchRL's sota-implementations use it through hydra): its dotlist and struct-mode
+merge would replace :func:`apply_overrides` only (presets, ablations, shorthand words and a resumed
+run's fixed keys stay ours), at the price of a dependency that torchrl does not need, and its errors
+are three lines ending in ``object_type=dict`` that do not list the valid keys. Ours are one line that
+names the word, suggests the closest key and lists them all.
 """
 
 from __future__ import annotations
 
 import copy
+import difflib
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -146,6 +153,11 @@ def load_experiment_config(
     return out
 
 
+def _closest(name: str, valid) -> str:
+    match = difflib.get_close_matches(name, [str(v) for v in valid], n=1)
+    return f" (did you mean {match[0]!r}?)" if match else ""
+
+
 def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """Returns a copy of ``config`` with ``section.key=value`` words applied.
 
@@ -163,10 +175,10 @@ def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str]) -> dict
             raise ValueError(f"override {word!r} must name one section and one key: section.key=value")
         section, key = parts
         if section not in out:
-            raise ValueError(f"override {word!r}: unknown section {section!r}; sections: {sorted(out)}")
+            raise ValueError(f"override {word!r}: unknown section {section!r}{_closest(section, out)}; sections: {sorted(out)}")
         if not isinstance(out[section], dict) or key not in out[section]:
             valid = sorted(out[section]) if isinstance(out[section], dict) else []
-            raise ValueError(f"override {word!r}: unknown key {key!r} in {section!r}; keys: {valid}")
+            raise ValueError(f"override {word!r}: unknown key {key!r} in {section!r}{_closest(key, valid)}; keys: {valid}")
         if not raw.strip():
             raise ValueError(f"override {word!r} has no value: write {dotted}=<value> ({dotted}=null to unset it)")
         value = yaml.safe_load(raw)
