@@ -23,7 +23,8 @@ from torchrl_vg.envs.objectnav import (
     record_objectnav_demos,
 )
 from torchrl_vg.envs.pixel_env import PixelTaskEnv, PixelTaskWrapper, to_torchrl
-from torchrl_vg.envs.rendering import MujocoPixelRenderer, as_image_size
+from torchrl_vg.envs.rendering import MujocoPixelRenderer
+from torchrl_vg.image_size import as_image_size
 
 __all__ = [
     "KITCHEN_TASKS",
