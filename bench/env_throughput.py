@@ -21,7 +21,9 @@ import time
 
 from _timing import pin_cores  # bench/ is on sys.path when a bench runs as a script
 
-import torchrl_vg  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+import torchrl_vg
+
+torchrl_vg.setup_headless()  # MUJOCO_GL (egl unless set) before anything imports mujoco; triton before GL
 
 
 def bare_loop_fps(task: str, size: int, frames: int) -> float:

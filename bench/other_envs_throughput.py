@@ -28,7 +28,9 @@ import time
 
 from _timing import pin_cores  # bench/ is on sys.path when a bench runs as a script
 
-import torchrl_vg  # noqa: F401  (MUJOCO_GL before mujoco, triton before GL)
+import torchrl_vg
+
+torchrl_vg.setup_headless()  # MUJOCO_GL (egl unless set) before anything imports mujoco; triton before GL
 
 
 def kitchen_default_fps(size: int, frames: int) -> float:

@@ -20,7 +20,9 @@ import statistics
 import torch
 from torchrl.envs import InitTracker, TransformedEnv
 
-import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
+import torchrl_vg
+
+torchrl_vg.setup_headless()  # MUJOCO_GL (egl unless set) before anything imports mujoco; triton before GL
 from torchrl_vg import keys
 from torchrl_vg.collectors.video_guided_collector import episode_seed
 from torchrl_vg.envs import make_metaworld_env

@@ -33,7 +33,9 @@ from pathlib import Path
 
 import torch
 
-import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
+import torchrl_vg
+
+torchrl_vg.setup_headless()  # MUJOCO_GL (egl unless set) before anything imports mujoco; triton before GL
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.media import save_image_grid
 from torchrl_vg.video import NearestDemoVideoModel, ResizedVideoModel, RetrievalEditVideoModel

@@ -13,7 +13,9 @@ import logging
 import sys
 from pathlib import Path
 
-import torchrl_vg  # noqa: F401  (headless rendering before mujoco loads)
+import torchrl_vg
+
+torchrl_vg.setup_headless()  # MUJOCO_GL (egl unless set) before anything imports mujoco; triton before GL
 from torchrl_vg.config import load_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.video import AVDCVideoModel
