@@ -104,9 +104,12 @@ def check_run_config(cfg: dict[str, Any], own: Mapping[str, Any] | None = None) 
     if own is not None and env["task"] != resolve_task(own["env"]["task"]):  # compared once both names are resolved (door-open = door-open-v3)
         raise ValueError(f"task={env['task']} differs from the run's own {own['env']['task']} (in its config.json); drop the word or use another out_dir")
     choice = str(cfg["video"]["model"])
-    if choice not in VIDEO_CHOICES and not choice.startswith(("nearest:", "avdc:")) and not Path(choice).is_file():
+    if choice.startswith("diffusers:") and not (Path(choice.removeprefix("diffusers:")) / "model_index.json").is_file():
+        raise ValueError(f"video={choice!r}: no diffusers pipeline there (no model_index.json): save one with "
+                         "pipeline.save_pretrained(<folder>) where the Hub is reachable and copy the folder here")
+    if choice not in VIDEO_CHOICES and not choice.startswith(("nearest:", "avdc:", "diffusers:")) and not Path(choice).is_file():
         raise ValueError(f"video={choice!r} is neither a choice nor a file: use trained | oracle | nearest[:<demo dir>] | "
-                         "avdc:<model-24.pt> | <a checkpoint of examples/train_video_model.py>")
+                         "avdc:<model-24.pt> | diffusers:<pipeline folder> | <a checkpoint of examples/train_video_model.py>")
     if cfg["policy"]["preset"] not in PRESETS:
         raise ValueError(f"policy.preset={cfg['policy']['preset']!r} is unknown; use one of {sorted(PRESETS)}")
     if cfg["log"]["wandb_mode"] not in ("offline", "online"):

@@ -2,8 +2,9 @@
 
 ``video.model`` is ``trained`` (an AVDC-style diffusion model trained on the task's action-free demos,
 kept in ``video.cache_dir`` under a folder named after its options and reused by later runs), a
-checkpoint, ``avdc:<model-24.pt>`` (AVDC's release), ``oracle`` (the scripted expert) or
-``nearest[:<demo dir>]`` (retrieval from demos). ``video.edit`` / ``reference_plan`` models edit the
+checkpoint, ``avdc:<model-24.pt>`` (AVDC's release), ``diffusers:<folder>`` (any diffusers image-to-video
+pipeline saved there by ``save_pretrained``, :class:`~torchrl_vg.video.DiffusersVideoModel`; ``video.model_size``
+sets its size), ``oracle`` (the scripted expert) or ``nearest[:<demo dir>]`` (retrieval from demos). ``video.edit`` / ``reference_plan`` models edit the
 retrieved plan; ``video.model_size`` plans at a size of its own (:class:`~torchrl_vg.video.ResizedVideoModel`).
 A trained model's folder holds ``trained.json`` (its options) once its budget is used: a later run
 with other options is refused, naming the words that reuse it; an unfinished one trains on.
@@ -19,9 +20,9 @@ from typing import Any
 
 import torch
 
-from torchrl_vg.acceleration import resolve_compile
+from torchrl_vg.acceleration import resolve_autocast_dtype, resolve_compile
 from torchrl_vg.experiment.demo_cache import demo_episodes
-from torchrl_vg.video import AVDCVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
+from torchrl_vg.video import AVDCVideoModel, DiffusersVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
 from torchrl_vg.video.resized import ResizedVideoModel, resize_frames
 from torchrl_vg.video.text import make_text_encoder
@@ -75,7 +76,7 @@ def nearest_demo_dir(cfg: dict[str, Any]) -> Path:
     if v["edit_demos"]:
         return Path(v["edit_demos"])
     if choice not in ("nearest", "oracle"):
-        own = trained_video_dir(cfg) / "demos" if choice == "trained" else Path(choice.removeprefix("avdc:")).parent / "demos"
+        own = trained_video_dir(cfg) / "demos" if choice == "trained" else Path(choice.removeprefix("avdc:").removeprefix("diffusers:")).parent / "demos"
         if any(own.glob("*.npz")):
             return own
     return Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px"
@@ -130,6 +131,8 @@ def _base_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
     if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
         return NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)))
+    if choice.startswith("diffusers:"):  # a pretrained pipeline: its own size unless video.model_size gives one
+        return _diffusers_video_model(cfg, choice.removeprefix("diffusers:"), device)
     text = make_text_encoder(v["text_encoder"])
     steps = dict(num_inference_steps=v["num_inference_steps"], precision=v["precision"])
     if choice.startswith("avdc:"):
@@ -140,6 +143,16 @@ def _base_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
     if choice != "trained":
         return load_video_model(choice, text_encoder=text, **steps).to(device)
     return _trained_video_model(cfg, text, steps, device)
+
+
+def _diffusers_video_model(cfg: dict[str, Any], folder: str, device: torch.device | str):
+    """``video=diffusers:<folder>``: the pipeline saved there, on ``device``; bf16 weights for ``video.precision=bf16``,
+    or ``auto`` on a CUDA device that runs bf16 (float32 on CPUs: a pipeline's own bf16 casts cost more there)."""
+    v = cfg["video"]
+    cuda = torch.device(device).type == "cuda"
+    bf16 = v["precision"] == "bf16" or (v["precision"] == "auto" and cuda and resolve_autocast_dtype("auto", device) is not None)
+    return DiffusersVideoModel.from_pretrained(folder, device=device, dtype=torch.bfloat16 if bf16 else None,
+                                               num_inference_steps=v["num_inference_steps"], pipeline_size=own_size(cfg))
 
 
 def _trained_video_model(cfg: dict[str, Any], text, steps: dict, device: torch.device | str):

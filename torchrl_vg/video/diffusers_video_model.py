@@ -129,6 +129,11 @@ class DiffusersVideoModel(VideoModel):
         if device is not None or dtype is not None:
             pipeline.to(device=device, dtype=dtype)
         pipeline.set_progress_bar_config(disable=True)
+        for module in self._modules():
+            module.eval()  # a pipeline built in code is in training mode: dropout (T5's) would change every plan
+
+    def _modules(self) -> list[torch.nn.Module]:
+        return [m for m in vars(self.pipeline).values() if isinstance(m, torch.nn.Module)]
 
     @classmethod
     def from_pretrained(cls, folder: str | Path, **kwargs: Any) -> "DiffusersVideoModel":
@@ -159,7 +164,7 @@ class DiffusersVideoModel(VideoModel):
             raise FileNotFoundError(f"{folder} has no model_index.json: not a folder written by a diffusers pipeline's save_pretrained")
         dtype = kwargs.get("dtype")
         try:
-            pipeline = DiffusionPipeline.from_pretrained(folder, local_files_only=True, **({"torch_dtype": dtype} if dtype else {}))
+            pipeline = DiffusionPipeline.from_pretrained(folder, local_files_only=True, **({"dtype": dtype} if dtype else {}))
         except Exception as err:  # noqa: BLE001 - any failure to load gets the same message
             raise ValueError(f"{folder} does not load as a diffusers pipeline ({type(err).__name__}: {err})") from err
         logger.info("video model: %s from %s", type(pipeline).__name__, folder)
@@ -328,8 +333,7 @@ def finetune_diffusers_video_model(
     if not (isinstance(steps, int) and steps >= 1):
         raise ValueError(f"steps={steps!r} must be a positive int")
     denoiser = model.denoiser
-    frozen = [m for m in vars(model.pipeline).values() if isinstance(m, torch.nn.Module) and m is not denoiser]
-    for module in frozen:
+    for module in model._modules():
         module.requires_grad_(False)
     denoiser.requires_grad_(True).train()
     opt = torch.optim.AdamW([p for p in denoiser.parameters() if p.requires_grad], lr=lr)
