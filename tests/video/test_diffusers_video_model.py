@@ -121,7 +121,7 @@ def test_finetuning_lowers_the_loss_on_one_clip():
 
 def test_finetuning_stops_at_its_time_budget():
     model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3)
-    stats = finetune_diffusers_video_model(model, [ramp_episode()], steps=10**6, time_budget_s=1.0, batch_size=1, progress=False)
+    stats = finetune_diffusers_video_model(model, [ramp_episode()], steps=10**6, time_budget_s=0.3, batch_size=1, progress=False)
     assert 1 <= stats["steps"] < 10**6 and stats["seconds"] < 10
 
 

@@ -172,6 +172,7 @@ class DiffusersVideoModel(VideoModel):
 
     @property
     def device(self) -> torch.device:
+        """Where the pipeline's denoiser is."""
         return next(self.denoiser.parameters()).device
 
     # -- the VideoModel interface ------------------------------------------------------------------
@@ -190,6 +191,10 @@ class DiffusersVideoModel(VideoModel):
         if n >= self.pipeline_frames:
             raise ValueError(f"num_frames={n} must be below pipeline_frames={self.pipeline_frames}")
         steps = num_inference_steps or self.num_inference_steps
+        if generator is not None and generator.device != self.device:
+            # some pipelines draw with torch.randn(device=...), which needs a generator on that device: one seeded from it
+            seed = int(torch.randint(2**62, (1,), generator=generator))
+            generator = torch.Generator(self.device).manual_seed(seed)
         kwargs = dict(self.pipeline_kwargs, image=self._images(pixels), height=self.pipeline_size[0], width=self.pipeline_size[1],
                       num_frames=self.pipeline_frames, generator=generator, output_type="pt")
         if steps is not None:
@@ -214,6 +219,13 @@ class DiffusersVideoModel(VideoModel):
 
         Raises:
             ValueError: a clip of another length, or a pipeline family that is not fine-tuned here.
+
+        Examples:
+            >>> import torch
+            >>> model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3)
+            >>> clip = torch.randint(0, 256, (1, 8, 3, 16, 16), dtype=torch.uint8)
+            >>> model.loss(clip[:, 1:], clip[:, 0], ["open the door"]).shape
+            torch.Size([])
         """
         self.check_inputs(start, tasks)
         if frames.shape[1] != self.pipeline_frames - 1:
