@@ -11,6 +11,7 @@ from torchrl_vg.video.diffusers_video_model import finetune_diffusers_video_mode
 
 ROOT = Path(__file__).resolve().parents[2]
 TASKS = ["open the door", "press the button"]
+SVD = dict(pipeline_size=16)  # the tiny SVD's size (SVD's default is 576x1024)
 # the tiny LTX pipeline's own sizes: LTX makes 8k + 1 frames, at multiples of 32 pixels
 LTX = dict(pipeline_size=32, pipeline_frames=9, max_sequence_length=8)
 
@@ -27,7 +28,7 @@ def svd_folder(tmp_path_factory):
     return folder
 
 
-@pytest.mark.parametrize("kind, options", [("svd", {}), ("ltx", LTX)])
+@pytest.mark.parametrize("kind, options", [("svd", SVD), ("ltx", LTX)])
 def test_plans_have_the_start_frames_size_and_the_plan_length(kind, options):
     model = DiffusersVideoModel(tiny_pipeline(kind), num_frames=4, num_inference_steps=2, **options)
     assert model.takes_prompt is (kind == "ltx")
@@ -73,13 +74,14 @@ def test_bad_pipelines_and_sizes_are_refused():
     with pytest.raises(ValueError, match="not an image-to-video pipeline"):
         DiffusersVideoModel(type("TextOnly", (), {"__call__": lambda self, prompt: None})())
     with pytest.raises(ValueError, match="must be an int above num_frames=8"):
-        DiffusersVideoModel(tiny_pipeline("svd"), num_frames=8)
+        DiffusersVideoModel(tiny_pipeline("svd"), num_frames=8, **SVD)
     with pytest.raises(ValueError, match="tasks must be a list of 1"):
-        DiffusersVideoModel(tiny_pipeline("svd"), num_frames=2).generate(torch.zeros(1, 3, 8, 8, dtype=torch.uint8), "open the door")
+        DiffusersVideoModel(tiny_pipeline("svd"), num_frames=2, **SVD).generate(torch.zeros(1, 3, 8, 8, dtype=torch.uint8), "open the door")
 
 
 def test_from_pretrained_loads_a_local_folder_and_names_bad_ones(svd_folder, tmp_path):
-    model = DiffusersVideoModel.from_pretrained(svd_folder, num_frames=3, num_inference_steps=2, device="cpu", dtype=torch.float32)
+    assert DiffusersVideoModel.from_pretrained(svd_folder).pipeline_size == (576, 1024)  # the pipeline's default
+    model = DiffusersVideoModel.from_pretrained(svd_folder, num_frames=3, num_inference_steps=2, device="cpu", dtype=torch.float32, **SVD)
     assert type(model.pipeline).__name__ == "StableVideoDiffusionPipeline" and model.pipeline_size == (16, 16)
     assert model.generate(torch.zeros(1, 3, 32, 32, dtype=torch.uint8), TASKS[:1]).shape == (1, 3, 3, 32, 32)
     with pytest.raises(FileNotFoundError, match="no diffusers pipeline folder at"):
@@ -91,7 +93,7 @@ def test_from_pretrained_loads_a_local_folder_and_names_bad_ones(svd_folder, tmp
         DiffusersVideoModel.from_pretrained(tmp_path)
 
 
-@pytest.mark.parametrize("kind, options", [("svd", {}), ("ltx", LTX)])
+@pytest.mark.parametrize("kind, options", [("svd", SVD), ("ltx", LTX)])
 def test_finetuning_changes_the_denoiser_only_and_generate_still_works(kind, options):
     model = DiffusersVideoModel(tiny_pipeline(kind), num_frames=3, num_inference_steps=2, **options)
     denoiser = {k: v.clone() for k, v in model.denoiser.state_dict().items()}
@@ -106,7 +108,7 @@ def test_finetuning_changes_the_denoiser_only_and_generate_still_works(kind, opt
 
 def test_finetuning_lowers_the_loss_on_one_clip():
     """The same clip and noise draws before and after 10 steps: the denoiser fits them better."""
-    model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3)
+    model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3, **SVD)
     ep = ramp_episode(8, 16)
     start, frames = ep.frames[:1], ep.frames[1:].unsqueeze(0)
 
@@ -120,7 +122,7 @@ def test_finetuning_lowers_the_loss_on_one_clip():
 
 
 def test_finetuning_stops_at_its_time_budget():
-    model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3)
+    model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3, **SVD)
     stats = finetune_diffusers_video_model(model, [ramp_episode()], steps=10**6, time_budget_s=0.3, batch_size=1, progress=False)
     assert 1 <= stats["steps"] < 10**6 and stats["seconds"] < 10
 
@@ -132,9 +134,9 @@ def test_main_example_runs_with_a_pipeline_from_a_folder(svd_folder, tmp_path):
     spec.loader.exec_module(example)
     with pytest.raises(ValueError, match="no diffusers pipeline there"):
         example.main(["preset=smoke", f"video=diffusers:{tmp_path / 'missing'}", f"out_dir={tmp_path / 'a'}"])
-    words = ["preset=smoke", f"video=diffusers:{svd_folder}", "video.num_inference_steps=2", "train.iterations=4", "eval.n_episodes=1",
+    words = ["preset=smoke", f"video=diffusers:{svd_folder}", "video.model_size=16", "video.num_inference_steps=2", "train.iterations=4", "eval.n_episodes=1",
              f"out_dir={tmp_path / 'run'}"]
     example.main(words)
     summary = json.loads((tmp_path / "run" / "results.json").read_text())
-    assert summary["exploration"]["open the door"]["video_episodes"] == 1  # iteration 3: planned by the pipeline
+    assert summary["exploration"]["open the door"]["video_episodes"] == 1  # iteration 3: planned by the pipeline at 16x16
     assert [h["iteration"] for h in summary["history"]] == [0, 4]

@@ -68,9 +68,9 @@ class DiffusersVideoModel(VideoModel):
 
     Keyword Args:
         num_frames: frames per plan (7), picked evenly from the pipeline's frames after the start frame.
-        pipeline_size: ``H`` or ``(H, W)`` the pipeline makes videos at (default: its denoiser's
-            ``sample_size`` times the VAE's scale factor where it has one, else its ``height`` /
-            ``width`` defaults). The start frame is resized to it, the plan back to the start frame's size.
+        pipeline_size: ``H`` or ``(H, W)`` the pipeline makes videos at (default: its ``height`` /
+            ``width`` defaults, e.g. SVD's 576x1024, else its denoiser's ``sample_size`` times the
+            VAE's scale factor). The start frame is resized to it, the plan back to the start frame's size.
         pipeline_frames: frames per pipeline video, the start frame included (default: the denoiser's
             ``num_frames`` where it has one, else the pipeline's default); more than ``num_frames``.
         device, dtype: where and in what the pipeline runs (``pipeline.to``; default: as it is).
@@ -80,7 +80,7 @@ class DiffusersVideoModel(VideoModel):
 
     Examples:
         >>> import torch
-        >>> model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3, num_inference_steps=2)
+        >>> model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3, pipeline_size=16, num_inference_steps=2)
         >>> model.takes_prompt, model.pipeline_size, model.pipeline_frames
         (False, (16, 16), 8)
         >>> plan = model.generate(torch.zeros(2, 3, 32, 32, dtype=torch.uint8), ["open the door"] * 2,
@@ -110,13 +110,15 @@ class DiffusersVideoModel(VideoModel):
         self.takes_prompt = "prompt" in params
         self.denoiser = _denoiser(pipeline)
         config = self.denoiser.config
-        if pipeline_size is None:
-            sample = getattr(config, "sample_size", None)
-            scale = getattr(pipeline, "vae_scale_factor", None)
-            if isinstance(sample, int) and scale:
+        if pipeline_size is None:  # the pipeline's own defaults (SVD: 576x1024), else its denoiser's sample size
+            defaults = tuple(params[k].default if k in params else None for k in ("height", "width"))
+            sample, scale = getattr(config, "sample_size", None), getattr(pipeline, "vae_scale_factor", None)
+            if all(isinstance(d, int) for d in defaults):
+                pipeline_size = defaults
+            elif isinstance(sample, int) and scale:
                 pipeline_size = sample * scale
             else:
-                pipeline_size = (params["height"].default, params["width"].default)
+                raise ValueError(f"{type(pipeline).__name__} has no default size: give pipeline_size=(H, W)")
         self.pipeline_size = as_image_size(pipeline_size)
         if pipeline_frames is None:
             pipeline_frames = getattr(config, "num_frames", None) or params["num_frames"].default
@@ -222,7 +224,7 @@ class DiffusersVideoModel(VideoModel):
 
         Examples:
             >>> import torch
-            >>> model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3)
+            >>> model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3, pipeline_size=16)
             >>> clip = torch.randint(0, 256, (1, 8, 3, 16, 16), dtype=torch.uint8)
             >>> model.loss(clip[:, 1:], clip[:, 0], ["open the door"]).shape
             torch.Size([])
@@ -335,7 +337,7 @@ def finetune_diffusers_video_model(
         >>> import torch
         >>> from torchrl_vg.expert_episode import ExpertEpisode
         >>> ep = ExpertEpisode(torch.randint(0, 256, (12, 3, 16, 16), dtype=torch.uint8), "t", "open the door")
-        >>> model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3, num_inference_steps=2)
+        >>> model = DiffusersVideoModel(tiny_pipeline("svd"), num_frames=3, pipeline_size=16, num_inference_steps=2)
         >>> stats = finetune_diffusers_video_model(model, [ep], steps=2, progress=False)
         >>> stats["steps"], stats["loss"] > 0
         (2, True)
@@ -380,7 +382,8 @@ def finetune_diffusers_video_model(
 def tiny_pipeline(kind: str = "svd", *, seed: int = 0):
     """A randomly initialised, tiny image-to-video pipeline for tests and examples (no download).
 
-    ``"svd"``: ``StableVideoDiffusionPipeline`` (image only), 16x16, 8 frames, an Euler scheduler
+    ``"svd"``: ``StableVideoDiffusionPipeline`` (image only), 16x16 (``pipeline_size=16``; its
+    default is SVD's 576x1024), 8 frames, an Euler scheduler
     configured as SVD's (v-prediction, continuous timesteps, Karras sigmas); ``"ltx"``:
     ``LTXImageToVideoPipeline`` (image and prompt), 32x32, 9 frames, a tiny T5 and a word-level
     tokenizer of :data:`TINY_WORDS` built in memory.
