@@ -1,5 +1,5 @@
 # python examples/metaworld_door_open.py [word=value ...] [section.key=value ...]
-#   words: preset=paper|small|smoke  video=trained|oracle|<checkpoint.pt>|avdc:<model-24.pt>|nearest[:<demo dir>]
+#   words: preset=paper|small|smoke  video=trained|oracle|<checkpoint.pt>|avdc:<model-24.pt>|nearest[:<demo dir>]|diffusers:<pipeline folder>
 #          task=<meta-world task>  seed=<int>  out_dir=<folder>  resume=true  eval_only=true  ablation=<name>  device=cpu|cuda
 # Order: this file, then the preset, then the ablation, then the command line.
 # Sections mirror the torchrl_vg components they feed.
@@ -25,6 +25,7 @@ demos:                    # torchrl_vg.data.record_expert_episodes (action-free,
 
 video:                    # the video model that plans subgoals
   model: trained          # trained (train one from the demos, cached) | oracle | path to our checkpoint | avdc:<path to AVDC's model-24.pt> | nearest[:<demo dir>] (retrieval from the demos, no training)
+                          #   | diffusers:<folder of a diffusers image-to-video pipeline's save_pretrained> (DiffusersVideoModel)
   preset: avdc            # AVDCVideoModel preset when training one: avdc | small | small_p2
   model_size: null        # the video model's own image size (null: env.image_size); smaller trains faster, and its plans
                           #   are resized to the env's (ResizedVideoModel); a checkpoint of that size is wrapped the same way
@@ -90,6 +91,8 @@ eval:                     # torchrl_vg.evaluation.evaluate
   max_episode_steps: 336  # the whole plan (7 x 40), then a replan from the last frame; stops at the first success
   n_videos: 3             # side-by-side videos (plan | rollout) per evaluation
   seed: 1000              # fixed layouts, disjoint from the training seeds
+  num_workers: auto       # env worker processes the 25 episodes are split over: auto (the cores this process may use, at most
+                          #   n_episodes) | an int (1: in this process); the same seed gives the same layouts whatever the count
 
 log:
   backends: [csv, wandb]  # TorchRL loggers; csv needs nothing, wandb runs offline by default
@@ -150,6 +153,7 @@ presets:
     train.log_every: 2
     eval.n_episodes: 2
     eval.n_videos: 1
+    eval.num_workers: 1             # worker processes take seconds to start
     log.backends: [csv]
 
 ablations:                # the paper's ablations (Section 5)
