@@ -15,7 +15,7 @@ envs keep one schedule each and reset independently.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -96,6 +96,7 @@ class VideoSubgoalTransform(Transform):
             self.generator.seed()
         else:
             self.generator.manual_seed(seed)
+        self._env_generators: dict[int, torch.Generator] = {}  # rows seeded by seed_envs, else self.generator
         #: how many plans were generated (resets and replans)
         self.n_plans = 0
         self._plans: torch.Tensor | None = None  # [n_envs, T, 3, H, W] uint8, one row per env of the batch
@@ -144,15 +145,39 @@ class VideoSubgoalTransform(Transform):
             raise ValueError(f"{len(self._tasks)} task texts for {n} envs; pass one per env")
         return self._tasks
 
-    def _budgets(self, n: int) -> torch.Tensor:
+    def seed_envs(self, seeds: Mapping[int, int]) -> None:
+        """Gives env rows their own generator (their budgets and plans' sampling), e.g. one per episode.
+
+        ``seeds`` maps a row of the (flattened) batch to a seed; other rows keep drawing from
+        :attr:`generator`. A row's budgets then depend on its seed alone, whatever the other envs do;
+        so does its plan when it plans alone (a batched plan of several such rows is sampled with one
+        generator seeded from theirs: the :class:`~torchrl_vg.video.VideoModel` interface takes one).
+        Call it before the reset that starts the rows' episodes.
+        """
+        for row, seed in seeds.items():
+            self._env_generators[int(row)] = torch.Generator().manual_seed(int(seed))
+
+    def _generators(self, which: torch.Tensor) -> list[torch.Generator]:
+        return [self._env_generators.get(row, self.generator) for row in which.nonzero().flatten().tolist()]
+
+    def _budgets(self, which: torch.Tensor) -> torch.Tensor:
         low, high = self.budget_range
-        return torch.randint(low, high + 1, (n, 1), generator=self.generator)
+        if not self._env_generators:
+            return torch.randint(low, high + 1, (int(which.sum()), 1), generator=self.generator)
+        return torch.cat([torch.randint(low, high + 1, (1, 1), generator=g) for g in self._generators(which)])
+
+    def _plan_generator(self, which: torch.Tensor) -> torch.Generator:
+        generators = self._generators(which) if self._env_generators else [self.generator]
+        if len(generators) == 1:
+            return generators[0]
+        return torch.Generator().manual_seed(sum(int(torch.randint(2**62, (1,), generator=g)) for g in generators) % 2**63)
 
     def _plan(self, source: TensorDictBase, which: torch.Tensor, tasks: list[str]) -> torch.Tensor:
         pixels = source.get(self.in_keys[0])
         extra = {k: source.get(k)[which] for k in getattr(self.video_model, "condition_keys", ())}
         plan = self.video_model.generate(
-            pixels[which], [t for t, w in zip(tasks, which.tolist()) if w], num_frames=self.num_frames, generator=self.generator, **extra
+            pixels[which], [t for t, w in zip(tasks, which.tolist()) if w], num_frames=self.num_frames,
+            generator=self._plan_generator(which), **extra,
         )
         expected = (int(which.sum()), self.num_frames, *pixels.shape[-3:])
         if plan.dtype != torch.uint8 or tuple(plan.shape) != expected:
@@ -188,7 +213,7 @@ class VideoSubgoalTransform(Transform):
         budget = torch.ones(n, 1, dtype=torch.int64)
         if which.any():
             self._plans[which] = self._plan(flat_new, which, self._task_list(n))
-            budget[which] = self._budgets(int(which.sum()))
+            budget[which] = self._budgets(which)
         self._write(tensordict_reset, index, steps, budget)
         return tensordict_reset
 
@@ -199,14 +224,17 @@ class VideoSubgoalTransform(Transform):
             raise RuntimeError(f"VideoSubgoalTransform has plans for {0 if self._plans is None else self._plans.shape[0]} envs, "
                                f"the step has {n}: reset the env before stepping it")
         index = flat_now.get(keys.SUBGOAL_INDEX).clone()
-        steps = flat_now.get(keys.SUBGOAL_STEPS) + 1
         budget = flat_now.get(keys.SUBGOAL_BUDGET).clone()
-        advance = (steps >= budget).reshape(n)
+        # TorchRL's partial steps ("_step", e.g. finished envs of a batch left still): only the stepped envs' counters move
+        stepped = flat_now.get("_step", None)
+        stepped = torch.ones(n, dtype=torch.bool) if stepped is None else stepped.reshape(n, -1).any(-1).cpu()
+        steps = flat_now.get(keys.SUBGOAL_STEPS) + stepped.reshape(n, 1).to(index.device)
+        advance = (steps >= budget).reshape(n) & stepped
         if advance.any():
             index[advance] += 1
             steps[advance] = 0
-            budget[advance] = self._budgets(int(advance.sum()))
-        exhausted = (index >= self.num_frames).reshape(n)
+            budget[advance] = self._budgets(advance)
+        exhausted = (index >= self.num_frames).reshape(n) & stepped
         if exhausted.any():
             if self.replan:
                 self._plans[exhausted] = self._plan(flat_next, exhausted, self._task_list(n))
