@@ -39,6 +39,7 @@ from torchrl_vg.video_model import VideoModel
 logger = logging.getLogger(__name__)
 
 _MODES = ("random", "video")
+_SEED_MODES = (*_MODES, "eval")  # evaluation's episodes are seeded by the same function (mode "eval")
 
 
 def _pixel_wrapper(env: EnvBase) -> PixelTaskWrapper | None:
@@ -50,13 +51,16 @@ def _pixel_wrapper(env: EnvBase) -> PixelTaskWrapper | None:
 
 
 def episode_seed(seed: int, task_index: int, mode: str, episode: int) -> int:
-    """The layout seed of one collected episode: a hash of its coordinates (no shared stream).
+    """The layout seed of one episode (``mode``: ``"random"``, ``"video"`` or ``"eval"``): a hash of its coordinates
+    (no shared stream), so it does not depend on the episodes before it or on the worker that runs it.
 
     Examples:
         >>> episode_seed(0, 0, "random", 3) == episode_seed(0, 0, "random", 3) != episode_seed(0, 0, "video", 3)
         True
     """
-    return int(np.random.SeedSequence([seed, task_index, _MODES.index(mode), episode]).generate_state(1)[0])
+    if mode not in _SEED_MODES:
+        raise ValueError(f"mode={mode!r} must be one of {_SEED_MODES}")
+    return int(np.random.SeedSequence([seed, task_index, _SEED_MODES.index(mode), episode]).generate_state(1)[0])
 
 
 @dataclass

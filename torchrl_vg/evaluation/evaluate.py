@@ -21,6 +21,8 @@ from torchrl.envs.utils import step_mdp
 from tqdm.auto import tqdm
 
 from torchrl_vg import keys
+from torchrl_vg.collectors.env_workers import make_batched_env, resolve_num_workers
+from torchrl_vg.collectors.video_guided_collector import episode_seed
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
 from torchrl_vg.media import write_video
 from torchrl_vg.video_model import VideoModel
@@ -42,12 +44,27 @@ def evaluate(
     n_videos: int = 3,
     out_dir: str | Path | None = None,
     progress: bool = True,
+    num_workers: int | str = 1,
 ) -> dict:
     """Success rate of ``policy`` following ``video_model``'s plans on ``n_episodes`` episodes.
 
+    The episodes run on ``num_workers`` env workers (TorchRL ``ParallelEnv`` processes; one: this
+    process): an episode that ends (first success or step limit) frees its worker for the next one, and
+    the plans of envs that reset together are generated in one batched ``generate`` call.
+
+    Seeding: episode ``i`` gets its layout from ``episode_seed(seed, 0, "eval", i)`` (a seed of its own
+    reset) and its own generator for its subgoal budgets and, when it plans alone, the video model's
+    sampling (``VideoSubgoalTransform.seed_envs``); so the same ``seed`` gives the same episodes whatever
+    the worker count, and a deterministic policy the same successes. Only the policy's own sampling noise
+    (and a stochastic video model's when several envs plan in one call) depends on the batching.
+    (Since per-episode seeding came in, ``seed`` gives other layouts than before: one env seeded once
+    with ``seed`` and reset 25 times.)
+
     Args:
-        policy: reads ``"pixels"``, ``"goal_pixels"`` (and ``"is_init"``), writes ``"action"``.
-        make_env: builds the task's env (its layouts are seeded with ``seed``).
+        policy: reads ``"pixels"``, ``"goal_pixels"`` (and ``"is_init"``), writes ``"action"``; it sees a
+            batch of ``num_workers`` envs (a finished env's row is left still: not stepped).
+        make_env: builds the task's env; it must pickle for ``num_workers > 1`` (a ``functools.partial``
+            of an env factory) and take ``reset(seed=...)`` (every torchrl_vg factory does).
         video_model: any :class:`~torchrl_vg.video.VideoModel`.
 
     Keyword Args:
@@ -59,11 +76,14 @@ def evaluate(
             calls per frame), and a replan from its last frame: ``max_steps=336, steps_per_subgoal=40``.
         steps_per_subgoal: env steps per plan frame (a ``(low, high)`` range: drawn per frame).
         seed: the same seed gives the same layouts and plans' budgets.
-        n_videos: episodes written as side-by-side videos (plan frame | rollout).
+        n_videos: the first episodes written as side-by-side videos (plan frame | rollout).
         out_dir: where ``eval.json`` and the videos go (nothing written if ``None``).
+        num_workers: env workers, an int >= 1 or ``"auto"`` (the cores this process may use), capped
+            by ``n_episodes``.
 
     Returns:
-        ``{"task", "success_rate", "successes", "episode_steps", "n_episodes", "seed"}``.
+        ``{"task", "success_rate", "successes", "episode_steps", "n_episodes", "seed"}``, per episode in
+        episode order.
 
     Examples:
         >>> import functools
@@ -79,51 +99,92 @@ def evaluate(
     for name, value in (("n_episodes", n_episodes), ("max_steps", max_steps)):
         if not (isinstance(value, int) and value >= 1):
             raise ValueError(f"{name}={value!r} must be an int >= 1")
-    env = TransformedEnv(
-        make_env(), Compose(InitTracker(), VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task_text], seed=seed))
-    )
-    env.set_seed(seed)
+    workers = resolve_num_workers(num_workers, n_episodes)
+    transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task_text], seed=seed)
+    env = TransformedEnv(make_batched_env(make_env, workers), Compose(InitTracker(), transform))
+    seeds = [episode_seed(seed, 0, "eval", i) for i in range(n_episodes)]
     out = Path(out_dir) if out_dir is not None else None
-    successes, lengths = [], []
-    for episode in tqdm(range(n_episodes), desc=f"eval {task_text}", disable=not progress):
-        success, steps, goals, frames = _run_episode(env, policy, max_steps)
-        successes.append(success)
-        lengths.append(steps)
-        if out is not None and episode < n_videos:
-            side_by_side = torch.cat([torch.stack(goals), torch.stack(frames)], dim=-1)
-            write_video(side_by_side, out / f"episode_{episode:02d}_{'success' if success else 'failure'}.mp4", fps=10)
-    env.close()
+    with tqdm(total=n_episodes, desc=f"eval {task_text}", disable=not progress) as bar:
+        try:
+            episodes = _run_episodes(env, transform, policy, seeds, max_steps=max_steps, n_record=n_videos if out is not None else 0, bar=bar)
+        finally:
+            env.close()
+    for i, (success, _, goals, frames) in enumerate(episodes[:n_videos] if out is not None else []):
+        side_by_side = torch.cat([torch.stack(goals), torch.stack(frames)], dim=-1)
+        write_video(side_by_side, out / f"episode_{i:02d}_{'success' if success else 'failure'}.mp4", fps=10)
+    successes = [success for success, *_ in episodes]
     result = {
         "task": task_text,
         "success_rate": sum(successes) / n_episodes,
         "successes": successes,
-        "episode_steps": lengths,
+        "episode_steps": [steps for _, steps, *_ in episodes],
         "n_episodes": n_episodes,
         "seed": seed,
     }
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "eval.json").write_text(json.dumps(result, indent=2))
-    logger.info("eval %r: %d/%d successes", task_text, sum(successes), n_episodes)
+    logger.info("eval %r: %d/%d successes (%d env workers)", task_text, sum(successes), n_episodes, workers)
     return result
 
 
-def _run_episode(env: EnvBase, policy: TensorDictModuleBase, max_steps: int) -> tuple[bool, int, list, list]:
-    """One episode to its first success, its end or ``max_steps``: ``(success, steps, goal frames, frames)``."""
-    td = env.reset()
-    goals, frames, success = [td[keys.GOAL_PIXELS]], [td[keys.PIXELS]], False
-    for step in range(max_steps):
-        td = env.step(policy(td))
-        nxt = td["next"]
-        frames.append(nxt[keys.PIXELS])
-        goals.append(nxt[keys.GOAL_PIXELS])
-        if bool(nxt[keys.SUCCESS].any()):
-            success = True
-            break
-        if bool(nxt[keys.DONE].any()):
-            break
+def _run_episodes(
+    env: EnvBase, transform: VideoSubgoalTransform, policy: TensorDictModuleBase, seeds: list[int], *, max_steps: int, n_record: int, bar
+) -> list[tuple[bool, int, list, list]]:
+    """Episode ``i`` (layout seed ``seeds[i]``) on the batched ``env``'s free workers, each to its first success, its end or
+    ``max_steps``: ``(success, steps, goal frames, frames)`` per episode in order (frames only for the first ``n_record``).
+
+    A worker whose episode ends starts the next one (a partial reset seeded for it); once none is left, its row is
+    left still (TorchRL's partial step ``"_step"``), so it neither changes its result nor steps a finished env."""
+    n, workers = len(seeds), env.batch_size[0]
+    episode = list(range(workers))  # the episode each worker runs
+    steps = [0] * workers
+    active = torch.ones(workers, dtype=torch.bool)
+    results: list = [None] * n
+    frames: dict[int, tuple[list, list]] = {i: ([], []) for i in range(min(n_record, n))}
+    transform.seed_envs({w: seeds[w] for w in range(workers)})
+    td = env.reset(list_of_kwargs=[{"seed": seeds[w]} for w in range(workers)])
+    _record(frames, episode, td, range(workers))
+    next_episode = workers
+    while bool(active.any()):
+        td = policy(td)
+        td.set("_step", active.reshape(workers, 1).clone())
+        td = env.step(td)
+        nxt = td.get("next")
+        success, done = nxt.get(keys.SUCCESS).reshape(workers, -1).any(-1), nxt.get(keys.DONE).reshape(workers, -1).any(-1)
+        stepped = active.nonzero().flatten().tolist()
+        _record(frames, episode, nxt, stepped)
+        restart = []
+        for w in stepped:
+            steps[w] += 1
+            if bool(success[w]) or bool(done[w]) or steps[w] >= max_steps:
+                results[episode[w]] = (bool(success[w]), steps[w], *frames.get(episode[w], ([], [])))
+                bar.update(1)
+                if next_episode < n:
+                    episode[w], steps[w], next_episode = next_episode, 0, next_episode + 1
+                    restart.append(w)
+                else:
+                    active[w] = False
         td = step_mdp(td)
-    return success, step + 1, goals, frames
+        td.pop("_step", None)
+        if restart:
+            reset = torch.zeros(workers, 1, dtype=torch.bool)
+            reset[restart] = True
+            td.set("_reset", reset)
+            transform.seed_envs({w: seeds[episode[w]] for w in restart})
+            td = env.reset(td, list_of_kwargs=[{"seed": seeds[episode[w]]} if w in restart else {} for w in range(workers)])
+            td.pop("_reset", None)
+            _record(frames, episode, td, restart)
+    return results
+
+
+def _record(frames: dict[int, tuple[list, list]], episode: list[int], td, rows) -> None:
+    """Appends the goal and observed frames of ``rows`` to their episodes' lists (the recorded episodes only)."""
+    for w in rows:
+        if episode[w] in frames:
+            goals, seen = frames[episode[w]]
+            goals.append(td.get(keys.GOAL_PIXELS)[w].clone())
+            seen.append(td.get(keys.PIXELS)[w].clone())
 
 
 def evaluate_tasks(

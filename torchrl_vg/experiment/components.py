@@ -28,7 +28,7 @@ from typing import Any
 import torch
 from torchrl.envs import EnvBase
 
-from torchrl_vg.collectors import VideoGuidedCollector
+from torchrl_vg.collectors import VideoGuidedCollector, resolve_num_workers
 from torchrl_vg.data import HindsightReplayBuffer
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.evaluation import evaluate_tasks
@@ -59,12 +59,12 @@ class Experiment:
     trainer: VideoGuidedTrainer
 
     def evaluate_into(self, policy, folder: str | Path) -> dict:
-        """The ``eval`` section's evaluation of ``policy`` on fixed new layouts, its videos and ``eval.json`` in ``folder``.
-        See :func:`make_experiment`."""
+        """The ``eval`` section's evaluation of ``policy`` on fixed new layouts (on ``eval.num_workers`` env workers), its
+        videos and ``eval.json`` in ``folder``. See :func:`make_experiment`."""
         e = self.cfg["eval"]
         return evaluate_tasks(policy, {self.task_text: self.envs["eval"]}, self.video_model, n_episodes=e["n_episodes"],
                               max_steps=e["max_episode_steps"], seed=e["seed"], steps_per_subgoal=steps_per_subgoal(e["steps_per_subgoal"]),
-                              n_videos=e["n_videos"], out_dir=folder)
+                              n_videos=e["n_videos"], out_dir=folder, num_workers=e["num_workers"])
 
 
 def steps_per_subgoal(value) -> int | tuple[int, int]:
@@ -97,6 +97,7 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu") -> 
     """
     run, env, ex, e, p = cfg["run"], cfg["env"], cfg["explore"], cfg["eval"], cfg["policy"]
     out, seed = Path(run["out_dir"]), run["seed"]
+    resolve_num_workers(e["num_workers"], e["n_episodes"], name="eval.num_workers")  # a bad value named now, not at the first evaluation
     torch.manual_seed(seed)
     # the env of each episode kind: random episodes last env.max_episode_steps; video-guided and evaluation episodes
     # follow a whole plan, so they are longer (the oracle plans in a copy of the simulator: it needs its state)
