@@ -33,19 +33,32 @@ class FirstFrames(TensorDictModuleBase):
         return self.expert(td)
 
 
+class CountingOracle(OracleVideoModel):
+    """The oracle, noting the batch size of every ``generate`` call."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.batches = []
+
+    def generate(self, pixels, tasks, **kwargs):
+        self.batches.append(len(tasks))
+        return super().generate(pixels, tasks, **kwargs)
+
+
 @pytest.mark.metaworld
 def test_one_and_two_workers_give_the_same_layouts_and_successes(tmp_path):
     """Same seed, 1 vs 2 workers: byte-identical first frames, the same successes and lengths per episode, videos of the first."""
-    results, policies = {}, {}
+    results, policies, oracles = {}, {}, {}
     for workers in (1, 2):
-        policies[workers] = FirstFrames()
+        policies[workers], oracles[workers] = FirstFrames(), CountingOracle(image_size=16, num_frames=3)
         results[workers] = evaluate(
-            policies[workers], MAKE, OracleVideoModel(image_size=16, num_frames=3), task_text="press the handle down", n_episodes=3,
+            policies[workers], MAKE, oracles[workers], task_text="press the handle down", n_episodes=3,
             max_steps=40, steps_per_subgoal=(3, 6), seed=7, n_videos=2, out_dir=tmp_path / str(workers), progress=False, num_workers=workers,
         )
     one, two = results[1], results[2]
     assert one["successes"] == two["successes"] and one["episode_steps"] == two["episode_steps"]
     assert sum(one["successes"]) >= 2 and len(one["episode_steps"]) == 3 and max(one["episode_steps"]) <= 40
+    assert oracles[2].batches[0] == 2 and set(oracles[1].batches) == {1}  # the workers' first plans in one batched call
     frames_one, frames_two = policies[1].first_frames, policies[2].first_frames
     assert len(frames_one) == 3 and len(set(frames_one)) == 3  # three episodes, three layouts
     assert sorted(frames_one) == sorted(frames_two)  # the same layouts, whichever worker ran them

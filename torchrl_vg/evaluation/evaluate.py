@@ -1,7 +1,9 @@
 """Evaluation as the paper reports it: success rate over episodes with fresh layouts from fixed seeds.
 
 The video model plans from the first frame; when a plan is used up it plans again from the latest
-frame; an episode ends at the first success or at the step limit. Results are a JSON-able dict,
+frame; an episode ends at the first success or at the step limit. The episodes can run on parallel env
+workers (``num_workers``: TorchRL ``ParallelEnv`` processes), each episode seeded on its own so that the
+worker count does not change which episodes are played. Results are a JSON-able dict,
 side-by-side videos (imagined subgoal | executed rollout) of a few episodes, and plots of success
 rate against training iterations and environment frames.
 """
