@@ -59,8 +59,8 @@ def evaluate(
     sampling (``VideoSubgoalTransform.seed_envs``); so the same ``seed`` gives the same episodes whatever
     the worker count, and a deterministic policy the same successes. Only the policy's own sampling noise
     (and a stochastic video model's when several envs plan in one call) depends on the batching.
-    (Since per-episode seeding came in, ``seed`` gives other layouts than before: one env seeded once
-    with ``seed`` and reset 25 times.)
+    This holds for one worker too, so a ``seed`` gives other layouts than before per-episode seeding came
+    in (one env seeded once with ``seed``, then reset ``n_episodes`` times).
 
     Args:
         policy: reads ``"pixels"``, ``"goal_pixels"`` (and ``"is_init"``), writes ``"action"``; it sees a
