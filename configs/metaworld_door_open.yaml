@@ -126,6 +126,7 @@ presets:
     train.minutes: 120              # the policy's CPU budget (bootstrap included), as the learning figures were measured
     train.eval_every: 2500
     train.ckpt_every: 2500
+    eval.num_workers: 1             # the figures were measured in-process; 2 workers beside the 2 busy cores took 1.88x (bench/parallel_eval.py)
   smoke:                  # the test suite: everything once, in well under a minute
     env.image_size: 32
     env.max_episode_steps: 24
