@@ -1,6 +1,7 @@
-"""Collectors: random and video-guided exploration on the paper's schedule; parallel env workers."""
+"""Collectors: random and video-guided exploration on the paper's schedule; parallel env workers; Ray workers."""
 
 from torchrl_vg.collectors.env_workers import available_cores, make_batched_env, resolve_num_workers
+from torchrl_vg.collectors.ray_collection import CollectionWorker, RayVideoGuidedCollector
 from torchrl_vg.collectors.video_guided_collector import ModeStats, VideoGuidedCollector, episode_seed
 
-__all__ = ["ModeStats", "VideoGuidedCollector", "available_cores", "episode_seed", "make_batched_env", "resolve_num_workers"]
+__all__ = ["CollectionWorker", "ModeStats", "RayVideoGuidedCollector", "VideoGuidedCollector", "available_cores", "episode_seed", "make_batched_env", "resolve_num_workers"]

@@ -1,0 +1,104 @@
+import functools
+import logging
+
+import pytest
+import torch
+
+ray = pytest.importorskip("ray")
+
+from torchrl_vg.collectors import RayVideoGuidedCollector, VideoGuidedCollector  # noqa: E402
+from torchrl_vg.data import HindsightReplayBuffer  # noqa: E402
+from torchrl_vg.envs import make_metaworld_env  # noqa: E402
+from torchrl_vg.modules import ChunkedDiffusionActor  # noqa: E402
+from torchrl_vg.video import OracleVideoModel  # noqa: E402
+
+pytestmark = [pytest.mark.metaworld, pytest.mark.slow]
+
+TASK = "open the door"
+STEPS = 10
+SCHEDULE = {"episode_steps": STEPS, "n_random_init": 4, "n_random_extra": 1, "random_every": 2, "video_every": 1, "steps_per_subgoal": 3,
+            "random_policy_kwargs": {"chunk_len": 4}, "seed": 3}
+
+
+def make_parts():
+    make = functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=STEPS, sim_state=True, state="full")
+    probe = make()
+    actor = ChunkedDiffusionActor(probe.action_spec, image_size=16, horizon=4, n_action_steps=2, preset="small")
+    probe.close()
+    buffer = HindsightReplayBuffer({"random": 20, "video": 20}, horizon=4, batch_size=8, random_fraction=0.3, max_episode_steps=STEPS, seed=0)
+    episodes = []  # (source, episode) as the buffer receives them
+    extend = buffer.extend
+
+    def recording_extend(td, *, source=None, task=None):
+        episodes.append((source, td.clone()))
+        return extend(td, source=source, task=task)
+
+    buffer.extend = recording_extend
+    return {TASK: make}, actor.as_multistep(), buffer, episodes
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    yield
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def on_ray(local_ray):
+    make, policy, buffer, episodes = make_parts()
+    collector = RayVideoGuidedCollector(make, OracleVideoModel(image_size=16), policy, buffer, num_workers=2, **SCHEDULE)
+    yield collector, policy, buffer, episodes
+    collector.shutdown()
+
+
+def test_episodes_reach_the_buffer_with_in_process_layouts_and_pushed_weights(on_ray):
+    collector, policy, buffer, episodes = on_ray
+    collector.bootstrap(progress=False)
+    with torch.no_grad():  # the learner's weights move (as the EMA does); video-guided episodes must act with them
+        for p in policy.parameters():
+            p.add_(0.01)
+    assert collector.step(2) == {"random": 1, "video": 1}
+    pools = buffer.stats()["pools"]
+    assert (pools["random"]["episodes"], pools["video"]["episodes"]) == (5, 1)
+    assert [s for s, _ in episodes] == ["random"] * 4 + ["video", "random"]  # request order, whatever worker finished first
+    for _, ep in episodes:
+        assert ep.batch_size == torch.Size([STEPS]) and ep["pixels"].dtype == torch.uint8 and bool(ep["next", "done"][-1])
+    s = collector.summary()[TASK]
+    assert (s["random_episodes"], s["video_episodes"], s["random_frames"]) == (5, 1, 5 * STEPS)
+
+    learner = policy.state_dict()
+    for version, state in ray.get([w.policy_state.remote() for w in collector.workers]):
+        assert version == 1 and state.keys() == learner.keys()
+        assert all(torch.equal(state[k], learner[k]) for k in learner)
+
+    # the in-process collector's random episodes 0..4 start from the same layouts
+    make, policy_1, buffer_1, episodes_1 = make_parts()
+    local = VideoGuidedCollector(make, OracleVideoModel(image_size=16), policy_1, buffer_1, **SCHEDULE)
+    local.bootstrap(progress=False)
+    local.collect("random")
+    local.shutdown()
+    ray_random = [ep for s, ep in episodes if s == "random"]
+    assert len(episodes_1) == len(ray_random) == 5
+    for (_, mine), theirs in zip(episodes_1, ray_random):
+        assert torch.equal(mine["pixels"][0], theirs["pixels"][0])
+        assert torch.equal(mine["observation"][0], theirs["observation"][0])
+    assert not torch.equal(ray_random[0]["observation"][0], ray_random[1]["observation"][0])  # layouts do differ per episode
+
+    state = collector.state_dict()
+    collector.load_state_dict(state)
+    assert collector.state_dict() == state and state["iteration"] == 2
+
+
+def test_a_killed_worker_is_replaced_and_its_episode_requested_again(on_ray, caplog):
+    collector, _, buffer, episodes = on_ray
+    before, stored = collector.stats[TASK]["random"].episodes, len(episodes)
+    dead = collector.workers[0]
+    ray.kill(dead)
+    with caplog.at_level(logging.WARNING, logger="torchrl_vg.collectors.ray_collection"):
+        collector.collect("random", 3)
+    assert "died" in caplog.text and collector.restarts >= 1 and collector.workers[0] is not dead
+    assert collector.stats[TASK]["random"].episodes == before + 3
+    assert len(episodes) == stored + 3 and all(ep.batch_size == torch.Size([STEPS]) for _, ep in episodes[stored:])
+    collector.collect("video")  # the replacement gets the weights and the run goes on
+    assert {v for v, _ in ray.get([w.policy_state.remote() for w in collector.workers])} == {collector._weights_version}
