@@ -67,6 +67,9 @@ explore:                  # torchrl_vg.collectors.VideoGuidedCollector
   steps_per_subgoal: [32, 48]   # env steps per plan frame (4-6 policy calls of 8 actions)
   video_episode_steps: 336      # a video-guided episode follows the whole plan: 7 frames x 48 (the release
                                 # has no fixed limit; max_episode_steps above is the random episodes')
+  ray: false               # collect on Ray actors (torchrl_vg.collectors.RayVideoGuidedCollector; pip install "torchrl_vg[ray]")
+  ray_address: null       # null: a local Ray instance; "auto" or "ray://<head>:10001": join that cluster
+  ray_workers: 2          # Ray collection workers (each one CPU)
 
 buffer:                   # torchrl_vg.data.HindsightReplayBuffer
   capacity: 500           # episodes per pool (FIFO)

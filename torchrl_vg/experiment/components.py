@@ -28,7 +28,7 @@ from typing import Any
 import torch
 from torchrl.envs import EnvBase
 
-from torchrl_vg.collectors import VideoGuidedCollector, resolve_num_workers
+from torchrl_vg.collectors import RayVideoGuidedCollector, VideoGuidedCollector, resolve_num_workers
 from torchrl_vg.data import HindsightReplayBuffer
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.evaluation import evaluate_tasks
@@ -55,7 +55,7 @@ class Experiment:
     video_model: VideoModel
     policy: Policy
     buffer: HindsightReplayBuffer
-    collector: VideoGuidedCollector
+    collector: VideoGuidedCollector | RayVideoGuidedCollector
     trainer: VideoGuidedTrainer
 
     def evaluate_into(self, policy, folder: str | Path) -> dict:
@@ -127,8 +127,12 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu") -> 
         path=out / "replay_memmap", random_fraction=b["random_fraction"],
         max_episode_steps={"random": env["max_episode_steps"], "video": ex["video_episode_steps"]}, seed=seed,
     )
-    collector = VideoGuidedCollector(
-        {task_text: envs["random"]}, video_model, policy.env_policy, buffer, make_video_envs={task_text: envs["video"]},
+    # explore.ray: the same schedule, its episodes run by Ray actors (ray_workers of them, on ray_address's cluster)
+    collector_class, on_ray = VideoGuidedCollector, {}
+    if ex["ray"]:
+        collector_class, on_ray = RayVideoGuidedCollector, {"num_workers": ex["ray_workers"], "address": ex["ray_address"]}
+    collector = collector_class(
+        {task_text: envs["random"]}, video_model, policy.env_policy, buffer, make_video_envs={task_text: envs["video"]}, **on_ray,
         episode_steps=env["max_episode_steps"], video_episode_steps=ex["video_episode_steps"],
         n_random_init=ex["n_random_init"], n_random_extra=ex["n_random_extra"], random_every=ex["random_every"], video_every=ex["video_every"],
         random_policy_kwargs={"chunk_len": ex["chunk_len"], "sigma": ex["sigma"], "gripper_dims": tuple(ex["gripper_dims"])},
