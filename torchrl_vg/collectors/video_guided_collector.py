@@ -1,9 +1,14 @@
 """Collection on the paper's schedule: random-chunk exploration and video-guided rollouts.
 
-Each task gets two TorchRL ``Collector``s over its own env: one runs :class:`ChunkedRandomPolicy`,
+Each task gets two TorchRL ``Collector``s over its own env: one runs the random policy
+(``random_policy``: :class:`ChunkedRandomPolicy` by default, :class:`DiscreteChunkedRandomPolicy`
+for discrete actions, or any factory ``(action_spec, *, seed, **random_policy_kwargs) -> policy``),
 the other the goal-conditioned actor (EMA weights) with :class:`VideoSubgoalTransform` goals from
-the video model. Every batch a collector yields is exactly one whole episode (``frames_per_batch``
+the video model. Every batch a collector yields holds one whole episode (``frames_per_batch``
 equals the episode length), which goes into the :class:`HindsightReplayBuffer` tagged by source.
+An episode that ends before its step limit (object navigation's ``done`` action) is cut at its
+first ``done``; the steps after it (the collector's own reset, then a throw-away episode) are
+dropped, so the next batch still starts from its own seeded reset.
 
 Schedule (Algorithm 1, with the paper's names): ``n_random_init`` random episodes per task before
 training (n_r), ``n_random_extra`` more every ``random_every`` iterations (n_r', q_r), and one
@@ -11,7 +16,8 @@ video-guided episode per task every ``video_every`` iterations (q_v).
 
 Reproducibility: every episode starts from a reset whose layout seed is a function of
 ``(seed, task, mode, episode index)`` alone (envs built on :class:`~torchrl_vg.envs.PixelTaskWrapper`,
-i.e. ``make_metaworld_env`` / ``make_gym_env``), and the random policies' and subgoal budgets'
+i.e. ``make_metaworld_env`` / ``make_gym_env`` / ``make_objectnav_env``), and the random policies'
+(their ``generator`` attribute, which both random policies here have) and subgoal budgets'
 generators are part of :meth:`VideoGuidedCollector.state_dict`; so a run resumed from a checkpoint
 collects the same episodes as one that was never interrupted.
 """
@@ -41,6 +47,10 @@ logger = logging.getLogger(__name__)
 _MODES = ("random", "video")
 _SEED_MODES = (*_MODES, "eval")  # evaluation's episodes are seeded by the same function (mode "eval")
 
+#: builds one task's random policy: ``factory(action_spec, seed=..., **random_policy_kwargs)``
+#: (:class:`ChunkedRandomPolicy` and :class:`DiscreteChunkedRandomPolicy` are such factories)
+RandomPolicyFactory = Callable[..., TensorDictModuleBase]
+
 
 def _pixel_wrapper(env: EnvBase) -> PixelTaskWrapper | None:
     """The :class:`PixelTaskWrapper` under a TorchRL env built by ``to_torchrl``, if there is one."""
@@ -48,6 +58,29 @@ def _pixel_wrapper(env: EnvBase) -> PixelTaskWrapper | None:
     while inner is not None and not isinstance(inner, PixelTaskWrapper):
         inner = getattr(inner, "env", None)
     return inner
+
+
+def first_episode(batch, mode: str = "random", task: str = "", limit: int | None = None):
+    """The steps of ``batch`` (``[T]``, one collector batch) up to and including its first ``done``.
+
+    A batch whose env ended the episode early (a ``done`` action) goes on after the collector's own
+    reset; those steps belong to no episode of the schedule and are dropped.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> done = torch.tensor([False, True, False, True]).reshape(4, 1)
+        >>> first_episode(TensorDict({("next", "done"): done}, [4])).shape
+        torch.Size([2])
+    """
+    done = batch.get(("next", keys.DONE)).reshape(-1)
+    ends = done.nonzero().reshape(-1)
+    if ends.numel() == 0:
+        raise RuntimeError(
+            f"a {mode} batch of {task!r} did not end an episode: make its env with max_episode_steps={limit or done.numel()}"
+        )
+    end = int(ends[0]) + 1
+    return batch if end == done.numel() else batch[:end]
 
 
 def episode_seed(seed: int, task_index: int, mode: str, episode: int) -> int:
@@ -109,8 +142,15 @@ class VideoGuidedCollector:
         n_random_init, n_random_extra, random_every, video_every: the schedule (see module doc);
             ``video_every=0`` never collects video-guided episodes (the no-video ablation),
             ``n_random_extra=0`` no extra random ones.
-        random_policy_kwargs: arguments of :class:`ChunkedRandomPolicy` (chunk_len, sigma, low,
-            high, gripper_dims).
+        random_policy: builds each task's random policy (a :data:`RandomPolicyFactory`):
+            called as ``random_policy(env.action_spec, seed=..., **random_policy_kwargs)`` once per
+            task. Default :class:`ChunkedRandomPolicy` (continuous, bounded actions);
+            :class:`DiscreteChunkedRandomPolicy` for discrete ones (object navigation). The policy
+            reads ``"is_init"`` and writes ``"action"``; its random state is resumed from a
+            checkpoint when it keeps it in a ``generator`` attribute (a ``torch.Generator``).
+        random_policy_kwargs: keyword arguments of ``random_policy`` (for :class:`ChunkedRandomPolicy`:
+            chunk_len, sigma, low, high, gripper_dims; for :class:`DiscreteChunkedRandomPolicy`:
+            chunk_len, probs).
         steps_per_subgoal: env steps per plan frame in video-guided episodes.
         seed: seeds the envs, the random policies and the subgoal budgets.
 
@@ -131,6 +171,23 @@ class VideoGuidedCollector:
         >>> buffer.stats()["pools"]["random"]["episodes"], buffer.stats()["pools"]["video"]["episodes"]
         (3, 2)
         >>> collector.shutdown()
+
+        Discrete actions (object navigation, with its oracle) take the discrete random policy:
+
+        >>> from torchrl.data import Categorical
+        >>> from torchrl_vg.envs.objectnav import ObjectNavOracle, make_objectnav_env
+        >>> from torchrl_vg.exploration import DiscreteChunkedRandomPolicy
+        >>> from torchrl_vg.modules import GoalConditionedMLPActor
+        >>> makers = {"go to the red box": functools.partial(make_objectnav_env, "studio", "red box", image_size=32, max_episode_steps=8, sim_state=True)}
+        >>> actor = GoalConditionedMLPActor(Categorical(4), image_size=32, discrete=True, encoder="small")
+        >>> buffer = HindsightReplayBuffer({"random": 10, "video": 10}, horizon=1, random_fraction=0.3, max_episode_steps=8)
+        >>> collector = VideoGuidedCollector(makers, ObjectNavOracle(image_size=32), actor, buffer, episode_steps=8,
+        ...     n_random_init=2, steps_per_subgoal=2, random_policy=DiscreteChunkedRandomPolicy, random_policy_kwargs={"chunk_len": 1})
+        >>> collector.bootstrap(progress=False)
+        >>> collector.collect("video")
+        >>> buffer.stats()["pools"]["random"]["episodes"], buffer.stats()["pools"]["video"]["episodes"]
+        (2, 1)
+        >>> collector.shutdown()
     """
 
     def __init__(
@@ -147,6 +204,7 @@ class VideoGuidedCollector:
         n_random_extra: int = 10,
         random_every: int = 500,
         video_every: int = 200,
+        random_policy: RandomPolicyFactory = ChunkedRandomPolicy,
         random_policy_kwargs: Mapping | None = None,
         steps_per_subgoal: int | tuple[int, int] = (32, 48),
         seed: int = 0,
@@ -171,6 +229,11 @@ class VideoGuidedCollector:
                             ("video_every", video_every)):
             if not (isinstance(value, int) and value >= 0):
                 raise ValueError(f"{name}={value!r} must be an int >= 0 (0: never)")
+        if not callable(random_policy):
+            raise TypeError(
+                f"random_policy={random_policy!r} must build a policy: a class or function called as "
+                "random_policy(action_spec, seed=..., **random_policy_kwargs), e.g. DiscreteChunkedRandomPolicy"
+            )
         self.buffer = buffer
         #: steps per episode of each mode (the batch size of its TorchRL collector)
         self.episode_steps = {"random": episode_steps, "video": video_episode_steps}
@@ -182,12 +245,12 @@ class VideoGuidedCollector:
         self.stats = {task: {"random": ModeStats(), "video": ModeStats()} for task in self.tasks}
         self._collectors: dict[tuple[str, str], Collector] = {}
         self._iterators: dict[tuple[str, str], object] = {}
-        self.random_policies: dict[str, ChunkedRandomPolicy] = {}
+        self.random_policies: dict[str, TensorDictModuleBase] = {}
         self.transforms: dict[str, VideoSubgoalTransform] = {}
         for i, (task, make_env) in enumerate(make_envs.items()):
             random_env = TransformedEnv(make_env(), InitTracker())
             random_env.set_seed(seed + 1000 * i)
-            policy_r = ChunkedRandomPolicy(random_env.action_spec, seed=seed + 1000 * i, **dict(random_policy_kwargs or {}))
+            policy_r = random_policy(random_env.action_spec, seed=seed + 1000 * i, **dict(random_policy_kwargs or {}))
             self.random_policies[task] = policy_r
             transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task], seed=seed + 1000 * i + 1)
             self.transforms[task] = transform
@@ -212,12 +275,7 @@ class VideoGuidedCollector:
         for _ in tqdm(range(n_episodes), desc=f"{mode} episodes of {task!r}", disable=not progress, leave=False):
             if seeder is not None:
                 seeder.seed_next_reset(episode_seed(self.seed, self.tasks.index(task), mode, stats.episodes))
-            batch = next(self._iterators[key])
-            done = batch.get(("next", keys.DONE)).reshape(-1)
-            if not done[-1]:
-                raise RuntimeError(
-                    f"a {mode} batch of {task!r} did not end an episode: make its env with max_episode_steps={self.episode_steps[mode]}"
-                )
+            batch = first_episode(next(self._iterators[key]), mode, task, self.episode_steps[mode])
             self.buffer.extend(batch, source=mode, task=task)
             success = bool(batch.get(("next", keys.SUCCESS)).any())
             stats.episodes += 1
@@ -263,7 +321,7 @@ class VideoGuidedCollector:
         return {
             "iteration": self.iteration,
             "stats": {t: {m: [s.episodes, s.frames, s.successes, [list(h) for h in s.history]] for m, s in modes.items()} for t, modes in self.stats.items()},
-            "random_generators": {t: p.generator.get_state() for t, p in self.random_policies.items()},
+            "random_generators": {t: g.get_state() for t, g in self._random_generators().items()},
             "subgoal_generators": {t: tr.generator.get_state() for t, tr in self.transforms.items()},
         }
 
@@ -272,10 +330,17 @@ class VideoGuidedCollector:
         for task, modes in state["stats"].items():
             for mode, (episodes, frames, successes, history) in modes.items():
                 self.stats[task][mode] = ModeStats(episodes, frames, successes, [(int(i), bool(s)) for i, s in history])
+        generators = self._random_generators()
         for task, g in state["random_generators"].items():
-            self.random_policies[task].generator.set_state(g)
+            if task not in generators:
+                raise ValueError(f"the checkpoint holds a random generator for {task!r}, whose random policy has none: build it with the same random_policy")
+            generators[task].set_state(g)
         for task, g in state["subgoal_generators"].items():
             self.transforms[task].generator.set_state(g)
+
+    def _random_generators(self) -> dict[str, torch.Generator]:
+        """Task -> its random policy's ``generator`` (policies without one are left out of checkpoints)."""
+        return {t: g for t, p in self.random_policies.items() if isinstance(g := getattr(p, "generator", None), torch.Generator)}
 
     def shutdown(self) -> None:
         for collector in self._collectors.values():
