@@ -33,7 +33,10 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         discrete: ``True`` for discrete actions (must match the spec).
         encoder: ``"resnet18"`` (the paper) or ``"small"`` (CPU).
         hidden_dim: width of the MLP's two hidden layers.
-        feature_dim: image feature size.
+        hidden_dims: the widths of the hidden layers, one per layer; given, it replaces
+            ``(hidden_dim, hidden_dim)``. The paper's navigation policy (its iTHOR table, MLP
+            ``[(1024, 256), (256, 128), (128, 4)]``) is ``feature_dim=1024, hidden_dims=(256, 128)``.
+        feature_dim: image feature size (the MLP's input).
         goal_conditioned: ``False`` sees the observation only (the BC baseline); ``True`` stacks the
             observation and the goal channel-wise (GCBC, and the paper's single-action ablation).
 
@@ -47,6 +50,12 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         >>> out = actor(td)
         >>> out["action"].shape, out["action"].dtype, out["action_logits"].shape
         (torch.Size([2]), torch.int64, torch.Size([2, 4]))
+
+        The paper's navigation sizes, 1024-256-128-4:
+
+        >>> nav = GoalConditionedMLPActor(Categorical(4), image_size=32, discrete=True, encoder="small", feature_dim=1024, hidden_dims=(256, 128))
+        >>> [(m.in_features, m.out_features) for m in nav.mlp if isinstance(m, torch.nn.Linear)]
+        [(1024, 256), (256, 128), (128, 4)]
     """
 
     def __init__(
@@ -57,6 +66,7 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         discrete: bool = False,
         encoder: str = "resnet18",
         hidden_dim: int = 256,
+        hidden_dims: Sequence[int] | None = None,
         feature_dim: int = 256,
         goal_conditioned: bool = True,
     ) -> None:
@@ -83,11 +93,14 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         self.encoder = ImageEncoder(encoder, feature_dim=feature_dim, in_channels=6 if goal_conditioned else 3)
         if min(self.image_size) < self.encoder.min_size:
             raise ValueError(f"image_size={self.image_size} is too small for the {encoder!r} encoder (>= {self.encoder.min_size})")
-        self.mlp = nn.Sequential(
-            nn.Linear(feature_dim, hidden_dim), nn.ReLU(),
-            nn.Linear(hidden_dim, hidden_dim), nn.ReLU(),
-            nn.Linear(hidden_dim, out_dim),
-        )
+        hidden_dims = (hidden_dim, hidden_dim) if hidden_dims is None else tuple(hidden_dims)
+        if not hidden_dims or not all(isinstance(d, int) and d >= 1 for d in hidden_dims):
+            raise ValueError(f"hidden_dims={hidden_dims!r} must be one or more positive ints (a width per hidden layer)")
+        self.hidden_dims = hidden_dims
+        layers: list[nn.Module] = []
+        for d_in, d_out in zip((feature_dim, *hidden_dims), hidden_dims):
+            layers += [nn.Linear(d_in, d_out), nn.ReLU()]
+        self.mlp = nn.Sequential(*layers, nn.Linear(hidden_dims[-1], out_dim))
         self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS] if goal_conditioned else [keys.PIXELS]
         self.out_keys = [keys.ACTION, keys.ACTION_LOGITS] if discrete else [keys.ACTION]
 
