@@ -1,10 +1,14 @@
 import functools
 import logging
+import os
+import sys
 
 import pytest
 import torch
 
 ray = pytest.importorskip("ray")
+
+from torchrl.envs import Transform  # noqa: E402
 
 from torchrl_vg.collectors import RayVideoGuidedCollector, VideoGuidedCollector  # noqa: E402
 from torchrl_vg.data import HindsightReplayBuffer  # noqa: E402
@@ -12,7 +16,8 @@ from torchrl_vg.envs import make_metaworld_env  # noqa: E402
 from torchrl_vg.modules import ChunkedDiffusionActor  # noqa: E402
 from torchrl_vg.video import OracleVideoModel  # noqa: E402
 
-pytestmark = [pytest.mark.metaworld, pytest.mark.slow]
+pytestmark = [pytest.mark.metaworld, pytest.mark.slow, pytest.mark.filterwarnings("ignore::FutureWarning")]
+ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import this test module
 
 TASK = "open the door"
 STEPS = 10
@@ -20,8 +25,35 @@ SCHEDULE = {"episode_steps": STEPS, "n_random_init": 4, "n_random_extra": 1, "ra
             "random_policy_kwargs": {"chunk_len": 4}, "seed": 3}
 
 
-def make_parts():
-    make = functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=STEPS, sim_state=True, state="full")
+class CrashMidEpisode(Transform):
+    """Kills its worker process at an episode's 4th step once ``flag`` exists (the first worker there takes the flag)."""
+
+    def __init__(self, flag):
+        super().__init__()
+        self.flag, self.steps = flag, 0
+
+    def _reset(self, tensordict, tensordict_reset):
+        self.steps = 0
+        return tensordict_reset
+
+    def _step(self, tensordict, next_tensordict):
+        self.steps += 1
+        if self.steps == 4 and os.path.exists(self.flag):
+            try:
+                os.remove(self.flag)
+            except FileNotFoundError:  # another worker took it
+                return next_tensordict
+            os._exit(1)
+        return next_tensordict
+
+
+def door_open(flag):
+    env = make_metaworld_env("door-open-v3", image_size=16, max_episode_steps=STEPS, sim_state=True, state="full")
+    return env.append_transform(CrashMidEpisode(flag))
+
+
+def make_parts(flag):
+    make = functools.partial(door_open, str(flag))
     probe = make()
     actor = ChunkedDiffusionActor(probe.action_spec, image_size=16, horizon=4, n_action_steps=2, preset="small")
     probe.close()
@@ -45,14 +77,19 @@ def local_ray():
 
 
 @pytest.fixture(scope="module")
-def on_ray(local_ray):
-    make, policy, buffer, episodes = make_parts()
+def crash_flag(tmp_path_factory):
+    return tmp_path_factory.mktemp("ray") / "crash"
+
+
+@pytest.fixture(scope="module")
+def on_ray(local_ray, crash_flag):
+    make, policy, buffer, episodes = make_parts(crash_flag)
     collector = RayVideoGuidedCollector(make, OracleVideoModel(image_size=16), policy, buffer, num_workers=2, **SCHEDULE)
     yield collector, policy, buffer, episodes
     collector.shutdown()
 
 
-def test_episodes_reach_the_buffer_with_in_process_layouts_and_pushed_weights(on_ray):
+def test_episodes_reach_the_buffer_with_in_process_layouts_and_pushed_weights(on_ray, crash_flag):
     collector, policy, buffer, episodes = on_ray
     collector.bootstrap(progress=False)
     with torch.no_grad():  # the learner's weights move (as the EMA does); video-guided episodes must act with them
@@ -73,7 +110,7 @@ def test_episodes_reach_the_buffer_with_in_process_layouts_and_pushed_weights(on
         assert all(torch.equal(state[k], learner[k]) for k in learner)
 
     # the in-process collector's random episodes 0..4 start from the same layouts
-    make, policy_1, buffer_1, episodes_1 = make_parts()
+    make, policy_1, buffer_1, episodes_1 = make_parts(crash_flag)
     local = VideoGuidedCollector(make, OracleVideoModel(image_size=16), policy_1, buffer_1, **SCHEDULE)
     local.bootstrap(progress=False)
     local.collect("random")
@@ -90,15 +127,27 @@ def test_episodes_reach_the_buffer_with_in_process_layouts_and_pushed_weights(on
     assert collector.state_dict() == state and state["iteration"] == 2
 
 
-def test_a_killed_worker_is_replaced_and_its_episode_requested_again(on_ray, caplog):
+def test_dead_workers_are_replaced_and_their_episodes_requested_again(on_ray, crash_flag, caplog):
     collector, _, buffer, episodes = on_ray
     before, stored = collector.stats[TASK]["random"].episodes, len(episodes)
-    dead = collector.workers[0]
-    ray.kill(dead)
+    killed = collector.workers[0]
+    ray.kill(killed)  # one worker killed between episodes, one process dying in the middle of its episode
+    crash_flag.touch()
     with caplog.at_level(logging.WARNING, logger="torchrl_vg.collectors.ray_collection"):
         collector.collect("random", 3)
-    assert "died" in caplog.text and collector.restarts >= 1 and collector.workers[0] is not dead
-    assert collector.stats[TASK]["random"].episodes == before + 3
-    assert len(episodes) == stored + 3 and all(ep.batch_size == torch.Size([STEPS]) for _, ep in episodes[stored:])
-    collector.collect("video")  # the replacement gets the weights and the run goes on
+    assert not crash_flag.exists() and caplog.text.count("died during") == collector.restarts == 2
+    assert collector.workers[0] is not killed
+    assert collector.stats[TASK]["random"].episodes == before + 3  # the schedule's count, no episode lost or doubled
+    assert len(episodes) == stored + 3 and all(ep.batch_size == torch.Size([STEPS]) and bool(ep["next", "done"][-1]) for _, ep in episodes[stored:])
+    collector.collect("video")  # the replacements get the weights and the run goes on
     assert {v for v, _ in ray.get([w.policy_state.remote() for w in collector.workers])} == {collector._weights_version}
+
+
+def test_the_config_keeps_ray_off_by_default():
+    import torchrl_vg
+    from pathlib import Path
+
+    from torchrl_vg.experiment import load_run_config
+
+    cfg = load_run_config(Path(torchrl_vg.__file__).parents[1] / "configs" / "metaworld_door_open.yaml", ["explore.ray_workers=4"])
+    assert (cfg["explore"]["ray"], cfg["explore"]["ray_address"], cfg["explore"]["ray_workers"]) == (False, None, 4)
