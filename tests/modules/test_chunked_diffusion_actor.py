@@ -249,3 +249,15 @@ def test_unbatched_env_through_the_multistep_wrapper():
     assert td["action"].shape == (10, 4) and td["action_chunk"].shape[-2:] == (actor.horizon, 4)
     assert calls == [(1,), (1,), (1,)]  # replans at steps 0, 4 and 8
     env.close()
+
+
+def test_keys_are_the_actors_own():
+    from torchrl_vg.modules import ChunkedDiffusionActor
+
+    actor = ChunkedDiffusionActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, preset="small", in_keys=["rgb", "target"], out_keys=["plan_chunk"])
+    td = TensorDict({"rgb": torch.zeros(2, 3, 32, 32, dtype=torch.uint8), "target": torch.zeros(2, 3, 32, 32, dtype=torch.uint8)}, [2])
+    assert actor(td)["plan_chunk"].shape == (2, 16, 4) and "action_chunk" not in td.keys()
+    step = actor.as_multistep()(TensorDict({"rgb": td["rgb"], "target": td["target"], "is_init": torch.ones(2, 1, dtype=torch.bool)}, [2]))
+    assert step["action"].shape == (2, 4)  # the executor reads the actor's own chunk key
+    with pytest.raises(ValueError, match=r"in_keys=\['rgb'\] must name 2 keys"):
+        ChunkedDiffusionActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, preset="small", in_keys=["rgb"])

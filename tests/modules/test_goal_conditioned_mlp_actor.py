@@ -79,3 +79,14 @@ def test_bad_arguments():
     actor = GoalConditionedMLPActor(Bounded(-1.0, 1.0, shape=(2,)), image_size=16, encoder="small")
     with pytest.raises(ValueError, match=r"pixels must be uint8 \[..., 3, 16, 16\]"):
         actor(TensorDict({"pixels": images(1, size=32), "goal_pixels": images(1, size=32)}, [1]))
+
+
+def test_keys_are_the_actors_own():
+    actor = GoalConditionedMLPActor(Categorical(4), image_size=16, discrete=True, encoder="small",
+                                    in_keys=["rgb", ("plan", "goal")], out_keys=["act", "logits"])
+    td = TensorDict({"rgb": images(2), "plan": TensorDict({"goal": images(2)}, [2])}, [2])
+    out = actor(td)
+    assert actor.in_keys == ["rgb", ("plan", "goal")] and out["act"].shape == (2,) and out["logits"].shape == (2, 4)
+    assert "action" not in out.keys()
+    with pytest.raises(ValueError, match=r"out_keys=\['act'\] must name 2 keys"):
+        GoalConditionedMLPActor(Categorical(4), image_size=16, discrete=True, encoder="small", out_keys=["act"])

@@ -25,14 +25,15 @@ import torch
 import torch.nn.functional as F
 from diffusers import DDIMScheduler, DDPMScheduler
 from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
 from tensordict.nn import TensorDictModuleBase
-from torch import nn
 from torchrl.data import Bounded, TensorSpec
 from torchrl.modules.tensordict_module.actors import MultiStepActorWrapper
 
 from torchrl_vg import keys
 from torchrl_vg.image_size import as_image_size
 from torchrl_vg.modules.action_normalizer import ActionNormalizer, action_bounds
+from torchrl_vg.modules.actor_keys import actor_keys
 from torchrl_vg.modules.conditional_unet1d import ConditionalUnet1D
 from torchrl_vg.modules.image_encoder import ImageEncoder
 
@@ -107,6 +108,9 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
             ``S x S`` (area resampling), a pathway blind to the high-frequency error (grain, a few
             pixels of blur) of generated goal frames; the observation keeps ``image_size``.
         seed: seeds the sampling noise of :meth:`forward` (``None``: torch's global generator).
+        in_keys: the observation and goal images read by :meth:`forward` (default
+            ``["pixels", "goal_pixels"]``; the observation alone when not ``goal_conditioned``).
+        out_keys: where the sampled chunk is written (default ``["action_chunk"]``).
 
     Examples:
         >>> import torch
@@ -133,8 +137,11 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         goal_conditioned: bool = True,
         goal_size: int | None = None,
         seed: int | None = None,
+        in_keys: Sequence[NestedKey] | None = None,
+        out_keys: Sequence[NestedKey] | None = None,
     ) -> None:
         super().__init__()
+        self.in_keys, self.out_keys = actor_keys(in_keys, out_keys, goal_conditioned, [keys.ACTION_CHUNK])
         if not isinstance(action_spec, Bounded):
             raise TypeError(f"the action spec must be Bounded (got {type(action_spec).__name__}): actions are normalised by its bounds")
         low, high = action_bounds(action_spec)
@@ -193,8 +200,6 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         self.generator = None
         if seed is not None:
             self.generator = torch.Generator().manual_seed(seed)
-        self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS] if goal_conditioned else [keys.PIXELS]
-        self.out_keys = [keys.ACTION_CHUNK]
 
     # -- pieces the loss uses -------------------------------------------------------------------
     @property
@@ -262,12 +267,12 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         return self.denormalize(sample)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        pixels = tensordict.get(keys.PIXELS)
+        pixels = tensordict.get(self.in_keys[0])
         batch, device = pixels.shape[:-3], next(self.parameters()).device  # envs on CPU, actor anywhere
-        goal = tensordict.get(keys.GOAL_PIXELS) if self.goal_conditioned else None
+        goal = tensordict.get(self.in_keys[1]) if self.goal_conditioned else None
         goal = None if goal is None else goal.reshape(-1, *goal.shape[-3:]).to(device)
         chunk = self.sample_chunk(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal)
-        tensordict.set(keys.ACTION_CHUNK, chunk.reshape(*batch, self.horizon, self.action_dim).to(pixels.device))
+        tensordict.set(self.out_keys[0], chunk.reshape(*batch, self.horizon, self.action_dim).to(pixels.device))
         return tensordict
 
     def as_multistep(self) -> ChunkExecutor:
@@ -278,7 +283,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
             self,
             n_steps=self.horizon,
             action_keys=[keys.ACTION],
-            chunk_keys=[keys.ACTION_CHUNK],
+            chunk_keys=[self.out_keys[0]],
             init_key=keys.IS_INIT,
             replan_interval=self.n_action_steps,
         )

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.data import Bounded, Categorical, OneHot, TensorSpec
@@ -19,6 +20,7 @@ from torchrl.data import Bounded, Categorical, OneHot, TensorSpec
 from torchrl_vg import keys
 from torchrl_vg.image_size import as_image_size
 from torchrl_vg.modules.action_normalizer import ActionNormalizer, action_bounds
+from torchrl_vg.modules.actor_keys import actor_keys
 from torchrl_vg.modules.image_encoder import ENCODERS, ImageEncoder
 
 
@@ -39,6 +41,10 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         feature_dim: image feature size (the MLP's input).
         goal_conditioned: ``False`` sees the observation only (the BC baseline); ``True`` stacks the
             observation and the goal channel-wise (GCBC, and the paper's single-action ablation).
+        in_keys: the observation and goal images read (default ``["pixels", "goal_pixels"]``; the
+            observation alone when not ``goal_conditioned``).
+        out_keys: where the action (and, discrete, the logits) go (default ``["action"]``,
+            ``["action", "action_logits"]`` when discrete).
 
     Examples:
         >>> import torch
@@ -69,8 +75,11 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         hidden_dims: Sequence[int] | None = None,
         feature_dim: int = 256,
         goal_conditioned: bool = True,
+        in_keys: Sequence[NestedKey] | None = None,
+        out_keys: Sequence[NestedKey] | None = None,
     ) -> None:
         super().__init__()
+        self.in_keys, self.out_keys = actor_keys(in_keys, out_keys, goal_conditioned, [keys.ACTION, keys.ACTION_LOGITS] if discrete else [keys.ACTION])
         is_discrete_spec = isinstance(action_spec, (Categorical, OneHot))
         if discrete != is_discrete_spec:
             raise ValueError(
@@ -101,8 +110,6 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         for d_in, d_out in zip((feature_dim, *hidden_dims), hidden_dims):
             layers += [nn.Linear(d_in, d_out), nn.ReLU()]
         self.mlp = nn.Sequential(*layers, nn.Linear(hidden_dims[-1], out_dim))
-        self.in_keys = [keys.PIXELS, keys.GOAL_PIXELS] if goal_conditioned else [keys.PIXELS]
-        self.out_keys = [keys.ACTION, keys.ACTION_LOGITS] if discrete else [keys.ACTION]
 
     def head(self, pixels: torch.Tensor, goal_pixels: torch.Tensor | None = None) -> torch.Tensor:
         """Raw outputs ``[B, out]``: logits (discrete) or the normalised action before clamping."""
@@ -125,16 +132,16 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         return self.action_norm.denormalize(action)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        pixels = tensordict.get(keys.PIXELS)
-        goal = tensordict.get(keys.GOAL_PIXELS) if self.goal_conditioned else None
+        pixels = tensordict.get(self.in_keys[0])
+        goal = tensordict.get(self.in_keys[1]) if self.goal_conditioned else None
         batch, device = pixels.shape[:-3], next(self.parameters()).device  # envs on CPU, actor anywhere
         goal = None if goal is None else goal.reshape(-1, *goal.shape[-3:]).to(device)
         out = self.head(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal).to(pixels.device)
         if self.discrete:
             index = out.argmax(-1)
             action = nn.functional.one_hot(index, self.n_actions) if self.one_hot else index
-            tensordict.set(keys.ACTION_LOGITS, out.reshape(*batch, -1))
-            tensordict.set(keys.ACTION, action.reshape(batch + action.shape[1:]))
+            tensordict.set(self.out_keys[1], out.reshape(*batch, -1))
+            tensordict.set(self.out_keys[0], action.reshape(batch + action.shape[1:]))
         else:
-            tensordict.set(keys.ACTION, self.denormalize(out).reshape(*batch, -1))
+            tensordict.set(self.out_keys[0], self.denormalize(out).reshape(*batch, -1))
         return tensordict
