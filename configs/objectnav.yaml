@@ -1,0 +1,92 @@
+# python examples/objectnav.py [word=value ...] [section.key=value ...]
+#   words: preset=paper|small|smoke  video=oracle|<checkpoint.pt>  scene=studio|apartment|office|house  seed=<int>  out_dir=<folder>  device=cpu|cuda
+# Order: this file, then the preset, then the command line. Sections mirror the torchrl_vg components they feed.
+# Object navigation (MiniWorld, standing in for the paper's iTHOR): one scene's three targets, one multi-task policy.
+
+run:
+  out_dir: runs/objectnav # results, videos, checkpoints, logs
+  seed: 0
+  preset: small
+  device: cpu             # policy training device: cpu | cuda
+
+env:                      # torchrl_vg.envs.make_objectnav_envs
+  scene: studio           # studio | apartment | office | house (3 targets each)
+  image_size: 128         # the paper's (its iTHOR video model: 128x128)
+  max_episode_steps: 50   # the paper's iTHOR episode length
+
+video:                    # the video model that plans subgoals
+  model: oracle           # oracle (ObjectNavOracle: the scripted expert in a copy of the scene) | <a video model checkpoint (video_model.pt)
+                          #   trained on record_objectnav_demos frames at env.image_size>
+  num_frames: 7           # plan frames (the oracle's)
+
+policy:                   # torchrl_vg.experiment.make_policy (GoalConditionedMLPActor, one action per call)
+  kind: mlp
+  preset: nav             # nav (the paper: ResNet18 + MLP [(1024, 256), (256, 128), (128, 4)]) | nav_small (the CPU encoder)
+  horizon: 3              # h: the hindsight goal is the frame h steps on (the plans' spacing, explore.steps_per_subgoal)
+
+explore:                  # torchrl_vg.collectors.VideoGuidedCollector with DiscreteChunkedRandomPolicy; counts are per target
+  n_random_init: 34       # n_r: the paper's 100 per scene, over its 3 targets
+  n_random_extra: 1       # n_r': the paper's 2 per scene, rounded up to one per target
+  random_every: 500       # q_r
+  video_every: 50         # q_v: one video-guided episode per target
+  chunk_len: 1            # l_c (the paper's iTHOR: 1)
+  probs: null             # action weights (move ahead, turn left, turn right, done); null: uniform, the paper's
+  steps_per_subgoal: 3    # env steps per plan frame
+
+buffer:                   # torchrl_vg.data.HindsightReplayBuffer
+  capacity: 1200          # episodes per pool (the paper's buffer size, shared by the tasks)
+  random_fraction: 0.3    # batch share of the random pool
+
+train:                    # torchrl_vg.trainers.VideoGuidedTrainer
+  warm_start_steps: 10000 # N_r
+  iterations: 100000      # the paper's iTHOR iterations
+  batch_size: 64
+  lr: 0.0001
+  eval_every: 10000       # iterations between evaluations
+  ckpt_every: 5000
+  log_every: 100
+  minutes: null           # wall-time budget (bootstrap included); null: all the iterations
+
+eval:                     # torchrl_vg.evaluation.evaluate_tasks (every target)
+  n_episodes: 25          # per target
+  steps_per_subgoal: 3
+  max_episode_steps: 50
+  n_videos: 2
+  seed: 1000              # layouts disjoint from the training seeds
+
+presets:
+  paper: {}               # the paper's sizes (a GPU)
+  small:                  # CPU, 2 cores
+    env.image_size: 64
+    policy.preset: nav_small
+    explore.n_random_init: 34
+    buffer.capacity: 600
+    train.warm_start_steps: 2000
+    train.iterations: 20000
+    train.minutes: 60
+    train.eval_every: 2500
+    train.ckpt_every: 2500
+  smoke:                  # the test suite: every phase once, in seconds
+    env.image_size: 32
+    env.max_episode_steps: 10
+    video.model: oracle
+    policy.preset: nav_small
+    policy.horizon: 1
+    explore.n_random_init: 2
+    explore.random_every: 2
+    explore.video_every: 1
+    explore.steps_per_subgoal: 2
+    buffer.capacity: 10
+    train.warm_start_steps: 2
+    train.iterations: 2
+    train.batch_size: 8
+    train.eval_every: 2
+    train.ckpt_every: 0
+    train.log_every: 1
+    eval.n_episodes: 1
+    eval.n_videos: 0
+    eval.steps_per_subgoal: 2
+    eval.max_episode_steps: 10
+
+ablations:                # none yet (load_experiment_config needs the section)
+  none: {}

@@ -1,0 +1,21 @@
+import json
+
+import pytest
+
+from tests._scripts import load_script
+
+pytest.importorskip("miniworld")
+
+
+def test_smoke_preset_runs_algorithm1_on_the_three_targets(tmp_path):
+    out = tmp_path / "run"
+    results = load_script("examples/objectnav.py").main(["preset=smoke", f"out_dir={out}"])
+    targets = ["go to the medkit", "go to the office chair", "go to the red box"]
+    assert sorted(results["exploration"]) == targets  # one multi-task run over the studio's three targets
+    for row in results["exploration"].values():
+        assert row["random_episodes"] == 2 + 1 and row["video_episodes"] == 2  # + 1 random at iteration 2; video at 1 and 2
+    final = results["final"]
+    assert final["iteration"] == 2 and all(0.0 <= final[t] <= 1.0 for t in targets) and 0.0 <= final["success_rate"] <= 1.0
+    saved = json.loads((out / "results.json").read_text())
+    assert saved["buffer"]["pools"]["video"]["episodes"] == 6 and (out / "history.json").exists()
+    assert all((out / "eval" / "iter_000002" / f"task_{i:02d}" / "eval.json").exists() for i in range(3))
