@@ -21,7 +21,7 @@ import torch
 
 logger = logging.getLogger(__name__)
 
-PRECISIONS = ("auto", "bf16", "fp32")
+PRECISIONS = ("auto", "bf16", "fp16", "fp32")
 
 
 def cpu_has_fast_bf16() -> bool:
@@ -35,10 +35,11 @@ def cpu_has_fast_bf16() -> bool:
 
 
 def resolve_autocast_dtype(precision: str, device: torch.device | str = "cpu") -> torch.dtype | None:
-    """The autocast dtype for ``precision`` on ``device``: ``torch.bfloat16`` or ``None`` (float32).
+    """The autocast dtype for ``precision`` on ``device``: ``torch.bfloat16``, ``torch.float16`` or ``None`` (float32).
 
-    ``"auto"`` is bfloat16 on a CUDA device that supports it and on a CPU with hardware bfloat16,
-    float32 elsewhere; ``"bf16"`` forces it; ``"fp32"`` turns it off.
+    ``"auto"`` is bfloat16 on a CUDA device that supports it, float16 on one that does not (older GPUs;
+    the updates then scale the loss, :func:`grad_scaler`), bfloat16 on a CPU with hardware bfloat16 and
+    float32 on other CPUs; ``"bf16"`` and ``"fp16"`` force theirs; ``"fp32"`` turns autocast off.
 
     Raises:
         ValueError: an unknown ``precision``.
@@ -51,7 +52,7 @@ def resolve_autocast_dtype(precision: str, device: torch.device | str = "cpu") -
         >>> resolve_autocast_dtype("half")
         Traceback (most recent call last):
         ...
-        ValueError: precision='half' is unknown; use one of ('auto', 'bf16', 'fp32')
+        ValueError: precision='half' is unknown; use one of ('auto', 'bf16', 'fp16', 'fp32')
     """
     if precision not in PRECISIONS:
         raise ValueError(f"precision={precision!r} is unknown; use one of {PRECISIONS}")
@@ -59,9 +60,11 @@ def resolve_autocast_dtype(precision: str, device: torch.device | str = "cpu") -
         return None
     if precision == "bf16":
         return torch.bfloat16
+    if precision == "fp16":
+        return torch.float16
     device = torch.device(device)
     if device.type == "cuda":
-        return torch.bfloat16 if torch.cuda.is_bf16_supported() else None
+        return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
     return torch.bfloat16 if device.type == "cpu" and cpu_has_fast_bf16() else None
 
 
@@ -80,6 +83,28 @@ def autocast(device: torch.device | str, dtype: torch.dtype | None) -> contextli
     if dtype is None:
         return contextlib.nullcontext()
     return torch.autocast(torch.device(device).type, dtype=dtype)
+
+
+def grad_scaler(device: torch.device | str, dtype: torch.dtype | None) -> torch.amp.GradScaler:
+    """Loss scaling for float16 autocast: an enabled ``torch.amp.GradScaler`` when ``dtype``
+    is float16, a disabled one otherwise (its ``scale``, ``unscale_``, ``step`` and ``update`` then leave
+    the loss, the gradients and the optimiser step exactly as without it).
+
+    Examples:
+        >>> import torch
+        >>> grad_scaler("cpu", torch.float16).is_enabled(), grad_scaler("cpu", torch.bfloat16).is_enabled()
+        (True, False)
+        >>> model = torch.nn.Linear(2, 1)
+        >>> opt = torch.optim.SGD(model.parameters(), lr=0.1)
+        >>> scaler = grad_scaler("cpu", None)
+        >>> scaler.scale(model(torch.ones(1, 2)).sum()).backward()
+        >>> scaler.unscale_(opt)
+        >>> scaler.step(opt)
+        >>> scaler.update()
+        >>> scaler.state_dict()  # nothing to checkpoint when disabled
+        {}
+    """
+    return torch.amp.GradScaler(torch.device(device).type, enabled=dtype is torch.float16)
 
 
 def resolve_compile(option: bool | str, device: torch.device | str = "cpu") -> bool:

@@ -145,6 +145,22 @@ def test_bf16_updates_train_float32_weights(tmp_path):
     fp32.collector.shutdown()
 
 
+def test_fp16_updates_scale_the_loss_and_checkpoint_the_scale(tmp_path):
+    trainer = build(tmp_path, precision="fp16")
+    assert trainer.autocast_dtype is torch.float16 and trainer.scaler.is_enabled()
+    trainer.collector.bootstrap(progress=False)
+    for _ in range(3):
+        metrics = trainer.update()
+    assert torch.isfinite(torch.tensor(metrics["loss"])) and all(p.dtype == torch.float32 for p in trainer.actor.parameters())
+    state = trainer.state_dict()
+    assert state["grad_scaler"]["scale"] == trainer.scaler.get_scale()
+    trainer.scaler.update(new_scale=8.0)
+    trainer.load_state_dict(state)
+    assert trainer.scaler.get_scale() == state["grad_scaler"]["scale"]
+    assert build(tmp_path / "fp32", precision="fp32").state_dict()["grad_scaler"] == {}  # nothing unless fp16
+    trainer.collector.shutdown()
+
+
 @pytest.mark.parametrize("how", ["request_stop", "SIGTERM"])
 def test_a_requested_stop_checkpoints_that_step_and_resumes_like_an_uninterrupted_run(tmp_path, how):
     import os

@@ -35,7 +35,7 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.objectives.common import LossModule
 
-from torchrl_vg.acceleration import autocast, resolve_autocast_dtype
+from torchrl_vg.acceleration import autocast, grad_scaler, resolve_autocast_dtype
 from torchrl_vg.collectors.video_guided_collector import VideoGuidedCollector
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.evaluation.evaluate import plot_success_curves
@@ -138,8 +138,9 @@ class VideoGuidedTrainer:
         time_budget_s: stop after this much wall time (bootstrap included, over resumes), with a
             last evaluation and checkpoint; ``None``: run all the iterations.
         precision: the loss's forward pass in the updates: ``"fp32"``, ``"bf16"`` (autocast; the
-            weights, the optimiser and the loss stay float32) or ``"auto"`` (bf16 where the device
-            runs it in hardware; see :mod:`torchrl_vg.acceleration`). Acting in envs stays float32
+            weights, the optimiser and the loss stay float32), ``"fp16"`` (autocast with a loss
+            scaler, for GPUs without bf16) or ``"auto"`` (bf16 where the device runs it in hardware,
+            fp16 on such GPUs; see :mod:`torchrl_vg.acceleration`). Acting in envs stays float32
             (timings: ``bench/policy_speed.py``).
         progress: show a tqdm bar.
 
@@ -229,6 +230,7 @@ class VideoGuidedTrainer:
         self.actor = loss_module.actor
         self.device = next(self.actor.parameters()).device
         self.autocast_dtype = resolve_autocast_dtype(precision, self.device)
+        self.scaler = grad_scaler(self.device, self.autocast_dtype)  # float16 only: the loss scaled against underflow
         self.optimizer = torch.optim.AdamW(self.actor.parameters(), lr=lr, weight_decay=weight_decay)
         self.grad_clip = grad_clip
         self.warm_start_steps, self.iterations = warm_start_steps, iterations
@@ -277,11 +279,13 @@ class VideoGuidedTrainer:
             losses = self.loss_module(self.buffer.sample().to(self.device))
         loss = sum(v for k, v in losses.items() if k.startswith("loss"))
         self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        self.scaler.scale(loss).backward()
+        self.scaler.unscale_(self.optimizer)  # clip the true gradients (a no-op unless float16)
         grad_norm = torch.nn.utils.clip_grad_norm_(self.actor.parameters(), self.grad_clip if self.grad_clip else float("inf"))
-        self.optimizer.step()
+        self.scaler.step(self.optimizer)  # float16: skipped when the scaled gradients overflowed
+        self.scaler.update()
         self.ema.step()
-        return {"loss": float(loss), "grad_norm": float(grad_norm)}
+        return {"loss": float(loss.detach()), "grad_norm": float(grad_norm)}
 
     def _log(self, metrics: dict[str, float], step: int) -> None:
         for lg in self.loggers:
@@ -434,6 +438,7 @@ class VideoGuidedTrainer:
         return {
             "actor": self.actor.state_dict(),
             "optimizer": self.optimizer.state_dict(),
+            "grad_scaler": self.scaler.state_dict(),  # {} unless float16
             "ema": self.ema.state_dict(),
             "collector": self.collector.state_dict() if self.collector is not None else {},
             "step": self.step,
@@ -447,6 +452,8 @@ class VideoGuidedTrainer:
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])
         self.optimizer.load_state_dict(state["optimizer"])
+        if state.get("grad_scaler") and self.scaler.is_enabled():  # checkpoints of earlier versions have none
+            self.scaler.load_state_dict(state["grad_scaler"])
         self.ema.load_state_dict(state["ema"])
         if self.collector is not None:
             self.collector.load_state_dict(state["collector"])

@@ -19,6 +19,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
+from torchrl_vg.acceleration import grad_scaler, resolve_autocast_dtype
 from torchrl_vg.expert_episode import ExpertEpisode, episode_keyframes
 from torchrl_vg.image_size import as_image_size
 from torchrl_vg.media import save_image_grid
@@ -186,6 +187,8 @@ def train_video_model(  # over 80 lines with its 45-line docstring; the body is 
     if device is not None:
         model.to(device)
     pin = model.loss_weight.device.type == "cuda"
+    # float16 autocast (precision fp16, or auto on a GPU without bf16) scales the loss; a fresh scale on resume
+    scaler = grad_scaler(model.loss_weight.device, resolve_autocast_dtype(model.precision, model.loss_weight.device))
     opt, ema, generator, step, before = _training_state(model, out / "video_model.pt", lr=lr, seed=seed, resume=resume)
     references = LeaveOneOutPlans(episodes, model.num_frames) if model.reference_plan else None
     grid_reference = None if references is None else references([(len(episodes) - 1, 0)])  # the grids' episode: the last
@@ -207,7 +210,7 @@ def train_video_model(  # over 80 lines with its 45-line docstring; the body is 
             reference = None if references is None else references(index)
             if pin:
                 frames, start = frames.pin_memory(), start.pin_memory()
-            losses.append(_train_step(model, ema, opt, frames, start, tasks, reference))
+            losses.append(_train_step(model, ema, opt, frames, start, tasks, reference, scaler))
             step += 1
             bar.update(elapsed_s=time.perf_counter() - start_time)
             bar.set_postfix_str(f"step={step}, loss={sum(losses[-50:]) / len(losses[-50:]):.4f}")
@@ -250,13 +253,19 @@ def _check_training_options(episodes: Sequence[ExpertEpisode], first_frame_prob:
             raise ValueError(f"{name}={value!r} must be an int >= 1 (steps between {'sample grids' if name == 'sample_every' else 'checkpoints'})")
 
 
-def _train_step(model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, frames, start, tasks, reference) -> float:
-    """One gradient step of the diffusion loss (gradient norm clipped at 1), then the EMA; returns the loss."""
+def _train_step(model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, frames, start, tasks, reference,
+                scaler: torch.amp.GradScaler | None = None) -> float:
+    """One gradient step of the diffusion loss (gradient norm clipped at 1), then the EMA; returns the loss.
+    ``scaler`` (float16 autocast, :func:`~torchrl_vg.acceleration.grad_scaler`) scales the loss; ``None`` or a
+    disabled one changes nothing."""
+    scaler = scaler if scaler is not None else grad_scaler("cpu", None)
     loss = model.loss(frames, start, tasks, reference=reference)
     opt.zero_grad()
-    loss.backward()
+    scaler.scale(loss).backward()
+    scaler.unscale_(opt)
     torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-    opt.step()
+    scaler.step(opt)
+    scaler.update()
     ema.step()
     return loss.item()
 
