@@ -34,7 +34,7 @@ from pathlib import Path
 import torch
 from torchrl.data import Bounded
 
-from torchrl_vg.acceleration import autocast
+from torchrl_vg.acceleration import autocast, grad_scaler, resolve_autocast_dtype
 from torchrl_vg.modules import PRESETS as POLICY_PRESETS
 from torchrl_vg.modules import ChunkedDiffusionActor
 from torchrl_vg.objectives import ChunkedDiffusionLoss
@@ -53,27 +53,21 @@ def timed(fn, device: torch.device, repeats: int) -> float:
 
 def mixed_dtype(device: torch.device) -> torch.dtype | None:
     """bf16 where the GPU has it, else fp16 (with a GradScaler); on a CPU, bf16 (the smoke run)."""
-    if device.type == "cuda":
-        return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
-    return torch.bfloat16
+    return resolve_autocast_dtype("auto", device) if device.type == "cuda" else torch.bfloat16
 
 
 def train_step_fn(module, params, loss_of, device: torch.device, dtype: torch.dtype | None):
     """One optimiser step of ``loss_of()`` under ``dtype`` autocast (fp16 with a GradScaler)."""
     opt = torch.optim.AdamW(params, lr=1e-4)
-    scaler = torch.amp.GradScaler(device.type) if dtype == torch.float16 else None
+    scaler = grad_scaler(device, dtype)  # the trainer's: enabled for fp16 only
 
     def step():
         with autocast(device, dtype):
             loss = loss_of()
         opt.zero_grad(set_to_none=True)
-        if scaler is None:
-            loss.backward()
-            opt.step()
-        else:
-            scaler.scale(loss).backward()
-            scaler.step(opt)
-            scaler.update()
+        scaler.scale(loss).backward()
+        scaler.step(opt)
+        scaler.update()
     return step
 
 
