@@ -43,6 +43,10 @@ video:                    # the video model that plans subgoals
   compile: auto           # torch.compile the UNet when training one: auto (when a C++ compiler is there) | true | false
   cache_dir: runs/video_models   # trained video models are kept here and reused by later runs
   edit: null              # a strength in (0, 1]: the diffusion model edits the nearest demo's plan (RetrievalEditVideoModel) instead of sampling from noise (null: off; 1 for reference_plan models)
+  refine_every: 0         # closing the loop (torchrl_vg.video.refine): every N video-guided episodes, fine-tune the video model on the
+                          #   run's successful ones (the env's success flag), mixed with its demos; 0: off (the paper: frozen)
+  refine_steps: 100       # gradient steps per fine-tuning round
+  refine_max_episodes: 50 # successful episodes kept (oldest dropped first)
   edit_demos: null        # the demos retrieved from for edit and video=nearest (null: the video model's own training demos when beside it, else <cache_dir>/<task>_demos_<image_size>px, recorded there once)
 
 policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalConditionedMLPActor)

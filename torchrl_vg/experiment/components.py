@@ -6,7 +6,8 @@ part           built by
 =============  ====================================================================================
 envs           :func:`~torchrl_vg.envs.make_metaworld_env`, one factory per episode kind: ``random``
                (``env.max_episode_steps``), ``video`` (a whole plan) and ``eval``
-video_model    :func:`~torchrl_vg.experiment.make_video_model` (frozen)
+video_model    :func:`~torchrl_vg.experiment.make_video_model` (frozen; fine-tuned on the run's successes with
+               ``video.refine_every``: :func:`make_refiner`)
 policy         :func:`~torchrl_vg.experiment.make_policy` (actor, loss, EMA, env policy)
 buffer         :class:`~torchrl_vg.data.HindsightReplayBuffer` (a random and a video-guided pool)
 collector      :class:`~torchrl_vg.collectors.VideoGuidedCollector` (the paper's schedule)
@@ -33,9 +34,11 @@ from torchrl_vg.data import HindsightReplayBuffer
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.evaluation import evaluate_tasks
 from torchrl_vg.experiment.policy import Policy, make_policy
-from torchrl_vg.experiment.video_models import make_video_model
+from torchrl_vg.experiment.demo_cache import demo_episodes
+from torchrl_vg.experiment.video_models import make_video_model, trained_video_dir
 from torchrl_vg.trainers import VideoGuidedTrainer
 from torchrl_vg.video import VideoModel
+from torchrl_vg.video.refine import VideoModelRefiner, trainable_video_model
 from torchrl_vg.video.training import check_video_model
 
 logger = logging.getLogger(__name__)
@@ -148,8 +151,39 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu") -> 
         iterations=tr["iterations"], lr=tr["lr"], grad_clip=tr["grad_clip"], evaluate_fn=evaluate_fn, eval_every=tr["eval_every"],
         ckpt_every=tr["ckpt_every"], out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"],
         time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"], precision=tr["precision"],
+        refiner=make_refiner(cfg, video_model),
     )
     return experiment
+
+
+def make_refiner(cfg: dict[str, Any], video_model) -> VideoModelRefiner | None:
+    """The ``video.refine_*`` keys' :class:`~torchrl_vg.video.refine.VideoModelRefiner` (``None`` when
+    ``video.refine_every=0``): every ``refine_every`` video-guided episodes, ``refine_steps`` steps on the last
+    ``refine_max_episodes`` successes, mixed half and half with the model's own demos when ``video.model=trained``
+    (``video.batch_size``, ``video.first_frame_prob``, ``lr`` 1e-4, ``run.seed``).
+
+    Raises:
+        ValueError: refinement asked of a video model that is not a diffusion model trained here or loaded from
+            a checkpoint (the oracle, retrieval, a diffusers pipeline, a reference_plan model).
+
+    Examples:
+        >>> v = {"model": "oracle", "refine_every": 0, "refine_steps": 100, "refine_max_episodes": 50}
+        >>> make_refiner({"video": v}, None) is None
+        True
+        >>> from torchrl_vg.video import OracleVideoModel
+        >>> try:
+        ...     make_refiner({"video": v | {"refine_every": 5}}, OracleVideoModel(image_size=16))
+        ... except ValueError as err:
+        ...     print(str(err)[:60])
+        video refinement fine-tunes a diffusion video model (AVDCVid
+    """
+    v = cfg["video"]
+    if not v["refine_every"]:
+        return None
+    trainable_video_model(video_model)  # the one-line refusal before any demo is read
+    demos = demo_episodes(cfg, trained_video_dir(cfg) / "demos") if str(v["model"]) == "trained" else None
+    return VideoModelRefiner(video_model, every=v["refine_every"], steps=v["refine_steps"], max_episodes=v["refine_max_episodes"],
+                             demos=demos, batch_size=v["batch_size"], first_frame_prob=v["first_frame_prob"], seed=cfg["run"]["seed"])
 
 
 def make_loggers(cfg: dict[str, Any], out: str | Path) -> list:

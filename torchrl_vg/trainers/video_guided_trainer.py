@@ -143,6 +143,9 @@ class VideoGuidedTrainer:
             fp16 on such GPUs; see :mod:`torchrl_vg.acceleration`). Acting in envs stays float32
             (timings: ``bench/policy_speed.py``).
         progress: show a tqdm bar.
+        refiner: a :class:`~torchrl_vg.video.refine.VideoModelRefiner` that sees every video-guided episode
+            :meth:`collect` runs and fine-tunes the collector's video model on the successful ones on its schedule
+            (its stats logged with the step's, its state in the checkpoint); ``None``: the video model stays frozen.
 
     Examples:
         >>> import functools, tempfile
@@ -220,6 +223,7 @@ class VideoGuidedTrainer:
         time_budget_s: float | None = None,
         precision: str = "fp32",
         progress: bool = True,
+        refiner=None,
     ) -> None:
         for name, value in (("warm_start_steps", warm_start_steps), ("iterations", iterations), ("eval_every", eval_every), ("ckpt_every", ckpt_every)):
             if not (isinstance(value, int) and value >= 0):
@@ -244,6 +248,7 @@ class VideoGuidedTrainer:
         self.loggers, self.log_every, self.progress = list(loggers), log_every, progress
         self.time_budget_s = time_budget_s
         self._env_policy = env_policy
+        self.refiner = refiner
         #: updates done (warm start and Algorithm 1 together)
         self.step = 0
         self.bootstrapped = False
@@ -383,6 +388,7 @@ class VideoGuidedTrainer:
         metrics: dict[str, float] = {}
         if self.collector is None:
             return metrics
+        before = None if self.refiner is None else self.refiner.video_counts(self.collector)
         if self.buffer.n_sampleable == 0:
             self.env_policy()
             self.collector.collect("video")
@@ -395,6 +401,8 @@ class VideoGuidedTrainer:
                 for task, s in self.collector.summary().items():
                     metrics[f"explore/{task}/video_success_rate"] = s["video_success_rate"]
                 metrics["frames"] = self.frames()
+        if self.refiner is not None:  # the finished video-guided episodes, and a fine-tuning round when one is due
+            metrics.update(self.refiner.observe_collection(self.collector, self.buffer, before))
         return metrics
 
     def finish_step(self, metrics: dict[str, float]) -> None:
@@ -447,6 +455,7 @@ class VideoGuidedTrainer:
             "wall_time": self.wall_time,
             "rng": _rng_state(),
             "loggers": [lg.state_dict() if hasattr(lg, "state_dict") else {} for lg in self.loggers],
+            **({} if self.refiner is None else {"refiner": self.refiner.state_dict()}),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -460,6 +469,8 @@ class VideoGuidedTrainer:
         self.step, self.bootstrapped = int(state["step"]), bool(state["bootstrapped"])
         self.history = json.loads(state["history"])
         self.wall_time = float(state["wall_time"])
+        if self.refiner is not None and "refiner" in state:  # a run started without refinement has none
+            self.refiner.load_state_dict(state["refiner"])
         _set_rng_state(state["rng"])
 
     def save_checkpoint(self) -> Path:
