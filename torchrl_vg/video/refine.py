@@ -144,7 +144,8 @@ class VideoModelRefiner:
     def _as_episode(self, frames: torch.Tensor, task: str, task_text: str) -> ExpertEpisode:
         if frames.dtype != torch.uint8 or frames.ndim != 4:
             raise ValueError(f"episode frames must be uint8 [T, 3, H, W], got {frames.dtype} {tuple(frames.shape)}")
-        return ExpertEpisode(resize_frames(frames.cpu(), self.model.image_size).contiguous(), task, task_text)
+        # a copy: frames read from a memmap buffer would change when its slots are reused
+        return ExpertEpisode(resize_frames(frames.cpu(), self.model.image_size).clone(), task, task_text)
 
     def observe(self, frames: torch.Tensor, success: bool, task_text: str) -> dict[str, float] | None:
         """One finished video-guided episode: its uint8 ``[T, 3, H, W]`` frames are kept when ``success``; every
