@@ -39,7 +39,7 @@ video:                    # the video model that plans subgoals
   batch_size: 8
   lr: 0.0001
   num_inference_steps: 10 # DDIM steps per plan
-  precision: auto         # the UNet's forward: auto (bf16 where the CPU/GPU has it in hardware) | bf16 | fp32
+  precision: auto         # the UNet's forward: auto (bf16 where the CPU/GPU has it in hardware, fp16 on GPUs without) | bf16 | fp16 | fp32
   compile: auto           # torch.compile the UNet when training one: auto (when a C++ compiler is there) | true | false
   cache_dir: runs/video_models   # trained video models are kept here and reused by later runs
   edit: null              # a strength in (0, 1]: the diffusion model edits the nearest demo's plan (RetrievalEditVideoModel) instead of sampling from noise (null: off; 1 for reference_plan models)
@@ -90,7 +90,7 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   ckpt_every: 5000        # updates between checkpoints
   log_every: 100
   minutes: null           # wall-time budget (bootstrap included); null: all the iterations
-  precision: auto         # the updates' forward: auto (bf16 where the CPU/GPU has it in hardware) | bf16 | fp32
+  precision: auto         # the updates' forward: auto (bf16 where the CPU/GPU has it in hardware, fp16 + loss scaling on GPUs without) | bf16 | fp16 | fp32
 
 eval:                     # torchrl_vg.evaluation.evaluate
   n_episodes: 25

@@ -22,7 +22,7 @@ model:                      # torchrl_vg.video.AVDCVideoModel
   prediction_type: sample   # what the network predicts: v_prediction (AVDC's) | sample (the frames / differences)
   text_encoder: minilm      # minilm (offline, 384-d; the avdc preset then takes 384-d text) | <a local folder of CLIP ViT-B/32's text model>
   reference_plan: false     # also condition on the nearest other demo's plan and predict the differences from it (plan with RetrievalEditVideoModel)
-  precision: auto           # the UNet's forward: auto (bf16 where the CPU/GPU has it in hardware: ~2x on AMX CPUs) | bf16 | fp32
+  precision: auto           # the UNet's forward: auto (bf16 where the CPU/GPU has it in hardware: ~2x on AMX CPUs; fp16 on GPUs without) | bf16 | fp16 | fp32
 
 train:                      # torchrl_vg.video.training.train_video_model
   steps: 100000
