@@ -111,14 +111,15 @@ def test_bad_worker_counts_are_named_in_one_line(bad):
     assert resolve_num_workers("auto", 3) in (1, 2, 3) and resolve_num_workers(8, 3) == 3
 
 
-def test_the_config_key_defaults_to_auto_and_a_bad_one_is_named_before_anything_is_built(tmp_path):
+def test_the_config_key_is_auto_in_the_paper_preset_and_a_bad_one_is_named_before_anything_is_built(tmp_path):
     from pathlib import Path
 
     import torchrl_vg
     from torchrl_vg.experiment import load_run_config, make_experiment
 
     config = Path(torchrl_vg.__file__).parents[1] / "configs" / "metaworld_door_open.yaml"
-    assert load_run_config(config, ["preset=small", f"out_dir={tmp_path}"])["eval"]["num_workers"] == "auto"
-    assert load_run_config(config, ["preset=smoke", f"out_dir={tmp_path}"])["eval"]["num_workers"] == 1
+    assert load_run_config(config, ["preset=paper", f"out_dir={tmp_path}"])["eval"]["num_workers"] == "auto"
+    for preset in ("small", "smoke"):  # their figures were measured in-process
+        assert load_run_config(config, [f"preset={preset}", f"out_dir={tmp_path}"])["eval"]["num_workers"] == 1
     with pytest.raises(ValueError, match=r"^eval.num_workers='two' must be an int >= 1 or 'auto'"):
         make_experiment(load_run_config(config, ["preset=smoke", "eval.num_workers=two", f"out_dir={tmp_path}"]))
