@@ -254,11 +254,10 @@ def _check_training_options(episodes: Sequence[ExpertEpisode], first_frame_prob:
 
 
 def _train_step(model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.Optimizer, frames, start, tasks, reference,
-                scaler: torch.amp.GradScaler | None = None) -> float:
+                scaler: torch.amp.GradScaler) -> float:
     """One gradient step of the diffusion loss (gradient norm clipped at 1), then the EMA; returns the loss.
-    ``scaler`` (float16 autocast, :func:`~torchrl_vg.acceleration.grad_scaler`) scales the loss; ``None`` or a
+    ``scaler`` (:func:`~torchrl_vg.acceleration.grad_scaler`) scales the loss under float16 autocast; a
     disabled one changes nothing."""
-    scaler = scaler if scaler is not None else grad_scaler("cpu", None)
     loss = model.loss(frames, start, tasks, reference=reference)
     opt.zero_grad()
     scaler.scale(loss).backward()
