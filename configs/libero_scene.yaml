@@ -107,6 +107,7 @@ eval:                     # torchrl_vg.evaluation.evaluate_tasks: every task of 
   n_videos: 2
   seed: 1000
   num_workers: auto
+  lockstep: false
 
 log:
   backends: [csv, wandb]

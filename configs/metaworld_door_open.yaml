@@ -108,8 +108,10 @@ eval:                     # torchrl_vg.evaluation.evaluate
   max_episode_steps: 336  # the whole plan (7 x 40), then a replan from the last frame; stops at the first success
   n_videos: 3             # side-by-side videos (plan | rollout) per evaluation
   seed: 1000              # fixed layouts, disjoint from the training seeds
-  num_workers: auto       # env worker processes the 25 episodes are split over: auto (the cores this process may use, at most
-                          #   n_episodes) | an int (1: in this process); the same seed gives the same layouts whatever the count
+  num_workers: auto       # worker processes the 25 episodes are split over, kept for the run (EvaluationWorkers): auto (the cores this
+                          #   process may use, at most n_episodes) | an int (1: in this process); the same seed gives the same episodes
+                          #   and successes whatever the count
+  lockstep: false         # true: the workers' envs step together (TorchRL ParallelEnv), the policy and the video model batched here (a GPU)
 
 log:
   backends: [csv, wandb]  # TorchRL loggers; csv needs nothing, wandb runs offline by default

@@ -1,4 +1,5 @@
-"""Evaluation on parallel env workers: the same seed gives the same episodes whatever the worker count."""
+"""Evaluation on lockstep env workers (``lockstep=True``: TorchRL ``ParallelEnv``, the policy batched in this process): the same seed
+gives the same layouts whatever the worker count. Episode workers: tests/evaluation/test_evaluation_workers.py."""
 
 import functools
 
@@ -46,14 +47,15 @@ class CountingOracle(OracleVideoModel):
 
 
 @pytest.mark.metaworld
-def test_one_and_two_workers_give_the_same_layouts_and_successes(tmp_path):
-    """Same seed, 1 vs 2 workers: byte-identical first frames, the same successes and lengths per episode, videos of the first."""
+def test_one_and_two_lockstep_workers_give_the_same_layouts_and_successes(tmp_path):
+    """Same seed, 1 vs 2 lockstep workers: byte-identical first frames, the same successes and lengths per episode, videos of the first."""
     results, policies, oracles = {}, {}, {}
     for workers in (1, 2):
         policies[workers], oracles[workers] = FirstFrames(), CountingOracle(image_size=16, num_frames=3)
         results[workers] = evaluate(
             policies[workers], MAKE, oracles[workers], task_text="press the handle down", n_episodes=3,
             max_steps=40, steps_per_subgoal=(3, 6), seed=7, n_videos=2, out_dir=tmp_path / str(workers), progress=False, num_workers=workers,
+            lockstep=True,
         )
     one, two = results[1], results[2]
     assert one["successes"] == two["successes"] and one["episode_steps"] == two["episode_steps"]

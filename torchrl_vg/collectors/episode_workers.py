@@ -110,8 +110,9 @@ class EpisodeWorkers:
             future.result()
         return pool
 
-    def map(self, requests: Sequence[tuple]) -> list:
-        """``[getattr(worker, method)(*args) for args in requests]``, run on the workers, in request order."""
+    def map(self, requests: Sequence[tuple], *, on_answer: Callable[[int, Any], None] | None = None) -> list:
+        """``[getattr(worker, method)(*args) for args in requests]``, run on the workers, in request order;
+        ``on_answer(i, answer)`` is called as each answer is collected (in request order; e.g. a progress bar)."""
         answers: dict[int, Any] = {}
         for attempt in range(self.max_restarts + 1):
             pending = [i for i in range(len(requests)) if i not in answers]
@@ -119,6 +120,8 @@ class EpisodeWorkers:
                 futures = {i: self._pool.submit(_call, self.method, tuple(requests[i])) for i in pending}
                 for i, future in futures.items():
                     answers[i] = future.result()
+                    if on_answer is not None:
+                        on_answer(i, answers[i])
                 return [answers[i] for i in range(len(requests))]
             except BrokenProcessPool as err:
                 if attempt == self.max_restarts:

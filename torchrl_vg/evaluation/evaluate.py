@@ -1,9 +1,9 @@
 """Evaluation as the paper reports it: success rate over episodes with fresh layouts from fixed seeds.
 
 The video model plans from the first frame; when a plan is used up it plans again from the latest
-frame; an episode ends at the first success or at the step limit. The episodes can run on parallel env
-workers (``num_workers``: TorchRL ``ParallelEnv`` processes), each episode seeded on its own so that the
-worker count does not change which episodes are played. Results are a JSON-able dict,
+frame; an episode ends at the first success or at the step limit. The episodes can run on worker processes
+(``num_workers``, or ``workers`` kept across evaluations: :mod:`torchrl_vg.evaluation.evaluation_workers`), each
+episode seeded on its own so that the worker count does not change which episodes are played. Results are a JSON-able dict,
 side-by-side videos (imagined subgoal | executed rollout) of a few episodes, and plots of success
 rate against training iterations and environment frames.
 """
@@ -19,13 +19,12 @@ from pathlib import Path
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
-from torchrl.envs.utils import step_mdp
 from tqdm.auto import tqdm
 
-from torchrl_vg import keys
 from torchrl_vg.collectors.env_workers import make_batched_env, resolve_num_workers
 from torchrl_vg.collectors.video_guided_collector import episode_seed
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
+from torchrl_vg.evaluation.evaluation_workers import EpisodeEvaluator, EvaluationWorkers, _run_episodes
 from torchrl_vg.media import write_video
 from torchrl_vg.video_model import VideoModel
 
@@ -47,26 +46,32 @@ def evaluate(
     out_dir: str | Path | None = None,
     progress: bool = True,
     num_workers: int | str = 1,
+    workers: EvaluationWorkers | None = None,
+    lockstep: bool = False,
 ) -> dict:
     """Success rate of ``policy`` following ``video_model``'s plans on ``n_episodes`` episodes.
 
-    The episodes run on ``num_workers`` env workers (TorchRL ``ParallelEnv`` processes; one: this
-    process): an episode that ends (first success or step limit) frees its worker for the next one, and
-    the plans of envs that reset together are generated in one batched ``generate`` call.
+    Seeding: episode ``i`` is fixed by ``episode_seed(seed, 0, "eval", i)`` alone: its layout (the seed of its own
+    reset), its subgoal budgets and plan sampling (``VideoSubgoalTransform.seed_envs``) and the policy's sampling noise
+    (torch's generator, set for the episode and put back after it: an evaluation leaves the caller's random streams as
+    they were). So the same ``seed`` gives the same episodes, and the same successes, whatever the worker count.
 
-    Seeding: episode ``i`` gets its layout from ``episode_seed(seed, 0, "eval", i)`` (a seed of its own
-    reset) and its own generator for its subgoal budgets and, when it plans alone, the video model's
-    sampling (``VideoSubgoalTransform.seed_envs``); so the same ``seed`` gives the same episodes whatever
-    the worker count, and a deterministic policy the same successes. Only the policy's own sampling noise
-    (and a stochastic video model's when several envs plan in one call) depends on the batching.
-    This holds for one worker too, so a ``seed`` gives other layouts than before per-episode seeding came
-    in (one env seeded once with ``seed``, then reset ``n_episodes`` times).
+    Where the episodes run:
+
+    - ``num_workers=1`` (and no ``workers``): one after another in this process.
+    - ``num_workers > 1``: on that many worker processes (:class:`~torchrl_vg.evaluation.EvaluationWorkers`, each with
+      its own CPU copy of the policy and the video model), started for this call and stopped after it.
+    - ``workers=``: on workers kept across evaluations (a run's: their start-up is paid once); this call writes them
+      ``policy``'s and ``video_model``'s weights first.
+    - ``lockstep=True``: the ``num_workers`` envs step together (TorchRL ``ParallelEnv``) with the policy and the video
+      model in this process, planning and acting for every env in one batched call: for a policy on a GPU. The layouts
+      and budgets are seeded as above, but the policy's noise then depends on the batching.
 
     Args:
-        policy: reads ``"pixels"``, ``"goal_pixels"`` (and ``"is_init"``), writes ``"action"``; it sees a
-            batch of ``num_workers`` envs (a finished env's row is left still: not stepped).
-        make_env: builds the task's env; it must pickle for ``num_workers > 1`` (a ``functools.partial``
-            of an env factory) and take ``reset(seed=...)`` (every torchrl_vg factory does).
+        policy: reads ``"pixels"``, ``"goal_pixels"`` (and ``"is_init"``), writes ``"action"``. On workers it must
+            pickle (every torchrl_vg policy does) and run on the CPU.
+        make_env: builds the task's env; it must pickle for workers (a ``functools.partial`` of an env factory, not a
+            lambda) and take ``reset(seed=...)`` (every torchrl_vg factory does).
         video_model: any :class:`~torchrl_vg.video.VideoModel`.
 
     Keyword Args:
@@ -80,8 +85,10 @@ def evaluate(
         seed: the same seed gives the same layouts and plans' budgets.
         n_videos: the first episodes written as side-by-side videos (plan frame | rollout).
         out_dir: where ``eval.json`` and the videos go (nothing written if ``None``).
-        num_workers: env workers, an int >= 1 or ``"auto"`` (the cores this process may use), capped
-            by ``n_episodes``.
+        num_workers: worker processes, an int >= 1 or ``"auto"`` (the cores this process may use), capped by
+            ``n_episodes``; ignored when ``workers`` is given.
+        workers: worker processes kept across evaluations (built with this ``make_env`` under ``task_text``).
+        lockstep: step the envs together with the policy in this process (see above).
 
     Returns:
         ``{"task", "success_rate", "successes", "episode_steps", "n_episodes", "seed"}``, per episode in
@@ -101,17 +108,36 @@ def evaluate(
     for name, value in (("n_episodes", n_episodes), ("max_steps", max_steps)):
         if not (isinstance(value, int) and value >= 1):
             raise ValueError(f"{name}={value!r} must be an int >= 1")
-    workers = resolve_num_workers(num_workers, n_episodes)
-    transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task_text], seed=seed)
-    env = TransformedEnv(make_batched_env(make_env, workers), Compose(InitTracker(), transform))
+    count = workers.num_workers if workers is not None else resolve_num_workers(num_workers, n_episodes)
+    if workers is not None and task_text not in workers.tasks:
+        raise ValueError(f"task_text={task_text!r} is not one of the workers' tasks {workers.tasks}: build them with its env factory")
     seeds = [episode_seed(seed, 0, "eval", i) for i in range(n_episodes)]
     out = Path(out_dir) if out_dir is not None else None
+    n_record = n_videos if out is not None else 0
     with tqdm(total=n_episodes, desc=f"eval {task_text}", disable=not progress) as bar:
-        try:
-            episodes = _run_episodes(env, transform, policy, seeds, max_steps=max_steps, n_record=n_videos if out is not None else 0, bar=bar)
-        finally:
-            env.close()
-    for i, (success, _, goals, frames) in enumerate(episodes[:n_videos] if out is not None else []):
+        if lockstep:
+            episodes = _lockstep_episodes(policy, make_env, video_model, task_text, seeds, count, max_steps, steps_per_subgoal, seed, n_record, bar)
+        elif workers is not None or count > 1:
+            own = workers is None
+            if own:
+                workers = EvaluationWorkers({task_text: make_env}, video_model, policy, count)
+            try:
+                workers.sync(policy, video_model)
+                episodes = workers.play([(task_text, s, max_steps, steps_per_subgoal, i < n_record) for i, s in enumerate(seeds)],
+                                        on_episode=lambda i, episode: bar.update(1))
+            finally:
+                if own:
+                    workers.shutdown()
+        else:
+            player = EpisodeEvaluator({task_text: make_env}, video_model, policy)
+            try:
+                episodes = []
+                for i, s in enumerate(seeds):
+                    episodes.append(player.play(task_text, s, max_steps, steps_per_subgoal, record=i < n_record))
+                    bar.update(1)
+            finally:
+                player.close()
+    for i, (success, _, goals, frames) in enumerate(episodes[:n_record]):
         side_by_side = torch.cat([torch.stack(goals), torch.stack(frames)], dim=-1)
         write_video(side_by_side, out / f"episode_{i:02d}_{'success' if success else 'failure'}.mp4", fps=10)
     successes = [success for success, *_ in episodes]
@@ -126,67 +152,21 @@ def evaluate(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / "eval.json").write_text(json.dumps(result, indent=2))
-    logger.info("eval %r: %d/%d successes (%d env workers)", task_text, sum(successes), n_episodes, workers)
+    where = f"{count} {'lockstep env' if lockstep else 'episode'} workers" if lockstep or workers is not None or count > 1 else "in this process"
+    logger.info("eval %r: %d/%d successes (%s)", task_text, sum(successes), n_episodes, where)
     return result
 
 
-def _run_episodes(
-    env: EnvBase, transform: VideoSubgoalTransform, policy: TensorDictModuleBase, seeds: list[int], *, max_steps: int, n_record: int, bar
-) -> list[tuple[bool, int, list, list]]:
-    """Episode ``i`` (layout seed ``seeds[i]``) on the batched ``env``'s free workers, each to its first success, its end or
-    ``max_steps``: ``(success, steps, goal frames, frames)`` per episode in order (frames only for the first ``n_record``).
-
-    A worker whose episode ends starts the next one (a partial reset seeded for it); once none is left, its row is
-    left still (TorchRL's partial step ``"_step"``), so it neither changes its result nor steps a finished env."""
-    n, workers = len(seeds), env.batch_size[0]
-    episode = list(range(workers))  # the episode each worker runs
-    steps = [0] * workers
-    active = torch.ones(workers, dtype=torch.bool)
-    results: list = [None] * n
-    frames: dict[int, tuple[list, list]] = {i: ([], []) for i in range(min(n_record, n))}
-    transform.seed_envs({w: seeds[w] for w in range(workers)})
-    td = env.reset(list_of_kwargs=[{"seed": seeds[w]} for w in range(workers)])
-    _record(frames, episode, td, range(workers))
-    next_episode = workers
-    while bool(active.any()):
-        td = policy(td)
-        td.set("_step", active.reshape(workers, 1).clone())
-        td = env.step(td)
-        nxt = td.get("next")
-        success, done = nxt.get(keys.SUCCESS).reshape(workers, -1).any(-1), nxt.get(keys.DONE).reshape(workers, -1).any(-1)
-        stepped = active.nonzero().flatten().tolist()
-        _record(frames, episode, nxt, stepped)
-        restart = []
-        for w in stepped:
-            steps[w] += 1
-            if bool(success[w]) or bool(done[w]) or steps[w] >= max_steps:
-                results[episode[w]] = (bool(success[w]), steps[w], *frames.get(episode[w], ([], [])))
-                bar.update(1)
-                if next_episode < n:
-                    episode[w], steps[w], next_episode = next_episode, 0, next_episode + 1
-                    restart.append(w)
-                else:
-                    active[w] = False
-        td = step_mdp(td)
-        td.pop("_step", None)
-        if restart:
-            reset = torch.zeros(workers, 1, dtype=torch.bool)
-            reset[restart] = True
-            td.set("_reset", reset)
-            transform.seed_envs({w: seeds[episode[w]] for w in restart})
-            td = env.reset(td, list_of_kwargs=[{"seed": seeds[episode[w]]} if w in restart else {} for w in range(workers)])
-            td.pop("_reset", None)
-            _record(frames, episode, td, restart)
-    return results
-
-
-def _record(frames: dict[int, tuple[list, list]], episode: list[int], td, rows) -> None:
-    """Appends the goal and observed frames of ``rows`` to their episodes' lists (the recorded episodes only)."""
-    for w in rows:
-        if episode[w] in frames:
-            goals, seen = frames[episode[w]]
-            goals.append(td.get(keys.GOAL_PIXELS)[w].clone())
-            seen.append(td.get(keys.PIXELS)[w].clone())
+def _lockstep_episodes(policy, make_env, video_model, task_text: str, seeds: list[int], count: int, max_steps: int, steps_per_subgoal,
+                       seed: int, n_record: int, bar) -> list:
+    """The episodes on ``count`` envs stepped together (TorchRL ``ParallelEnv``; ``SerialEnv`` for one), the policy and
+    the video model batched in this process."""
+    transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task_text], seed=seed)
+    env = TransformedEnv(make_batched_env(make_env, count), Compose(InitTracker(), transform))
+    try:
+        return _run_episodes(env, transform, policy, seeds, max_steps=max_steps, n_record=n_record, bar=bar)
+    finally:
+        env.close()
 
 
 def evaluate_tasks(

@@ -36,7 +36,7 @@ from torchrl_vg.collectors import RayVideoGuidedCollector, VideoGuidedCollector,
 from torchrl_vg.data import HindsightReplayBuffer
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.envs.metaworld import TASK_TEXTS
-from torchrl_vg.evaluation import evaluate_tasks
+from torchrl_vg.evaluation import EvaluationWorkers, evaluate_tasks
 from torchrl_vg.exploration import GraspPrimitive
 from torchrl_vg.experiment.policy import Policy, make_policy
 from torchrl_vg.experiment.demo_cache import demo_episodes
@@ -70,14 +70,27 @@ class Experiment:
     collector: VideoGuidedCollector | RayVideoGuidedCollector
     trainer: VideoGuidedTrainer
     grasp: GraspPrimitive | None = None  # the grasp primitive around the acting policy (explore.grasp_primitive)
+    eval_workers: EvaluationWorkers | None = None  # eval.num_workers > 1: started at the first evaluation, kept until shutdown
 
     def evaluate_into(self, policy, folder: str | Path) -> dict:
-        """The ``eval`` section's evaluation of ``policy`` on fixed new layouts (on ``eval.num_workers`` env workers), its
-        videos and ``eval.json`` in ``folder``. See :func:`make_experiment`."""
+        """The ``eval`` section's evaluation of ``policy`` on fixed new layouts, its videos and ``eval.json`` in
+        ``folder``: in this process for ``eval.num_workers`` 1; else on worker processes started at the first
+        evaluation and kept for the next ones (:attr:`eval_workers`), or with ``eval.lockstep`` on envs stepped
+        together with the policy here. See :func:`make_experiment`."""
         e = self.cfg["eval"]
+        lockstep, count = bool(e.get("lockstep", False)), resolve_num_workers(e["num_workers"], e["n_episodes"], name="eval.num_workers")
+        if count > 1 and not lockstep and self.eval_workers is None:
+            self.eval_workers = EvaluationWorkers(self.envs["eval"], self.video_model, policy, count)
         return evaluate_tasks(policy, self.envs["eval"], self.video_model, n_episodes=e["n_episodes"],
                               max_steps=e["max_episode_steps"], seed=e["seed"], steps_per_subgoal=steps_per_subgoal(e["steps_per_subgoal"]),
-                              n_videos=e["n_videos"], out_dir=folder, num_workers=e["num_workers"])
+                              n_videos=e["n_videos"], out_dir=folder, num_workers=count, workers=self.eval_workers, lockstep=lockstep)
+
+    def shutdown(self) -> None:
+        """Stops the collector's and the evaluation's worker processes (a script's exit stops them too)."""
+        self.collector.shutdown()
+        if self.eval_workers is not None:
+            self.eval_workers.shutdown()
+            self.eval_workers = None
 
 
 def steps_per_subgoal(value) -> int | tuple[int, int]:

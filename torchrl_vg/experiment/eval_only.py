@@ -46,7 +46,7 @@ def score_checkpoint(experiment: Experiment) -> dict[str, Any]:
     shutil.rmtree(folder, ignore_errors=True)  # the same evaluation again: no videos left from the last one
     trainer.actor.eval()
     result = experiment.evaluate_into(trainer.env_policy(), folder)
-    collector.shutdown()
+    experiment.shutdown()
     summary = {"iteration": trainer.iteration, "step": trainer.step, "video": str(cfg["video"]["model"]), "eval": cfg["eval"], "result": result,
                "exploration": collector.summary()}  # the run's own exploration, from its checkpoint
     (folder / "eval_only.json").write_text(json.dumps(summary, indent=2))
