@@ -73,6 +73,6 @@ def main(argv: list[str]) -> dict:
 if __name__ == "__main__":
     try:
         main(sys.argv[1:])
-    except KeyboardInterrupt as stop:  # Ctrl-C or kill: the trainer has checkpointed the step it stopped at
-        log.warning("interrupted (%s); add resume=true to the same command to continue", stop or "before training")
+    except KeyboardInterrupt as stop:  # Ctrl-C or kill: once training runs, the trainer has checkpointed the step it stopped at
+        log.warning("interrupted (%s); %s", stop or "before training", RunFolder.resume_hint(CONFIG, sys.argv[1:]))
         sys.exit(130)

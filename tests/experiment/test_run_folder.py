@@ -66,3 +66,32 @@ def test_resume_loads_the_checkpoint_then_writes_the_config_and_finish_writes_re
     other = FakeTrainer(tmp_path, [])
     scored.resume(other)
     assert other.loaded == [False] and (tmp_path / "config.json").read_text() == "{}"
+
+
+def test_an_interrupted_run_is_told_to_resume_only_when_it_has_a_checkpoint(tmp_path):
+    from pathlib import Path
+
+    import torchrl_vg
+
+    config = Path(torchrl_vg.__file__).parents[1] / "configs" / "metaworld_door_open.yaml"
+    words = ["preset=smoke", f"out_dir={tmp_path}"]
+    assert RunFolder.resume_hint(config, words).startswith("no checkpoint was written yet, so there is nothing to resume")
+    _checkpoint(tmp_path)
+    assert RunFolder.resume_hint(config, words) == "add resume=true to the same command to continue from its checkpoint"
+    assert RunFolder.resume_hint(config, ["preset=smok"]) == "nothing ran, so there is nothing to resume"
+
+
+@pytest.mark.metaworld
+def test_a_run_without_checkpoints_is_warned_that_it_cannot_be_resumed(tmp_path, caplog):
+    from pathlib import Path
+
+    import torchrl_vg
+    from torchrl_vg.experiment import load_run_config, make_experiment
+
+    config = Path(torchrl_vg.__file__).parents[1] / "configs" / "metaworld_door_open.yaml"
+    for every, warned in ((0, True), (6, False)):
+        caplog.clear()
+        with caplog.at_level("WARNING"):
+            x = make_experiment(load_run_config(config, ["preset=smoke", f"train.ckpt_every={every}", f"out_dir={tmp_path / str(every)}"]))
+            x.shutdown()
+        assert any("train.ckpt_every=0: no checkpoint is written" in r.getMessage() for r in caplog.records) is warned

@@ -201,9 +201,12 @@ def test_clips_end_at_the_episode_end_and_training_writes_its_outputs(tmp_path):
     loaded = load_video_model(tmp_path / "video_model.pt", text_encoder=text8, num_inference_steps=2)
     g = lambda: torch.Generator().manual_seed(0)  # noqa: E731
     assert torch.equal(loaded.generate(start[:1], ["a"], generator=g()), loaded.generate(start[:1], ["a"], generator=g()))
-    with pytest.raises(ValueError, match="not a torchrl_vg video model checkpoint"):
-        (tmp_path / "junk.pt").write_bytes(b"junk")
-        load_video_model(tmp_path / "junk.pt")
+    (tmp_path / "junk.pt").write_bytes(b"junk")
+    torch.save({"state_dict": {}}, tmp_path / "other.pt")  # another program's checkpoint
+    for name, why in (("junk.pt", r"torch cannot read it \(error: [^)]*\)"), ("other.pt", r"it holds a dict with keys \['state_dict'\], not a UNet 'config'")):
+        with pytest.raises(ValueError, match=f"not a torchrl_vg video model checkpoint: {why}; give a checkpoint that train_video_model wrote") as err:
+            load_video_model(tmp_path / name)
+        assert "\n" not in str(err.value) and "delete" not in str(err.value)  # a file the user gave is not called one to delete
     with pytest.raises(FileExistsError, match=r"video_model.pt already exists: pass resume=True"):
         train_video_model(tiny(), [ep], steps=1, out_dir=tmp_path, progress=False)
     with pytest.raises(ValueError, match=r"sample_every=0 must be an int >= 1"):

@@ -119,7 +119,7 @@ def test_checkpoint_round_trip_and_resume(tmp_path):
 def test_wrong_and_corrupt_checkpoints_are_named_in_one_line(tmp_path):
     corrupt = tmp_path / "corrupt.pt"
     corrupt.write_bytes(b"not a checkpoint")
-    with pytest.raises(ValueError, match=r"corrupt.pt is not a readable subgoal image model checkpoint \(UnpicklingError\); delete it") as err:
+    with pytest.raises(ValueError, match=r"corrupt.pt is not a readable subgoal image model checkpoint \(UnpicklingError\); give a checkpoint that train_subgoal_image_model wrote$") as err:
         load_subgoal_image_model(corrupt)
     assert "\n" not in str(err.value)
     assert not is_subgoal_image_checkpoint(corrupt)

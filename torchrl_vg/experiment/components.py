@@ -148,6 +148,9 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu", *, 
     out, seed = Path(run["out_dir"]), run["seed"]
     resolve_num_workers(e["num_workers"], e["n_episodes"], name="eval.num_workers")  # a bad value named now, not at the first evaluation
     resolve_num_workers(ex["num_workers"], 1, name="explore.num_workers")
+    if cfg["train"]["ckpt_every"] == 0:
+        logger.warning("train.ckpt_every=0: no checkpoint is written but at a stop (Ctrl-C, kill), so a crash cannot be resumed and the "
+                       "finished run cannot be scored again (eval_only=true); set train.ckpt_every=<updates> to keep them")
     torch.manual_seed(seed)
     # the envs of each episode kind: random episodes last env.max_episode_steps; video-guided and evaluation episodes
     # follow a whole plan, so they are longer

@@ -14,7 +14,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from torchrl_vg.experiment.run_config import save_config
+from torchrl_vg.experiment.run_config import load_run_config, save_config
 from torchrl_vg.trainers import RunLock, VideoGuidedTrainer, checkpoint_folder
 
 logger = logging.getLogger(__name__)
@@ -73,6 +73,26 @@ class RunFolder:
         if not again:  # a resumed run's config.json is rewritten once its checkpoint has loaded; eval_only keeps the run's own
             save_config(cfg, saved)
         return cls(cfg, again, lock)
+
+    @staticmethod
+    def resume_hint(config: str | Path, argv: list[str], **load_kwargs) -> str:
+        """What to tell a user whose run (``config`` and the words ``argv``, as given to
+        :func:`~torchrl_vg.experiment.load_run_config` with ``load_kwargs``) was interrupted: add ``resume=true`` when
+        its folder holds a checkpoint, else run the command again (nothing to resume before the first checkpoint).
+
+        Examples:
+            >>> import tempfile, torchrl_vg
+            >>> config = Path(torchrl_vg.__file__).parents[1] / "configs" / "metaworld_door_open.yaml"
+            >>> RunFolder.resume_hint(config, ["preset=smoke", f"out_dir={tempfile.mkdtemp()}"])
+            'no checkpoint was written yet, so there is nothing to resume: run the same command again to start over'
+        """
+        try:
+            out = Path(load_run_config(config, argv, **load_kwargs)["run"]["out_dir"])
+        except Exception:  # noqa: BLE001 - the words were refused before anything ran: nothing to resume either
+            return "nothing ran, so there is nothing to resume"
+        if checkpoint_folder(out) is None:
+            return "no checkpoint was written yet, so there is nothing to resume: run the same command again to start over"
+        return "add resume=true to the same command to continue from its checkpoint"
 
     def resume(self, trainer: VideoGuidedTrainer) -> None:
         """Loads the run's checkpoint into ``trainer`` when the run goes on (``resume``; ``eval_only`` without the replay

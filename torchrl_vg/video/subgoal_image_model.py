@@ -317,21 +317,22 @@ def _save(model: SubgoalImageModel, ema, opt, step: int, path: Path, generator: 
     editor_file.unlink()
 
 
-def _read(file: Path) -> tuple[dict, AVDCUnetConfig]:
+def _read(file: Path, *, own: bool = False) -> tuple[dict, AVDCUnetConfig]:
     """The checkpoint and its UNet config, or a one-line ``ValueError`` naming the file (torch's own message on a
-    file it cannot unpickle is a page long)."""
+    file it cannot unpickle is a page long); ``own``: a training's own checkpoint (the fix: delete it), else a file
+    the caller gave (the fix: give one of ours)."""
     try:
-        return _read_checkpoint(file)
+        return _read_checkpoint(file, own=own)
     except ValueError as err:
         cause = err.__cause__ or err
         text = str(cause).strip()
         detail = f": {text}" if text and "\n" not in text and len(text) < 100 else ""
-        raise ValueError(f"{file} is not a readable subgoal image model checkpoint ({type(cause).__name__}{detail}); "
-                         "delete it and train again, or give another checkpoint") from err
+        fix = "delete it and train again, or give another checkpoint" if own else "give a checkpoint that train_subgoal_image_model wrote"
+        raise ValueError(f"{file} is not a readable subgoal image model checkpoint ({type(cause).__name__}{detail}); {fix}") from err
 
 
 def _check_same_plan(path: Path, model: SubgoalImageModel) -> None:
-    ckpt, _ = _read(path)
+    ckpt, _ = _read(path, own=True)
     meta = ckpt.get(_META)
     if meta is None:
         raise ValueError(f"cannot resume from {path}: it holds a video model, not a subgoal image model; use another out_dir")

@@ -273,7 +273,7 @@ def _resume(path: Path, model: AVDCVideoModel, ema: PolicyEMA, opt: torch.optim.
             *, seed: int) -> tuple[int, float]:
     """Loads a :func:`save_video_model` checkpoint into the training state; returns its step and
     training seconds (0 for checkpoints written before they were recorded)."""
-    ckpt, config = _read_checkpoint(path)
+    ckpt, config = _read_checkpoint(path, own=True)
     step = int(ckpt["step"])
     if (config != model.net.config or tuple(ckpt["image_size"]) != tuple(model.image_size) or ckpt["num_frames"] != model.num_frames
             or _options(ckpt) != _options(model)):
@@ -306,14 +306,25 @@ def _options(source: AVDCVideoModel | dict) -> dict:
     return {"residual": source.residual, "prediction_type": source.prediction_type}
 
 
-def _read_checkpoint(file: Path) -> tuple[dict, AVDCUnetConfig]:
-    """The checkpoint dict of :func:`save_video_model` and its UNet config (``weights_only=True``)."""
+def _read_checkpoint(file: Path, *, own: bool = False) -> tuple[dict, AVDCUnetConfig]:
+    """The checkpoint dict of :func:`save_video_model` and its UNet config (``weights_only=True``). A file that is not
+    one is named in one line: ``own`` (a training's own checkpoint, e.g. one cut short) advises deleting it; a file
+    the caller gave is not called corrupt (it may be another program's), the fix is to give one of ours."""
+    fix = "delete it and train again, or give another checkpoint" if own else \
+        "give a checkpoint that train_video_model wrote (examples/train_video_model.py: <out_dir>/video_model.pt)"
     try:
         ckpt = torch.load(file, map_location="cpu", weights_only=True)
-        config = AVDCUnetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ckpt["config"].items()})
     except Exception as err:  # noqa: BLE001
-        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint ({type(err).__name__}: {err}); "
-                         "delete it and train again, or give another checkpoint") from err
+        cause = str(err).strip().splitlines()[0][:100] if str(err).strip() else ""
+        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint: torch cannot read it ({type(err).__name__}"
+                         f"{': ' + cause if cause else ''}); {fix}") from err
+    if not (isinstance(ckpt, dict) and isinstance(ckpt.get("config"), dict)):
+        what = f"a dict with keys {sorted(map(str, ckpt))[:6]}" if isinstance(ckpt, dict) else f"a {type(ckpt).__name__}"
+        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint: it holds {what}, not a UNet 'config'; {fix}")
+    try:
+        config = AVDCUnetConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ckpt["config"].items()})
+    except TypeError as err:
+        raise ValueError(f"{file} is not a torchrl_vg video model checkpoint of this version: its UNet config does not fit ({err}); {fix}") from err
     return ckpt, config
 
 
