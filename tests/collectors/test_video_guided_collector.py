@@ -160,3 +160,39 @@ def test_a_random_policy_without_seed_envs_is_refused():
 
     with pytest.raises(TypeError, match="has no seed_envs"):
         make_collector([("door-open-v3", "open the door")], random_policy=factory)
+
+
+class ScaledGoalDifference(GoalDifference):
+    """GoalDifference with a weight, so that a worker acting with stale weights would act otherwise."""
+
+    def __init__(self):
+        super().__init__()
+        self.scale = nn.Parameter(torch.tensor(1.0))
+
+    def forward(self, pixels, goal):
+        return (self.scale * super().forward(pixels, goal)).clamp(-1, 1)
+
+
+def test_a_multi_task_runs_video_episodes_on_the_workers_with_the_weights_of_now():
+    """Two tasks, 2 workers: each round of video-guided episodes (one per task) runs on the workers with the policy's
+    weights written at that moment, and the buffer gets what one process collects, in the same order."""
+    make = {text: functools.partial(make_metaworld_env, name, image_size=16, max_episode_steps=6)
+            for name, text in (("door-open-v3", "open the door"), ("drawer-open-v3", "open the drawer"))}
+    runs = {}
+    for workers in (1, 2):
+        inbox = _Episodes()
+        policy = TensorDictModule(ScaledGoalDifference(), in_keys=["pixels", "goal_pixels"], out_keys=["action"])
+        collector = VideoGuidedCollector(make, StillModel(), policy, inbox, episode_steps=6, n_random_init=1, video_every=1,
+                                         random_policy_kwargs={"chunk_len": 2, "gripper_dims": (3,)}, seed=5, num_workers=workers)
+        try:
+            collector.collect("video")
+            with torch.no_grad():
+                policy.module.scale.fill_(-3.0)  # a learner's update between two rounds
+            collector.step(1)
+        finally:
+            collector.shutdown()
+        runs[workers] = [ep for source, ep in inbox.episodes if source == "video"]
+    assert len(runs[1]) == len(runs[2]) == 4
+    for a, b in zip(runs[1], runs[2]):
+        assert torch.equal(a["action"], b["action"]) and torch.equal(a["next", "pixels"], b["next", "pixels"])
+    assert not torch.equal(runs[1][0]["action"].sign(), runs[1][2]["action"].sign())  # the new weights act otherwise

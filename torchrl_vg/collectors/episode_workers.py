@@ -14,9 +14,13 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import shutil
+import tempfile
+import weakref
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -140,3 +144,55 @@ class EpisodeWorkers:
     def shutdown(self) -> None:
         """Stops the worker processes (their objects are released as each process exits)."""
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class WeightsFile:
+    """The weights a learner hands its worker processes between requests: :meth:`write` saves the state dicts of some
+    modules to one file (in a folder of its own, removed with this object) and returns a new version; a worker given
+    ``(path, version)`` with a request calls :func:`read_weights` to load them into its own copies once per version.
+    One file read once by each worker, instead of the weights pickled into every request.
+
+    Examples:
+        >>> import torch
+        >>> learner, copy = torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)
+        >>> weights = WeightsFile()
+        >>> version = weights.write(policy=learner, video_model=None)  # None: a module-less video model (the oracle)
+        >>> read_weights(weights.path, version, 0, policy=copy, video_model=None)
+        1
+        >>> torch.equal(copy.weight, learner.weight)
+        True
+        >>> weights.close()
+    """
+
+    def __init__(self) -> None:
+        folder = Path(tempfile.mkdtemp(prefix="torchrl_vg_weights_"))
+        self._finalizer = weakref.finalize(self, shutil.rmtree, folder, ignore_errors=True)
+        self.path = folder / "weights.pt"
+        self.version = 0  #: how many times :meth:`write` wrote the file
+
+    def write(self, **modules) -> int:
+        """Writes ``name=module`` state dicts (on the CPU; ``None`` or a non-module is written as ``None``); returns the
+        new version."""
+        state = {name: {k: v.detach().cpu() for k, v in m.state_dict().items()} if isinstance(m, torch.nn.Module) else None
+                 for name, m in modules.items()}
+        partial = self.path.with_suffix(".tmp")
+        torch.save(state, partial)
+        os.replace(partial, self.path)  # whole or not at all
+        self.version += 1
+        return self.version
+
+    def close(self) -> None:
+        """Removes the file and its folder."""
+        self._finalizer()
+
+
+def read_weights(path: str | Path, version: int, loaded: int, **modules) -> int:
+    """Loads a :class:`WeightsFile`'s state dicts into ``name=module`` (a name written as ``None`` is skipped) when
+    ``version`` is newer than ``loaded``; returns the version the modules now hold."""
+    if version <= loaded:
+        return loaded
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    for name, module in modules.items():
+        if state.get(name) is not None:
+            module.load_state_dict(state[name])
+    return version

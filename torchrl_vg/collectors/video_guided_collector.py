@@ -25,8 +25,9 @@ episodes as one that was never interrupted, and random episodes are the same wha
 
 Random episodes can run on ``num_workers`` worker processes (:class:`~torchrl_vg.collectors.episode_workers.EpisodeWorkers`),
 each a collector of its own that rolls out whole episodes and sends each back once (why not a lockstep ``ParallelEnv``:
-that module's docstring). Video-guided episodes run in this process: the schedule asks for one per task at a time
-(Ray workers spread them).
+that module's docstring). So can the video-guided episodes of a multi-task run (one per task every q_v, all at once,
+with the policy's and video model's weights of that moment written once for the workers:
+:class:`~torchrl_vg.collectors.episode_workers.WeightsFile`); one task's single episode runs in this process.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from tqdm.auto import tqdm
 
 from torchrl_vg import keys
 from torchrl_vg.collectors.env_workers import resolve_num_workers
-from torchrl_vg.collectors.episode_workers import EpisodeInbox, EpisodeWorkers
+from torchrl_vg.collectors.episode_workers import EpisodeInbox, EpisodeWorkers, WeightsFile, read_weights
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
@@ -164,9 +165,9 @@ class VideoGuidedCollector:
             chunk_len, probs).
         steps_per_subgoal: env steps per plan frame in video-guided episodes.
         seed: seeds every episode (:func:`episode_seed`): layouts, random draws, subgoal budgets, policy noise.
-        num_workers: worker processes for random episodes (an int, or ``"auto"``: the cores this process may
-            use), capped by the episodes asked for at once; 1 runs them in this process through a TorchRL
-            ``Collector``. For more than one, the env factories, video model and policies must pickle
+        num_workers: worker processes for random episodes and a multi-task run's video-guided ones (an int, or
+            ``"auto"``: the cores this process may use), capped by the episodes asked for at once; 1 runs them in
+            this process through a TorchRL ``Collector``. For more than one, the env factories, video model and policies must pickle
             (``functools.partial`` of an env factory). The random policy must have ``seed_envs`` (both random
             policies here do).
 
@@ -288,7 +289,11 @@ class VideoGuidedCollector:
                     auto_register_policy_transforms=False,
                 )
         self.iteration = 0
-        #: the worker processes of random episodes (``num_workers`` > 1): each builds this collector with one worker
+        self.policy, self.video_model = policy, video_model
+        self._weights: WeightsFile | None = None  # the weights handed to the workers for video-guided episodes
+        self._weights_version = 0  # the version of a WeightsFile this collector's policy holds (a worker's)
+        #: the worker processes (``num_workers`` > 1): random episodes, and video-guided ones of several tasks at a time;
+        #: each builds this collector with one worker
         self.workers: EpisodeWorkers | None = None
         if self.num_workers > 1:
             self.workers = EpisodeWorkers(functools.partial(
@@ -298,10 +303,12 @@ class VideoGuidedCollector:
                 random_policy_kwargs=random_policy_kwargs, steps_per_subgoal=steps_per_subgoal, seed=seed, num_workers=1,
             ), self.num_workers)
 
-    def collect_episode(self, task: str, mode: str, index: int) -> TensorDictBase:
+    def collect_episode(self, task: str, mode: str, index: int, weights: tuple[str, int] | None = None) -> TensorDictBase:
         """Episode ``index`` of ``task`` in ``mode`` (``"random"`` or ``"video"``), seeded by its coordinates alone
         (:func:`episode_seed`), returned and not stored: the same call gives the same episode on any collector
         built with the same arguments (a worker's, a Ray worker's, a resumed run's). It runs in this process.
+        ``weights``: ``(path, version)`` of a :class:`~torchrl_vg.collectors.episode_workers.WeightsFile`, loaded
+        into this collector's policy and video model first when newer than the last one loaded (a worker's copy).
 
         Examples:
             >>> import functools
@@ -322,6 +329,9 @@ class VideoGuidedCollector:
             raise ValueError(f"mode={mode!r} must be 'random' or 'video'")
         if task not in self.tasks:
             raise ValueError(f"task={task!r} is not one of this collector's tasks {self.tasks}")
+        if weights is not None:
+            self._weights_version = read_weights(weights[0], weights[1], self._weights_version, policy=self.policy,
+                                                 video_model=self.video_model)
         key = (task, mode)
         if key not in self._iterators:
             self._iterators[key] = iter(self._collectors[key])
@@ -351,6 +361,21 @@ class VideoGuidedCollector:
             bar.update(len(episodes))
         bar.close()
 
+    def _collect_video(self, n_episodes: int, progress: bool = False) -> None:
+        """``n_episodes`` video-guided episodes per task: on the workers when there are several tasks (with this
+        collector's policy and video model weights of now, written once), else in this process; stored task by task,
+        as one process stores them."""
+        if self.workers is None or len(self.tasks) == 1:
+            for task in self.tasks:
+                self._collect(task, "video", n_episodes, progress=progress)
+            return
+        if self._weights is None:
+            self._weights = WeightsFile()
+        weights = (str(self._weights.path), self._weights.write(policy=self.policy, video_model=self.video_model))
+        requests = [(task, "video", self.stats[task]["video"].episodes + k, weights) for task in self.tasks for k in range(n_episodes)]
+        for (task, *_), episode in zip(requests, self.workers.map(requests)):
+            self.store(task, "video", episode)
+
     def store(self, task: str, mode: str, episode: TensorDictBase) -> None:
         """Writes one whole episode of ``task`` (from :meth:`collect_episode`, here or on a worker) to the buffer's
         ``mode`` pool and counts it (episodes, frames, successes at this iteration)."""
@@ -372,6 +397,9 @@ class VideoGuidedCollector:
         """Collects ``n_episodes`` episodes of ``mode`` (``"random"`` or ``"video"``) per task, off schedule."""
         if mode not in _MODES:
             raise ValueError(f"mode={mode!r} must be 'random' or 'video'")
+        if mode == "video":
+            self._collect_video(n_episodes)
+            return
         for task in self.tasks:
             self._collect(task, mode, n_episodes)
 
@@ -380,9 +408,8 @@ class VideoGuidedCollector:
         self.iteration = iteration
         done = {"random": 0, "video": 0}
         if self.video_every and iteration % self.video_every == 0:
-            for task in self.tasks:
-                self._collect(task, "video", 1)
-                done["video"] += 1
+            self._collect_video(1)
+            done["video"] += len(self.tasks)
         if self.n_random_extra and self.random_every and iteration % self.random_every == 0:
             for task in self.tasks:
                 self._collect(task, "random", self.n_random_extra)
@@ -428,3 +455,6 @@ class VideoGuidedCollector:
         if self.workers is not None:
             self.workers.shutdown()
             self.workers = None
+        if self._weights is not None:
+            self._weights.close()
+            self._weights = None

@@ -17,10 +17,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import os
-import shutil
-import tempfile
-import weakref
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -31,7 +27,7 @@ from torchrl.envs.utils import step_mdp
 
 from torchrl_vg import keys
 from torchrl_vg.collectors.env_workers import make_batched_env
-from torchrl_vg.collectors.episode_workers import EpisodeWorkers
+from torchrl_vg.collectors.episode_workers import EpisodeWorkers, WeightsFile, read_weights
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
 from torchrl_vg.video_model import VideoModel
 
@@ -80,13 +76,8 @@ class EpisodeEvaluator:
         return self._envs[key]
 
     def _load(self, version: int) -> None:
-        if self.weights is None or version <= self.version:
-            return
-        state = torch.load(self.weights, map_location="cpu", weights_only=True)
-        self.policy.load_state_dict(state["policy"])
-        if state["video_model"] is not None:
-            self.video_model.load_state_dict(state["video_model"])
-        self.version = version
+        if self.weights is not None:
+            self.version = read_weights(self.weights, version, self.version, policy=self.policy, video_model=self.video_model)
 
     @torch.no_grad()
     def play(self, task: str, seed: int, max_steps: int, steps_per_subgoal, record: bool = False, version: int = 0) -> Episode:
@@ -143,21 +134,20 @@ class EvaluationWorkers:
     def __init__(self, make_envs: Mapping[str, Callable[[], EnvBase]], video_model: VideoModel, policy: TensorDictModuleBase,
                  num_workers: int, *, threads: int | None = None) -> None:
         self.tasks = list(make_envs)
-        self._dir = Path(tempfile.mkdtemp(prefix="torchrl_vg_eval_"))
-        self._finalizer = weakref.finalize(self, shutil.rmtree, self._dir, ignore_errors=True)
-        self.path = self._dir / "weights.pt"
-        self.version = 0  #: how many times :meth:`sync` wrote the weights
+        self._weights = WeightsFile()
+        self.path = self._weights.path
         make_worker = functools.partial(EpisodeEvaluator, dict(make_envs), _cpu_copy(video_model), _cpu_copy(policy), weights=self.path)
         self.workers = EpisodeWorkers(make_worker, num_workers, method="play", threads=threads)
         self.num_workers = num_workers
 
+    @property
+    def version(self) -> int:
+        """How many times :meth:`sync` wrote the weights."""
+        return self._weights.version
+
     def sync(self, policy: TensorDictModuleBase, video_model: VideoModel) -> None:
         """Writes ``policy``'s and (a module's) ``video_model``'s weights for the workers' next episodes."""
-        state = {"policy": _cpu_state(policy), "video_model": _cpu_state(video_model) if isinstance(video_model, torch.nn.Module) else None}
-        partial = self.path.with_suffix(".tmp")
-        torch.save(state, partial)
-        os.replace(partial, self.path)  # whole or not at all
-        self.version += 1
+        self._weights.write(policy=policy, video_model=video_model)
 
     def play(self, requests: Sequence[tuple], *, on_episode: Callable[[int, Episode], None] | None = None) -> list[Episode]:
         """:meth:`EpisodeEvaluator.play` for each ``(task, seed, max_steps, steps_per_subgoal[, record])``, on the
@@ -175,11 +165,7 @@ class EvaluationWorkers:
     def shutdown(self) -> None:
         """Stops the workers and removes the weights file."""
         self.workers.shutdown()
-        self._finalizer()
-
-
-def _cpu_state(module: torch.nn.Module) -> dict:
-    return {k: v.detach().cpu() for k, v in module.state_dict().items()}
+        self._weights.close()
 
 
 def _run_episodes(
