@@ -27,15 +27,13 @@ from pathlib import Path
 
 import torch
 
-from torchrl_vg.acceleration import resolve_device
 from torchrl_vg.baselines import BASELINES, AVDCPolicy, make_baseline, train_baseline
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.modules import PRESETS
 from torchrl_vg.evaluation import evaluate, write_comparison_table
-from torchrl_vg.experiment import RunFolder, load_run_config, make_experiment
-from torchrl_vg.trainers import checkpoint_folder
+from torchrl_vg.experiment import check_reusable, run_or_reuse
 from torchrl_vg.video import OracleVideoModel
 from torchrl_vg.video.training import check_video_model, load_video_model
 
@@ -61,22 +59,8 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
               "eval": ("n_episodes", "seed", "steps_per_subgoal", "max_episode_steps", "n_videos")}
     words += [f"{section}.{key}={json.dumps(cfg[section][key])}" for section, keys in shared.items() for key in keys]
     words += cfg["ours"]["words"]
-    finished, stopped = out / "results.json", checkpoint_folder(out) is not None
-    if finished.exists() or stopped:  # a run of an earlier call: reused only if it was made with the same config
-        expected = json.loads(json.dumps(load_run_config(OURS_CONFIG, words)))
-        check_reusable(out / "config.json", expected, f"a {'finished' if finished.exists() else 'stopped'} run of ours with another config")
-    if finished.exists():
-        log.info("ours on %s (seed %d): reusing %s", task, seed, finished)
-        return float(json.loads(finished.read_text())["final"]["success_rate"])
-    if stopped:  # a run a killed call left: go on from its checkpoint
-        words.append("resume=true")
-    # the main example's run, from the same library parts: its config, its folder, its parts, Algorithm 1, results.json
-    ours = load_run_config(OURS_CONFIG, words)
-    folder = RunFolder.open(ours)
-    trainer = make_experiment(ours, resolve_device(ours["run"]["device"])).trainer
-    folder.resume(trainer)
-    trainer.train()
-    return float(folder.finish(trainer)["final"]["success_rate"])
+    # the main example's run, from the same library parts (reused when an earlier call finished it, resumed when stopped)
+    return float(run_or_reuse(OURS_CONFIG, words)["final"]["success_rate"])
 
 
 def run_avdc(cfg: dict, task: str, seed: int, video_model, out: Path) -> float:
@@ -95,18 +79,6 @@ def run_avdc(cfg: dict, task: str, seed: int, video_model, out: Path) -> float:
         policy.close()
     log.info("avdc on %s: %d plans, success %.0f%%", task, policy.n_plans, 100 * result["success_rate"])
     return result["success_rate"]
-
-
-def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run with other settings") -> None:
-    """Raises unless the JSON ``saved_file`` (a finished run's settings or config) holds ``expected``;
-    the error names the run folder, ``what`` it holds and the top-level sections that differ."""
-    saved = json.loads(saved_file.read_text()) if saved_file.exists() else None
-    if saved != expected:
-        changed = sorted(k for k in expected if saved is None or saved.get(k) != expected[k])
-        raise ValueError(
-            f"{saved_file.parent} holds {what} ({', '.join(changed)} differ); "
-            "use another out_dir, or delete that folder to train it again"
-        )
 
 
 def main(argv: list[str]) -> dict:

@@ -80,7 +80,7 @@ def main(argv: list[str]) -> dict:
         trainer.finish_step(metrics)      # logs; an evaluation of every task every eval_every iterations, checkpoints
 
     # 6. Results: results.json (the last evaluation per task, exploration, buffer, history), eval/iter_*/task_*/ and the table.
-    results = folder.finish(trainer)
+    results = folder.finish(x)
     if x.grasp is not None:  # grasps fired in this process's video-guided episodes (a resumed run counts from its restart)
         results["grasps"] = x.grasp.grasps
         (folder.path / "results.json").write_text(json.dumps(results, indent=2, default=str))

@@ -67,7 +67,7 @@ def main(argv: list[str]) -> dict:
         trainer.finish_step(metrics)      # logs; an evaluation every eval_every iterations, a checkpoint every ckpt_every
 
     # 6. Results: results.json beside history.json, success_curve.png, eval/iter_*/ (videos) and checkpoints/.
-    return folder.finish(trainer)
+    return folder.finish(x)
 
 
 if __name__ == "__main__":

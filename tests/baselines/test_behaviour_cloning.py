@@ -61,11 +61,11 @@ def test_compare_smoke_writes_the_table(tmp_path, caplog):
     ours = json.loads((tmp_path / "handle-press-v3" / "ours" / "seed_0" / "config.json").read_text())
     assert (ours["policy"]["n_action_steps"], ours["eval"]["steps_per_subgoal"], ours["eval"]["n_videos"]) == (4, 5, 0)
     # a second call finds the baseline's finished evaluation and does not train it again
-    with caplog.at_level("INFO", logger="compare"):
+    with caplog.at_level("INFO"):
         again = compare.main(["preset=smoke", "methods=[bc,ours]", f"out_dir={tmp_path}", *shared])
     assert again["bc"] == results["bc"] and "bc on handle-press-v3 (seed 0): reusing" in caplog.text
-    assert again["ours"] == results["ours"] and "ours on handle-press-v3 (seed 0): reusing" in caplog.text
-    with pytest.raises(ValueError, match=r"finished run of ours with another config \(eval differ\)"):
+    assert again["ours"] == results["ours"] and "reusing the finished run" in caplog.text and "ours/seed_0" in caplog.text
+    with pytest.raises(ValueError, match=r"holds a finished run with another config \(eval differ\)"):
         compare.main(["preset=smoke", "methods=[ours]", "eval.n_episodes=3", f"out_dir={tmp_path}", *shared])
     with pytest.raises(ValueError, match=r"holds a finished run with other settings \(run differ\)"):
         compare.main(["preset=smoke", "methods=[bc]", "minutes=0.06", f"out_dir={tmp_path}", *shared])

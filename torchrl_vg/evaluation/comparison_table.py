@@ -20,8 +20,8 @@ def _cell(rates: Sequence[float]) -> str:
     return f"{100 * mean:.1f} ± {100 * std:.1f}" if len(rates) > 1 else f"{100 * mean:.1f}"
 
 
-def comparison_rows(results: Mapping[str, Mapping[str, Sequence[float]]]) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of the table from ``{method: {task: [success rate per seed]}}``.
+def comparison_rows(results: Mapping[str, Mapping[str, Sequence[float]]], names: Mapping[str, str] = METHOD_NAMES) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the table from ``{method: {task: [success rate per seed]}}`` (rows named by ``names``).
 
     The ``overall`` column averages the tasks per seed, then takes mean +- std over the seeds; it is
     ``"-"`` for a method missing a task or with different seed counts per task.
@@ -42,13 +42,20 @@ def comparison_rows(results: Mapping[str, Mapping[str, Sequence[float]]]) -> tup
         # the overall column averages seed by seed: with different seed counts per task it is left out ("-")
         complete = len(counts) == 1 and all(t in per_task for t in tasks)
         overall = [sum(per_task[t][s] for t in tasks) / len(tasks) for s in range(n_seeds)] if complete else []
-        row = [METHOD_NAMES.get(method, method)] + [_cell(per_task[t]) if t in per_task else "-" for t in tasks]
+        row = [names.get(method, method)] + [_cell(per_task[t]) if t in per_task else "-" for t in tasks]
         rows.append(row + [_cell(overall) if overall else "-"])
     return ["method", *tasks, "overall"], rows
 
 
-def write_comparison_table(results: Mapping[str, Mapping[str, Sequence[float]]], out_dir: str | Path, *, note: str = "") -> dict[str, Path]:
-    """Writes ``comparison.md``, ``comparison.csv`` and ``comparison.png`` (a bar plot) to ``out_dir``.
+#: the caption of the paper-style comparison
+CAPTION = ("Success rate (%) over the evaluation episodes; mean ± std over seeds where there are several. "
+           "* = trained on expert demonstrations with action labels.")
+
+
+def write_comparison_table(results: Mapping[str, Mapping[str, Sequence[float]]], out_dir: str | Path, *, note: str = "",
+                           names: Mapping[str, str] = METHOD_NAMES, caption: str = CAPTION, stem: str = "comparison") -> dict[str, Path]:
+    """Writes ``<stem>.md``, ``<stem>.csv`` and ``<stem>.png`` (a bar plot) to ``out_dir``: rows named by ``names``,
+    the table's ``caption``, then ``note``.
 
     Examples:
         >>> import tempfile, pathlib
@@ -59,25 +66,25 @@ def write_comparison_table(results: Mapping[str, Mapping[str, Sequence[float]]],
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    header, rows = comparison_rows(results)
+    header, rows = comparison_rows(results, names)
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
-    lines += ["", "Success rate (%) over the evaluation episodes; mean ± std over seeds where there are several. "
-              "* = trained on expert demonstrations with action labels."]
+    lines += ["", caption]
     if note:
         lines += ["", note]
-    (out / "comparison.md").write_text("\n".join(lines) + "\n")
-    with open(out / "comparison.csv", "w", newline="") as f:
+    paths = {kind: out / f"{stem}.{kind}" for kind in ("md", "csv", "png")}
+    paths["md"].write_text("\n".join(lines) + "\n")
+    with open(paths["csv"], "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["method", "task", "seed_index", "success_rate"])
         for method, per_task in results.items():
             for task, rates in per_task.items():
                 for i, rate in enumerate(rates):
                     writer.writerow([method, task, i, rate])
-    _bar_plot(results, out / "comparison.png")
-    return {"md": out / "comparison.md", "csv": out / "comparison.csv", "png": out / "comparison.png"}
+    _bar_plot(results, paths["png"], names)
+    return paths
 
 
-def _bar_plot(results: Mapping[str, Mapping[str, Sequence[float]]], path: Path) -> None:
+def _bar_plot(results: Mapping[str, Mapping[str, Sequence[float]]], path: Path, names: Mapping[str, str]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -89,7 +96,7 @@ def _bar_plot(results: Mapping[str, Mapping[str, Sequence[float]]], path: Path) 
     for i, (method, per_task) in enumerate(results.items()):
         stats = [mean_std(per_task[t]) if t in per_task else (0.0, 0.0) for t in tasks]
         xs = [k + (i - (len(results) - 1) / 2) * width for k in range(len(tasks))]
-        ax.bar(xs, [100 * m for m, _ in stats], width, yerr=[100 * s for _, s in stats], label=METHOD_NAMES.get(method, method), capsize=2)
+        ax.bar(xs, [100 * m for m, _ in stats], width, yerr=[100 * s for _, s in stats], label=names.get(method, method), capsize=2)
     ax.set_xticks(range(len(tasks)), tasks)
     ax.set_ylabel("success rate (%)")
     ax.set_ylim(0, 100)

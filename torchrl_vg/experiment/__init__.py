@@ -7,6 +7,7 @@ from torchrl_vg.experiment.eval_only import score_checkpoint
 from torchrl_vg.experiment.policy import POLICY_KINDS, Policy, make_policy
 from torchrl_vg.experiment.run_config import FIXED_ON_RESUME, SHORTHANDS, check_run_config, load_run_config, save_config
 from torchrl_vg.experiment.run_folder import RunFolder
+from torchrl_vg.experiment.reusable_run import check_reusable, run_or_reuse
 from torchrl_vg.experiment.video_models import make_video_model, nearest_demo_dir, own_size, trained_video_dir
 
 __all__ = [
@@ -16,6 +17,7 @@ __all__ = [
     "Experiment",
     "Policy",
     "RunFolder",
+    "check_reusable",
     "check_run_config",
     "demo_episodes",
     "load_run_config",
@@ -25,6 +27,7 @@ __all__ = [
     "make_video_model",
     "nearest_demo_dir",
     "own_size",
+    "run_or_reuse",
     "save_config",
     "score_checkpoint",
     "steps_per_subgoal",

@@ -103,17 +103,24 @@ class RunFolder:
         if self.again == "resume=true":  # loaded: the config it goes on with
             save_config(self.cfg, self.path / "config.json")
 
-    def finish(self, trainer: VideoGuidedTrainer) -> dict[str, Any]:
-        """Shuts the trainer's collector down, frees the folder and writes ``results.json``: ``final`` (the last
-        evaluation), ``exploration`` (the collector's summary), ``buffer`` and ``history``; returns it.
+    def finish(self, run) -> dict[str, Any]:
+        """Stops the run's worker processes (``run``: an :class:`~torchrl_vg.experiment.Experiment`, or its trainer: then
+        only the collector's), frees the folder and writes ``results.json``: ``final`` (the last evaluation),
+        ``exploration`` (the collector's summary), ``exploration_curve`` (task -> ``[iteration, success]`` of each
+        video-guided episode, in order), ``buffer`` and ``history``; returns it.
         (``tests/experiment/test_run_folder.py`` runs it.)"""
+        trainer = getattr(run, "trainer", run)
         collector, history = trainer.collector, trainer.history
-        if collector is not None:
+        if run is not trainer:
+            run.shutdown()
+        elif collector is not None:
             collector.shutdown()
         self.close()
         final = history[-1] if history else {}
-        summary = {"final": final, "exploration": collector.summary() if collector is not None else {}, "buffer": trainer.buffer.stats(),
-                   "history": history}
+        stats = getattr(collector, "stats", {})
+        summary = {"final": final, "exploration": collector.summary() if collector is not None else {},
+                   "exploration_curve": {task: [[int(i), bool(ok)] for i, ok in modes["video"].history] for task, modes in stats.items()},
+                   "buffer": trainer.buffer.stats(), "history": history}
         (self.path / "results.json").write_text(json.dumps(summary, indent=2, default=str))
         logger.info("final success rate %s", f"{100 * final['success_rate']:.0f}%" if final else "n/a (no evaluation)")
         logger.info("results: %s; curve: %s; videos: %s; checkpoints: %s", (self.path / "results.json").resolve(),

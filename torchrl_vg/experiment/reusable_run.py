@@ -1,0 +1,80 @@
+"""A run of the main example that a later call reuses: the sweeps (``examples/compare.py``, ``examples/ablations.py``)
+call the same run again when they are stopped and started again, or asked for more methods.
+
+A finished run (``results.json``) is reused when its ``config.json`` is the config this call would give it; a stopped
+one (a checkpoint, no results) is resumed; a run with another config in that folder is an error naming the sections
+that differ, so that no table mixes runs of different settings.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+from torchrl_vg.acceleration import resolve_device
+from torchrl_vg.experiment.components import make_experiment
+from torchrl_vg.experiment.run_config import load_run_config
+from torchrl_vg.experiment.run_folder import RunFolder
+from torchrl_vg.trainers import checkpoint_folder
+
+logger = logging.getLogger(__name__)
+
+
+def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run with other settings") -> None:
+    """Raises unless the JSON ``saved_file`` (a finished run's settings or config) holds ``expected``;
+    the error names the run folder, ``what`` it holds and the top-level sections that differ.
+
+    Examples:
+        >>> import json, tempfile
+        >>> saved = Path(tempfile.mkdtemp()) / "settings.json"
+        >>> _ = saved.write_text(json.dumps({"train": {"lr": 1e-4}, "eval": {"seed": 1000}}))
+        >>> check_reusable(saved, {"train": {"lr": 1e-4}, "eval": {"seed": 1000}})
+        >>> try:
+        ...     check_reusable(saved, {"train": {"lr": 3e-4}, "eval": {"seed": 1000}})
+        ... except ValueError as err:
+        ...     print(str(err).split(" holds ")[1])
+        a finished run with other settings (train differ); use another out_dir, or delete that folder to train it again
+    """
+    saved = json.loads(saved_file.read_text()) if saved_file.exists() else None
+    if saved != expected:
+        changed = sorted(k for k in expected if saved is None or saved.get(k) != expected[k])
+        raise ValueError(
+            f"{saved_file.parent} holds {what} ({', '.join(changed)} differ); "
+            "use another out_dir, or delete that folder to train it again"
+        )
+
+
+def run_or_reuse(config: str | Path, words: list[str]) -> dict[str, Any]:
+    """The main example's run for ``config`` and ``words`` (which name its ``out_dir``), built from the library parts as
+    the example builds it: reused when finished with the same config, resumed when stopped, else trained. Returns its
+    ``results.json`` (see :meth:`RunFolder.finish`).
+
+    Raises:
+        ValueError: the folder holds a run with another config (the sections that differ are named).
+
+    Examples:
+        >>> import tempfile, torchrl_vg
+        >>> config = Path(torchrl_vg.__file__).parents[1] / "configs" / "metaworld_door_open.yaml"
+        >>> words = ["preset=smoke", "explore.n_random_init=1", "train.warm_start_steps=1", "train.iterations=2",
+        ...          "eval.n_episodes=1", "eval.n_videos=0", f"out_dir={tempfile.mkdtemp()}"]
+        >>> first = run_or_reuse(config, words)             # trained
+        >>> run_or_reuse(config, words) == first            # reused: nothing trained again
+        True
+    """
+    cfg = load_run_config(config, words)
+    out = Path(cfg["run"]["out_dir"])
+    finished, stopped = out / "results.json", checkpoint_folder(out) is not None
+    if finished.exists() or stopped:  # a run of an earlier call: reused only if it was made with the same config
+        check_reusable(out / "config.json", json.loads(json.dumps(cfg)), f"a {'finished' if finished.exists() else 'stopped'} run with another config")
+    if finished.exists():
+        logger.info("reusing the finished run %s", out)
+        return json.loads(finished.read_text())
+    if stopped:  # a run a killed call left: go on from its checkpoint
+        cfg = load_run_config(config, [*words, "resume=true"])
+    folder = RunFolder.open(cfg)
+    experiment = make_experiment(cfg, resolve_device(cfg["run"]["device"]))
+    folder.resume(experiment.trainer)
+    experiment.trainer.train()
+    return json.loads(json.dumps(folder.finish(experiment), default=str))
