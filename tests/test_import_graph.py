@@ -19,8 +19,6 @@ import ast
 from collections.abc import Mapping
 from pathlib import Path
 
-import pytest
-
 PACKAGE = "torchrl_vg"
 PACKAGE_DIR = Path(__file__).resolve().parents[1] / PACKAGE
 
