@@ -43,24 +43,37 @@ class ExpertEpisode:
     def __len__(self) -> int:
         return self.frames.shape[0]
 
-    def as_steps(self) -> TensorDict:
-        """The episode as collected steps ``[T]`` (``pixels``, ``action``, ``("next", "pixels")``,
+    def as_steps(self, pad_end: int = 0) -> TensorDict:
+        """The episode as collected steps ``[T + pad_end]`` (``pixels``, ``action``, ``("next", "pixels")``,
         ``("next", "done")``), ready for :meth:`~torchrl_vg.data.HindsightReplayBuffer.extend`; needs the actions.
+
+        ``pad_end`` steps are appended that stay at the last frame and repeat the last action, as Diffusion Policy
+        pads a demo's end: slices of ``horizon + 1`` frames (``pad_end = horizon - 1``) then also start in the last
+        steps, so that the approach to the end is a training target; ``done`` is on the last step only.
 
         Examples:
             >>> import torch
-            >>> ep = ExpertEpisode(torch.zeros(5, 3, 8, 8, dtype=torch.uint8), "t", "task", torch.zeros(4, 2))
+            >>> ep = ExpertEpisode(torch.zeros(5, 3, 8, 8, dtype=torch.uint8), "t", "task", torch.arange(8.0).view(4, 2))
             >>> steps = ep.as_steps()
             >>> steps.shape, steps["next", "done"].flatten().tolist()
             (torch.Size([4]), [False, False, False, True])
+            >>> padded = ep.as_steps(pad_end=2)
+            >>> padded.shape, padded["action"][-3:, 0].tolist(), padded["next", "done"].flatten().tolist()
+            (torch.Size([6]), [6.0, 6.0, 6.0], [False, False, False, False, False, True])
         """
         if self.actions is None:
             raise ValueError(f"this {self.task} episode has no actions: record it with keep_actions=True")
-        t = self.actions.shape[0]
+        if not (isinstance(pad_end, int) and pad_end >= 0):
+            raise ValueError(f"pad_end={pad_end!r} must be an int >= 0")
+        frames, actions = self.frames, self.actions
+        if pad_end:
+            frames = torch.cat([frames, frames[-1:].expand(pad_end, *frames.shape[1:])])
+            actions = torch.cat([actions, actions[-1:].expand(pad_end, *actions.shape[1:])])
+        t = actions.shape[0]
         done = torch.zeros(t, 1, dtype=torch.bool)
         done[-1] = True
         return TensorDict(
-            {keys.PIXELS: self.frames[:-1], keys.ACTION: self.actions, "next": {keys.PIXELS: self.frames[1:], keys.DONE: done}}, [t]
+            {keys.PIXELS: frames[:-1], keys.ACTION: actions, "next": {keys.PIXELS: frames[1:], keys.DONE: done}}, [t]
         )
 
 

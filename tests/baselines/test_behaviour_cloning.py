@@ -69,3 +69,22 @@ def test_compare_smoke_writes_the_table(tmp_path, caplog):
         compare.main(["preset=smoke", "methods=[ours]", "eval.n_episodes=3", f"out_dir={tmp_path}", *shared])
     with pytest.raises(ValueError, match=r"holds a finished run with other settings \(run differ\)"):
         compare.main(["preset=smoke", "methods=[bc]", "minutes=0.06", f"out_dir={tmp_path}", *shared])
+
+
+def test_demo_ends_are_padded_so_that_chunks_start_in_the_last_steps():
+    """Diffusion Policy's end padding: with it, chunks start at every step of a demo (the last ones repeat its last
+    action, their goal is its last frame); without it, none starts in the last horizon - 1 steps."""
+    from torchrl_vg.baselines import demo_replay_buffer
+    from torchrl_vg.data import ExpertEpisode
+
+    frames = torch.arange(7, dtype=torch.uint8).view(7, 1, 1, 1).expand(7, 3, 4, 4).contiguous()
+    ep = ExpertEpisode(frames, "t", "task", torch.arange(6.0).view(6, 1).expand(6, 4).contiguous())
+    firsts = {}
+    for pad in (True, False):
+        batch = demo_replay_buffer([ep], horizon=4, batch_size=256, seed=0, pad_end=pad).sample()
+        firsts[pad] = set(batch["action_chunk"][:, 0, 0].tolist())
+        if pad:
+            last = batch["action_chunk"][batch["action_chunk"][:, 0, 0] == 5.0]
+            assert len(last) and (last == 5.0).all()  # the last real action, then its repeats
+            assert (batch["goal_pixels"][batch["action_chunk"][:, 0, 0] == 5.0] == 6).all()  # the goal: the last frame
+    assert firsts[True] == {0.0, 1.0, 2.0, 3.0, 4.0, 5.0} and firsts[False] == {0.0, 1.0, 2.0}

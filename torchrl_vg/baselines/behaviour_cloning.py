@@ -91,9 +91,11 @@ def make_baseline(
 
 
 def demo_replay_buffer(
-    demos: Sequence[ExpertEpisode], *, horizon: int = 16, batch_size: int = 64, seed: int | None = 0
+    demos: Sequence[ExpertEpisode], *, horizon: int = 16, batch_size: int = 64, seed: int | None = 0, pad_end: bool = True
 ) -> HindsightReplayBuffer:
-    """A replay buffer holding the demos (with actions): the baselines' only data.
+    """A replay buffer holding the demos (with actions): the baselines' only data. ``pad_end``: each demo's end is
+    padded with ``horizon - 1`` steps at its last frame and action (:meth:`ExpertEpisode.as_steps`), as Diffusion
+    Policy does, so that chunks also start in a demo's last ``horizon - 1`` steps (the approach to success).
 
     Examples:
         >>> import torch
@@ -103,10 +105,11 @@ def demo_replay_buffer(
     """
     if not demos:
         raise ValueError("no demos: record them with record_expert_episodes(..., keep_actions=True)")
-    longest = max(ep.actions.shape[0] if ep.actions is not None else 0 for ep in demos)
+    pad = horizon - 1 if pad_end else 0
+    longest = max(ep.actions.shape[0] if ep.actions is not None else 0 for ep in demos) + pad
     buffer = HindsightReplayBuffer(len(demos), horizon=horizon, batch_size=batch_size, max_episode_steps=max(longest, horizon), seed=seed)
     for ep in demos:
-        buffer.extend(ep.as_steps(), task=ep.task_text)
+        buffer.extend(ep.as_steps(pad_end=pad), task=ep.task_text)
     return buffer
 
 
