@@ -55,3 +55,18 @@ class VideoModel(abc.ABC):
             raise ValueError(f"start frames must be uint8 [B, 3, H, W], got {pixels.dtype} {tuple(pixels.shape)}")
         if isinstance(tasks, str) or len(tasks) != pixels.shape[0]:
             raise ValueError(f"tasks must be a list of {pixels.shape[0]} strings (one per start frame), got {tasks!r}")
+
+
+def video_module(video_model) -> torch.nn.Module | None:
+    """The module that holds a video model's weights: the model itself when it is a module, or the module a wrapper
+    keeps as ``.model`` (``ResizedVideoModel``, ``RetrievalEditVideoModel``); ``None`` for a model without weights
+    (the oracle, retrieval). What a learner hands its worker processes when the weights change (a refined model).
+
+    Examples:
+        >>> video_module(torch.nn.Linear(1, 1)) is not None, video_module(object())
+        (True, None)
+    """
+    if isinstance(video_model, torch.nn.Module):
+        return video_model
+    inner = getattr(video_model, "model", None)
+    return inner if isinstance(inner, torch.nn.Module) else None

@@ -116,3 +116,25 @@ def test_a_run_keeps_its_evaluation_workers_across_evaluations_and_matches_an_in
     # evaluating left the training's random streams alone, either way (a shifted stream moves weights by ~1e-2; what is
     # left, ~1e-6, is float summation order: the same run twice in one pytest process shows it too)
     assert torch.allclose(histories[1][1], histories[2][1], atol=1e-4)
+
+
+def test_a_wrapped_video_models_weights_reach_a_workers_copy():
+    """A resize wrapper's diffusion model is what is copied to the CPU and what a sync hands over (a refined model)."""
+    from torchrl_vg.collectors.episode_workers import WeightsFile, read_weights
+    from torchrl_vg.evaluation.evaluation_workers import _cpu_copy
+    from torchrl_vg.video import AVDCVideoModel, ResizedVideoModel
+    from torchrl_vg.video_model import video_module
+
+    wrapped = ResizedVideoModel(AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=lambda texts: torch.ones(len(texts), 1, 384)), 16)
+    copy = _cpu_copy(wrapped)
+    assert video_module(copy) is not video_module(wrapped) and video_module(OracleVideoModel(image_size=16)) is None
+    with torch.no_grad():
+        for parameter in video_module(wrapped).parameters():
+            parameter.add_(1.0)
+    weights = WeightsFile()
+    version = weights.write(policy=torch.nn.Linear(1, 1), video_model=video_module(wrapped))
+    assert read_weights(weights.path, version, 0, video_model=video_module(copy)) == version
+    assert all(torch.equal(a, b) for a, b in zip(video_module(copy).state_dict().values(), video_module(wrapped).state_dict().values()))
+    assert read_weights(weights.path, version, version, video_model=None) == version  # already held: not read again
+    weights.close()
+    assert not weights.path.parent.exists()

@@ -52,7 +52,7 @@ from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
 from torchrl_vg.exploration.chunked_random_policy import ChunkedRandomPolicy
-from torchrl_vg.video_model import VideoModel
+from torchrl_vg.video_model import VideoModel, video_module
 
 logger = logging.getLogger(__name__)
 
@@ -331,7 +331,7 @@ class VideoGuidedCollector:
             raise ValueError(f"task={task!r} is not one of this collector's tasks {self.tasks}")
         if weights is not None:
             self._weights_version = read_weights(weights[0], weights[1], self._weights_version, policy=self.policy,
-                                                 video_model=self.video_model)
+                                                 video_model=video_module(self.video_model))
         key = (task, mode)
         if key not in self._iterators:
             self._iterators[key] = iter(self._collectors[key])
@@ -371,7 +371,7 @@ class VideoGuidedCollector:
             return
         if self._weights is None:
             self._weights = WeightsFile()
-        weights = (str(self._weights.path), self._weights.write(policy=self.policy, video_model=self.video_model))
+        weights = (str(self._weights.path), self._weights.write(policy=self.policy, video_model=video_module(self.video_model)))
         requests = [(task, "video", self.stats[task]["video"].episodes + k, weights) for task in self.tasks for k in range(n_episodes)]
         for (task, *_), episode in zip(requests, self.workers.map(requests)):
             self.store(task, "video", episode)

@@ -29,7 +29,7 @@ from torchrl_vg import keys
 from torchrl_vg.collectors.env_workers import make_batched_env
 from torchrl_vg.collectors.episode_workers import EpisodeWorkers, WeightsFile, read_weights
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
-from torchrl_vg.video_model import VideoModel
+from torchrl_vg.video_model import VideoModel, video_module
 
 Episode = tuple  # (success, steps, goal frames, frames): the frames only for a recorded episode
 
@@ -77,7 +77,7 @@ class EpisodeEvaluator:
 
     def _load(self, version: int) -> None:
         if self.weights is not None:
-            self.version = read_weights(self.weights, version, self.version, policy=self.policy, video_model=self.video_model)
+            self.version = read_weights(self.weights, version, self.version, policy=self.policy, video_model=video_module(self.video_model))
 
     @torch.no_grad()
     def play(self, task: str, seed: int, max_steps: int, steps_per_subgoal, record: bool = False, version: int = 0) -> Episode:
@@ -98,8 +98,13 @@ class EpisodeEvaluator:
 
 
 def _cpu_copy(obj):
-    """A copy on the CPU of a module (what a worker process gets); anything else as it is (it is pickled anyway)."""
-    return copy.deepcopy(obj).to("cpu") if isinstance(obj, torch.nn.Module) else obj
+    """What a worker process gets: a copy with its weights on the CPU (a module, or a video model wrapping one); a
+    model without weights as it is (it is pickled anyway)."""
+    if video_module(obj) is None:
+        return obj
+    duplicate = copy.deepcopy(obj)
+    video_module(duplicate).to("cpu")
+    return duplicate
 
 
 class EvaluationWorkers:
@@ -146,8 +151,9 @@ class EvaluationWorkers:
         return self._weights.version
 
     def sync(self, policy: TensorDictModuleBase, video_model: VideoModel) -> None:
-        """Writes ``policy``'s and (a module's) ``video_model``'s weights for the workers' next episodes."""
-        self._weights.write(policy=policy, video_model=video_model)
+        """Writes ``policy``'s and ``video_model``'s weights (its module's: :func:`~torchrl_vg.video_model.video_module`)
+        for the workers' next episodes."""
+        self._weights.write(policy=policy, video_model=video_module(video_model))
 
     def play(self, requests: Sequence[tuple], *, on_episode: Callable[[int, Episode], None] | None = None) -> list[Episode]:
         """:meth:`EpisodeEvaluator.play` for each ``(task, seed, max_steps, steps_per_subgoal[, record])``, on the
