@@ -30,9 +30,13 @@ policy:
   n_action_steps: 8
 
 train:                     # the baselines (ours: the main example's config at the same preset)
-  steps: 1000000           # the budget in minutes ends training first
+  steps: 1000000           # the budget in minutes (or a flat curve) ends training first
   batch_size: 64
   lr: 0.0001
+  eval_every: 1000         # updates between the evaluations of a baseline's curve (its last one is the reported point; 0: one at the end)
+  flat_window: 2           # stop once the last flat_window evaluations lie within flat_points points (0: train the whole budget)
+  flat_points: 8
+  min_steps: 3000          # ... and not before this many updates (a curve still at 0 is not flat yet)
 
 eval:                      # the same as the main example's eval at this preset, so that every method is scored alike
   n_episodes: 25
@@ -61,6 +65,8 @@ presets:
     run.minutes: 0.05
     train.steps: 3
     train.batch_size: 8
+    train.eval_every: 2
+    train.min_steps: 0
     eval.n_episodes: 2
     eval.n_videos: 0
     eval.steps_per_subgoal: 6

@@ -33,6 +33,7 @@ from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.modules import PRESETS
 from torchrl_vg.evaluation import evaluate, write_comparison_table
+from torchrl_vg.evaluation.comparison_table import METHOD_NAMES
 from torchrl_vg.experiment import check_reusable, run_or_reuse
 from torchrl_vg.video import OracleVideoModel
 from torchrl_vg.video.training import check_video_model, load_video_model
@@ -45,13 +46,14 @@ SHORTHANDS = {k: f"run.{k}" for k in ("preset", "tasks", "methods", "seeds", "mi
 METHODS = (*BASELINES, "avdc", "ours")
 
 
-def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
-    """Our method as the main example runs it (its config file and words), at the same budget; returns its final success rate."""
+def run_ours(cfg: dict, task: str, seed: int, out: Path) -> tuple[float, list[dict]]:
+    """Our method as the main example runs it (its config file and words), at the same budget; returns its final success
+    rate and its evaluation history."""
     reuse = cfg["ours"]["results"].get(task)
     if reuse:
-        final = json.loads(Path(reuse).read_text())["final"]
-        log.info("ours on %s: reusing %s (iteration %s)", task, reuse, final.get("iteration"))
-        return float(final["success_rate"])
+        results = json.loads(Path(reuse).read_text())
+        log.info("ours on %s: reusing %s (iteration %s)", task, reuse, results["final"].get("iteration"))
+        return float(results["final"]["success_rate"]), results.get("history", [])
     r = cfg["run"]
     words = [f"preset={r['preset']}", f"task={task}", f"video={r['video']}", f"seed={seed}", f"out_dir={out}", f"train.minutes={r['minutes']}"]
     # the sections every method shares, so that ours is built and scored as the baselines are
@@ -60,7 +62,8 @@ def run_ours(cfg: dict, task: str, seed: int, out: Path) -> float:
     words += [f"{section}.{key}={json.dumps(cfg[section][key])}" for section, keys in shared.items() for key in keys]
     words += cfg["ours"]["words"]
     # the main example's run, from the same library parts (reused when an earlier call finished it, resumed when stopped)
-    return float(run_or_reuse(OURS_CONFIG, words)["final"]["success_rate"])
+    results = run_or_reuse(OURS_CONFIG, words)
+    return float(results["final"]["success_rate"]), results["history"]
 
 
 def run_avdc(cfg: dict, task: str, seed: int, video_model, out: Path) -> float:
@@ -79,6 +82,33 @@ def run_avdc(cfg: dict, task: str, seed: int, video_model, out: Path) -> float:
         policy.close()
     log.info("avdc on %s: %d plans, success %.0f%%", task, policy.n_plans, 100 * result["success_rate"])
     return result["success_rate"]
+
+
+def plot_curves(curves: dict[str, dict[str, list[list[dict]]]], path: Path) -> Path:
+    """Every method's success rate against its updates, one panel per task (each seed's curve, thin)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = list(dict.fromkeys(task for per_task in curves.values() for task in per_task))
+    fig, axes = plt.subplots(1, max(1, len(tasks)), figsize=(4.5 * max(1, len(tasks)), 3.4), squeeze=False, sharey=True)
+    for ax, task in zip(axes[0], tasks):
+        for i, (method, per_task) in enumerate(curves.items()):
+            for k, curve in enumerate(per_task.get(task, [])):
+                if curve:
+                    ax.plot([h["step"] for h in curve], [100 * h["success_rate"] for h in curve], marker=".", color=f"C{i}",
+                            label=METHOD_NAMES.get(method, method) if k == 0 else None, linewidth=1)
+        ax.set_title(task)
+        ax.set_xlabel("updates")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("success rate (%)")
+    axes[0][0].set_ylim(-2, 102)
+    axes[0][-1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def main(argv: list[str]) -> dict:
@@ -102,6 +132,7 @@ def main(argv: list[str]) -> dict:
     check_video_model(video_model, env_cfg["image_size"], name=f"video={r['video']}",
                       text_fix="compare.py plans with MiniLM text; give a checkpoint trained with it")
     results: dict[str, dict[str, list[float]]] = {m: {} for m in r["methods"]}
+    curves: dict[str, dict[str, list[list[dict]]]] = {m: {} for m in r["methods"]}  # evaluation histories (AVDC: none)
     # everything a baseline's result depends on, kept beside its run so that a later call reuses it only if it matches
     settings = {"run": {k: r[k] for k in ("preset", "minutes", "video")}, **{k: cfg[k] for k in ("env", "demos", "policy", "train", "eval")}}
     avdc_settings = {"run": {"video": r["video"]}, **{k: cfg[k] for k in ("env", "eval", "avdc")}}  # AVDC trains nothing
@@ -123,11 +154,13 @@ def main(argv: list[str]) -> dict:
             for method in r["methods"]:
                 run_dir = out / task / method / f"seed_{seed}"
                 log.info("%s on %s (seed %d): %s", method, task, seed, "nothing to train" if method == "avdc" else f"{r['minutes']} min")
+                history = []
                 if method == "ours":
-                    rate = run_ours(cfg, task, seed, run_dir)
+                    rate, history = run_ours(cfg, task, seed, run_dir)
                 elif (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
                     check_reusable(run_dir / "settings.json", avdc_settings if method == "avdc" else settings)
                     rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]
+                    history = json.loads((run_dir / "history.json").read_text()) if (run_dir / "history.json").exists() else []
                     log.info("%s on %s (seed %d): reusing %s", method, task, seed, run_dir / "eval" / "eval.json")
                 elif method == "avdc":
                     run_dir.mkdir(parents=True, exist_ok=True)
@@ -139,23 +172,40 @@ def main(argv: list[str]) -> dict:
                     torch.manual_seed(seed)
                     baseline = make_baseline(method, action_spec, image_size=env_cfg["image_size"], preset=p["preset"],
                                              horizon=p["horizon"], n_action_steps=p["n_action_steps"])
+                    scored = functools.partial(evaluate, make_env=make_env, video_model=video_model, task_text=task_text, n_episodes=e["n_episodes"],
+                                               max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"], seed=e["seed"],
+                                               n_videos=e["n_videos"], progress=False)
+                    # its curve: an evaluation every train.eval_every updates, stopped once flat (train.flat_window) or out of budget
                     trainer = train_baseline(baseline, demos.episodes, steps=t["steps"], batch_size=t["batch_size"], lr=t["lr"],
-                                             time_budget_s=60 * r["minutes"], out_dir=run_dir, seed=seed)
-                    result = evaluate(baseline.env_policy, make_env, video_model, task_text=task_text, n_episodes=e["n_episodes"],
-                                      max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"], seed=e["seed"],
-                                      n_videos=e["n_videos"], out_dir=run_dir / "eval")
+                                             time_budget_s=60 * r["minutes"], out_dir=run_dir, seed=seed, eval_every=t["eval_every"],
+                                             evaluate_fn=lambda policy, it, scored=scored, run_dir=run_dir: scored(policy, out_dir=run_dir / "eval" / f"iter_{it:06d}"),
+                                             flat_window=t["flat_window"], flat_points=t["flat_points"], min_steps=t["min_steps"])
+                    history = trainer.history
+                    if history and history[-1]["step"] == trainer.step:  # its last evaluation is the reported point
+                        result = history[-1]
+                    else:
+                        result = scored(baseline.env_policy, out_dir=run_dir / "eval")
+                    (run_dir / "eval").mkdir(parents=True, exist_ok=True)
+                    (run_dir / "eval" / "eval.json").write_text(json.dumps(result, indent=2, default=str))
                     rate = result["success_rate"]
                     log.info("%s on %s: %d updates, success %.0f%%", method, task, trainer.step, 100 * rate)
                 results[method].setdefault(task, []).append(rate)
-                (out / "results.json").write_text(json.dumps({"config": cfg, "results": results}, indent=2))
+                curves[method].setdefault(task, []).append([{k: h[k] for k in ("step", "wall_time", "success_rate")} for h in history])
+                (out / "results.json").write_text(json.dumps({"config": cfg, "results": results, "curves": curves}, indent=2, default=str))
     note = f"Budget: {r['minutes']} min of training per method, task and seed on this machine; video goals: {r['video']}; preset {r['preset']}."
     if "avdc" in r["methods"]:
         note += f" AVDC trains nothing (flow {cfg['avdc']['flow']}, depth and object masks from the simulator)."
     if cfg["ours"]["results"]:
         reused = ", ".join(f"{t}: {p}" for t, p in cfg["ours"]["results"].items())
         note += f" Ours reused finished runs at their own budget ({reused})."
+    spent = {m: [c[-1] for per_seed in per_task.values() for c in per_seed if c] for m, per_task in curves.items()}
+    note += " Updates and training minutes at the reported point (mean over tasks and seeds): " + ", ".join(
+        f"{METHOD_NAMES.get(m, m)} {sum(h['step'] for h in ends) / len(ends):,.0f} / {sum(h['wall_time'] for h in ends) / len(ends) / 60:.0f} min"
+        for m, ends in spent.items() if ends) + f". Baselines stop when their last {t['flat_window']} evaluations lie within {t['flat_points']} points."
     paths = write_comparison_table(results, out, note=note)
-    log.info("table: %s (csv %s, plot %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve())
+    plot_curves(curves, out / "comparison_curves.png")
+    log.info("table: %s (csv %s, plot %s, curves %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve(),
+             (out / "comparison_curves.png").resolve())
     print(paths["md"].read_text())
     return results
 

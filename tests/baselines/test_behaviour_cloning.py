@@ -57,7 +57,12 @@ def test_compare_smoke_writes_the_table(tmp_path, caplog):
     assert table[0] == "| method | handle-press-v3 | overall |"
     assert table[2].startswith("| BC* |") and table[4].startswith("| Ours |")
     assert (tmp_path / "comparison.png").stat().st_size > 1000
-    assert json.loads((tmp_path / "results.json").read_text())["results"]["ours"]["handle-press-v3"][0] >= 0.0
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["results"]["ours"]["handle-press-v3"][0] >= 0.0
+    bc_curve = saved["curves"]["bc"]["handle-press-v3"][0]  # evaluated every 2 of its 3 updates, and at its end
+    assert [h["step"] for h in bc_curve] == [2, 3] and bc_curve[-1]["success_rate"] == results["bc"]["handle-press-v3"][0]
+    assert len(saved["curves"]["ours"]["handle-press-v3"][0]) >= 1 and (tmp_path / "comparison_curves.png").stat().st_size > 1000
+    assert "Updates and training minutes at the reported point" in "\n".join(table)
     ours = json.loads((tmp_path / "handle-press-v3" / "ours" / "seed_0" / "config.json").read_text())
     assert (ours["policy"]["n_action_steps"], ours["eval"]["steps_per_subgoal"], ours["eval"]["n_videos"]) == (4, 5, 0)
     # a second call finds the baseline's finished evaluation and does not train it again

@@ -2,6 +2,6 @@
 action-free controller that reads actions off a video plan through dense correspondences."""
 
 from torchrl_vg.baselines.avdc import AVDCPolicy, PlanCache
-from torchrl_vg.baselines.behaviour_cloning import BASELINES, Baseline, demo_replay_buffer, make_baseline, train_baseline
+from torchrl_vg.baselines.behaviour_cloning import BASELINES, Baseline, curve_flattened, demo_replay_buffer, make_baseline, train_baseline
 
-__all__ = ["AVDCPolicy", "BASELINES", "Baseline", "PlanCache", "demo_replay_buffer", "make_baseline", "train_baseline"]
+__all__ = ["AVDCPolicy", "BASELINES", "Baseline", "PlanCache", "curve_flattened", "demo_replay_buffer", "make_baseline", "train_baseline"]

@@ -19,6 +19,7 @@ evaluation they are the video model's frames, exactly as our policy gets them.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,8 @@ from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.experiment.policy import make_policy
 from torchrl_vg.modules.ema import PolicyEMA
 from torchrl_vg.trainers.video_guided_trainer import VideoGuidedTrainer
+
+logger = logging.getLogger(__name__)
 
 #: the baselines, in the paper's table order
 BASELINES = ("bc", "gcbc", "dp_bc", "dp_gcbc")
@@ -124,8 +127,18 @@ def train_baseline(
     out_dir: str | Path,
     progress: bool = True,
     seed: int | None = 0,
+    evaluate_fn=None,
+    eval_every: int = 0,
+    flat_window: int = 0,
+    flat_points: float = 8.0,
+    min_steps: int = 0,
 ) -> VideoGuidedTrainer:
     """Trains a baseline on the demos with the method's trainer (AdamW, clipping, EMA), offline.
+
+    With ``evaluate_fn(policy, iteration) -> {"success_rate", ...}`` and ``eval_every``, the EMA policy is evaluated
+    every ``eval_every`` updates (``trainer.history``: its curve); with ``flat_window``, training stops once its curve
+    has flattened: the last ``flat_window`` evaluations within ``flat_points`` points of each other, after at least
+    ``min_steps`` updates (:func:`curve_flattened`). ``steps`` and ``time_budget_s`` still end it first.
 
     Returns:
         the trainer (``trainer.step`` updates done; ``baseline.env_policy`` acts with the EMA).
@@ -143,8 +156,30 @@ def train_baseline(
     buffer = demo_replay_buffer(demos, horizon=horizon, batch_size=batch_size, seed=seed)
     trainer = VideoGuidedTrainer(
         baseline.loss, None, buffer, baseline.ema, env_policy=baseline.env_policy, warm_start_steps=0, iterations=steps, lr=lr,
-        out_dir=out_dir, time_budget_s=time_budget_s, progress=progress,
+        out_dir=out_dir, time_budget_s=time_budget_s, progress=progress, evaluate_fn=evaluate_fn, eval_every=eval_every,
     )
-    trainer.train()
+    updates = trainer.steps()
+    for _ in updates:
+        trainer.finish_step(trainer.update())
+        if flat_window and trainer.step >= min_steps and curve_flattened(trainer.history, flat_window, flat_points):
+            rates = [round(100 * h["success_rate"]) for h in trainer.history[-flat_window:]]
+            logger.info("the curve has flattened at update %d (the last %d evaluations: %s %%): stopping", trainer.step, flat_window, rates)
+            updates.close()
+            break
     baseline.ema.module  # noqa: B018 - copy the final average into the acting policy
     return trainer
+
+
+def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0) -> bool:
+    """Whether the last ``window`` evaluations of ``history`` (dicts with ``"success_rate"``) lie within ``points``
+    percentage points of each other (``False`` with fewer evaluations).
+
+    Examples:
+        >>> curve = [{"success_rate": r} for r in (0.0, 0.32, 0.60, 0.64, 0.56)]
+        >>> curve_flattened(curve, 2), curve_flattened(curve, 3), curve_flattened(curve, 4), curve_flattened(curve[:1], 2)
+        (True, True, False, False)
+    """
+    if window < 1 or len(history) < window:
+        return False
+    rates = [100 * h["success_rate"] for h in history[-window:]]
+    return max(rates) - min(rates) <= points + 1e-9
