@@ -10,6 +10,8 @@ worker's (an episode is seeded by its index alone, so they must).
     python bench/parallel_collection.py                          # 1 and 2 workers (more if this machine has the cores)
     python bench/parallel_collection.py --workers 1 2 4 --episodes 16 --image-size 128
     python bench/parallel_collection.py --ray                    # also whole episodes on Ray actors (a local instance)
+    python bench/parallel_collection.py --video-tasks 2          # a 2-task run's video-guided episodes (oracle plans,
+                                                                 #   a small untrained policy) instead of random ones
 
 Two ways to use the cores, both with whole episodes per worker (each its own env and policy, one message per
 episode): ``num_workers`` worker processes on this machine (``EpisodeWorkers``) and ``--ray``, Ray actors.
@@ -67,6 +69,30 @@ def run(task: str, make, workers: int, episodes: int, steps: int, image_size: in
     return end - tic, end - started, buffer.checksums
 
 
+def run_video(tasks: list[str], workers: int, rounds: int, steps: int, image_size: int) -> tuple[float, float, list]:
+    """The same triple for ``rounds`` rounds of video-guided episodes (one per task each, Algorithm 1's q_v step) of a
+    multi-task collector: oracle plans, a small untrained chunked diffusion policy (its weights written for the workers
+    at each round, as a run's are)."""
+    from torchrl_vg.modules import ChunkedDiffusionActor
+
+    makes = {TASK_TEXTS[resolve_task(t)]: functools.partial(make_metaworld_env, t, image_size=image_size, max_episode_steps=steps,
+                                                             sim_state=True, state="full") for t in tasks}
+    buffer = RecordingBuffer({"random": 1, "video": rounds * len(tasks)}, horizon=4, random_fraction=0.3, max_episode_steps=steps)
+    buffer.checksums = []
+    torch.manual_seed(0)
+    probe = next(iter(makes.values()))()
+    policy = ChunkedDiffusionActor(probe.action_spec, image_size=image_size, horizon=4, n_action_steps=2, preset="small").as_multistep()
+    probe.close()
+    tic = time.perf_counter()
+    collector = VideoGuidedCollector(makes, OracleVideoModel(image_size=image_size), policy, buffer, num_workers=workers, episode_steps=steps,
+                                     n_random_init=workers, steps_per_subgoal=10)
+    started = time.perf_counter()
+    collector.collect("video", rounds)
+    end = time.perf_counter()
+    collector.shutdown()
+    return end - tic, end - started, buffer.checksums
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", default="door-open-v3")
@@ -76,7 +102,14 @@ def main() -> None:
     parser.add_argument("--image-size", type=int, default=64)
     parser.add_argument("--repeats", type=int, default=1, help="turns per worker count (each turn runs the counts in both orders)")
     parser.add_argument("--ray", action="store_true", help="also the same counts of Ray actors (pip install 'torchrl_vg[ray]')")
+    parser.add_argument("--video-tasks", type=int, default=0, help="time a multi-task run's video-guided episodes on this many tasks "
+                        "(--episodes rounds of one per task) instead of random ones")
     args = parser.parse_args()
+    if args.video_tasks and args.ray:
+        parser.error("--video-tasks times episode workers only: drop --ray")
+    video_tasks = ["door-open-v3", "drawer-open-v3", "handle-press-v3", "button-press-v3", "window-open-v3", "reach-v3"][: args.video_tasks]
+    if args.video_tasks and len(video_tasks) < args.video_tasks:
+        parser.error(f"--video-tasks={args.video_tasks}: at most 6")
     cores = available_cores()
     counts = worker_counts(parser, args.workers, cores)
     make = functools.partial(make_metaworld_env, args.task, image_size=args.image_size, max_episode_steps=args.steps, sim_state=True)  # the oracle's
@@ -90,14 +123,19 @@ def main() -> None:
     sums: dict[tuple, list] = {}
     for _ in range(args.repeats):
         for way in ways + ways[::-1]:
-            t_whole, t_alone, sums[way] = run(args.task, make, *way[:1], args.episodes, args.steps, args.image_size, ray=way[1])
+            if video_tasks:
+                t_whole, t_alone, sums[way] = run_video(video_tasks, way[0], args.episodes, args.steps, args.image_size)
+            else:
+                t_whole, t_alone, sums[way] = run(args.task, make, *way[:1], args.episodes, args.steps, args.image_size, ray=way[1])
             whole[way].append(t_whole)
             alone[way].append(t_alone)
-    frames = args.episodes * args.steps
+    frames = args.episodes * args.steps * max(1, len(video_tasks))
     first = ways[0]
     base_whole, base_alone = frames / statistics.median(whole[first]), frames / statistics.median(alone[first])
-    print(f"{args.task}: {args.episodes} random episodes x {args.steps} steps at {args.image_size}px; {cores} cores, "
-          f"torch threads {torch.get_num_threads()}, {2 * args.repeats} bootstraps per count")
+    what = (f"{args.episodes} rounds of video-guided episodes on {', '.join(video_tasks)}" if video_tasks else
+            f"{args.task}: {args.episodes} random episodes")
+    print(f"{what} x {args.steps} steps at {args.image_size}px; {cores} cores, torch threads {torch.get_num_threads()}, "
+          f"{2 * args.repeats} collections per count")
     print(f"{'workers':>12} {'frames/s':>9} {'x 1 worker':>11} {'frames/s (no start-up)':>23} {'x 1 worker':>11} {'same episodes':>14}")
     for way in ways:
         fps_whole, fps_alone = frames / statistics.median(whole[way]), frames / statistics.median(alone[way])
