@@ -1,4 +1,4 @@
-"""Data: the hindsight replay buffer and expert demonstrations."""
+"""Data: the hindsight replay buffer and expert demonstrations (Meta-World's scripted experts, the kitchen's)."""
 
 from torchrl_vg.data.episode_writer import EpisodeWriter
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
@@ -7,17 +7,23 @@ from torchrl_vg.data.demos import (
     ExpertEpisode,
     ScriptedExpertPolicy,
     load_expert_episodes,
+    record_episodes,
     record_expert_episodes,
     save_expert_episode,
 )
+from torchrl_vg.data.kitchen_expert import KITCHEN_EXPERT_PLANS, KitchenExpertPolicy, record_kitchen_demos
 
 __all__ = [
+    "KITCHEN_EXPERT_PLANS",
     "ExpertDemos",
     "EpisodeWriter",
     "ExpertEpisode",
     "HindsightReplayBuffer",
+    "KitchenExpertPolicy",
     "ScriptedExpertPolicy",
     "load_expert_episodes",
+    "record_episodes",
     "record_expert_episodes",
+    "record_kitchen_demos",
     "save_expert_episode",
 ]

@@ -29,6 +29,7 @@ __all__ = [
     "ExpertEpisode",
     "ScriptedExpertPolicy",
     "load_expert_episodes",
+    "record_episodes",
     "record_expert_episodes",
     "save_expert_episode",
 ]
@@ -77,7 +78,7 @@ class ScriptedExpertPolicy(TensorDictModuleBase):
         return tensordict
 
 
-def record_expert_episodes(  # over 80 lines with its 24-line docstring: one recording loop
+def record_expert_episodes(
     task: str,
     n_episodes: int,
     *,
@@ -117,7 +118,6 @@ def record_expert_episodes(  # over 80 lines with its 24-line docstring: one rec
     """
     if not (isinstance(n_episodes, int) and n_episodes >= 1):
         raise ValueError(f"n_episodes={n_episodes!r} must be a positive int")
-    max_attempts = 2 * n_episodes + 10 if max_attempts is None else max_attempts
     env = make_metaworld_env(
         task,
         image_size=image_size,
@@ -127,7 +127,37 @@ def record_expert_episodes(  # over 80 lines with its 24-line docstring: one rec
         state="full",
         terminate_on_success=True,
     )
-    policy = ScriptedExpertPolicy(task)
+    return record_episodes(env, ScriptedExpertPolicy(task), n_episodes, keep_actions=keep_actions, out_dir=out_dir,
+                           max_episode_steps=max_episode_steps, max_attempts=max_attempts, progress=progress)
+
+
+def record_episodes(
+    env,
+    policy: TensorDictModuleBase,
+    n_episodes: int,
+    *,
+    keep_actions: bool = False,
+    out_dir: str | Path | None = None,
+    max_episode_steps: int = 200,
+    max_attempts: int | None = None,
+    progress: bool = True,
+) -> ExpertDemos:
+    """Records ``n_episodes`` successful episodes of ``policy`` in ``env`` (a torchrl_vg env that ends an episode at
+    its first success, with ``task_name`` and ``task_text``; it is closed at the end): each attempt starts from the
+    env's next reset, failed attempts are dropped, counted and logged, up to ``max_attempts`` (default
+    ``2 * n_episodes + 10``); ``out_dir``: each episode also saved as ``{task}_{i:04d}.npz``. The loop of
+    :func:`record_expert_episodes` and of other benchmarks' experts (the kitchen's: :func:`~torchrl_vg.data.record_kitchen_demos`).
+
+    Examples:
+        >>> from torchrl_vg.envs import make_metaworld_env
+        >>> env = make_metaworld_env("handle-press", image_size=32, state="full", seed=0, terminate_on_success=True)
+        >>> demos = record_episodes(env, ScriptedExpertPolicy("handle-press"), 1, keep_actions=True, progress=False)
+        >>> len(demos), demos[0].actions.shape[-1]
+        (1, 4)
+    """
+    if not (isinstance(n_episodes, int) and n_episodes >= 1):
+        raise ValueError(f"n_episodes={n_episodes!r} must be a positive int")
+    max_attempts = 2 * n_episodes + 10 if max_attempts is None else max_attempts
     out_path = Path(out_dir) if out_dir is not None else None
     if out_path is not None:
         out_path.mkdir(parents=True, exist_ok=True)
