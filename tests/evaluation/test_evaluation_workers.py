@@ -54,6 +54,8 @@ def test_workers_play_the_episodes_of_this_process_frame_for_frame_and_follow_ea
         fresh = workers.play(requests)
         assert all(torch.equal(a, b) for a, b in zip(frames_of(after), frames_of(fresh)))
         assert workers.pids() == pids and workers.version == 2  # the same processes across evaluations
+        with pytest.raises(ValueError, match=r"^task_text='press the handle down' is not one of the workers' tasks \['open the door'\]"):
+            evaluate(policy, MAKE, oracle, workers=workers, task_text="press the handle down", n_episodes=1, progress=False)
         path = workers.path
     finally:
         workers.shutdown()
@@ -62,22 +64,15 @@ def test_workers_play_the_episodes_of_this_process_frame_for_frame_and_follow_ea
 
 
 @pytest.mark.metaworld
-def test_evaluate_gives_the_same_successes_in_process_on_workers_of_its_own_and_on_kept_workers(tmp_path):
+def test_evaluate_gives_the_same_successes_in_process_and_on_workers_of_its_own(tmp_path):
+    """(Kept workers: the other tests of this file.)"""
     policy, oracle = stochastic_policy(1), OracleVideoModel(image_size=16, num_frames=3)
     kwargs = dict(task_text=TASK, n_episodes=3, max_steps=10, steps_per_subgoal=(2, 4), seed=5, n_videos=1, progress=False)
     rng = torch.get_rng_state()
     one = evaluate(policy, MAKE, oracle, out_dir=tmp_path / "one", **kwargs)
     assert torch.equal(torch.get_rng_state(), rng)  # the caller's random stream is left as it was
     two = evaluate(policy, MAKE, oracle, out_dir=tmp_path / "two", num_workers=2, **kwargs)
-    kept = EvaluationWorkers({TASK: MAKE}, oracle, policy, 2)
-    try:
-        three = evaluate(policy, MAKE, oracle, workers=kept, **kwargs)
-        with pytest.raises(ValueError, match=r"^task_text='press the handle down' is not one of the workers' tasks \['open the door'\]"):
-            evaluate(policy, MAKE, oracle, workers=kept, **{**kwargs, "task_text": "press the handle down"})
-    finally:
-        kept.shutdown()
-    for result in (two, three):
-        assert result["successes"] == one["successes"] and result["episode_steps"] == one["episode_steps"]
+    assert two["successes"] == one["successes"] and two["episode_steps"] == one["episode_steps"]
     names = [p.name for p in (tmp_path / "one").glob("episode_*.mp4")]
     assert len(names) == 1 and names == [p.name for p in (tmp_path / "two").glob("episode_*.mp4")]
 
