@@ -1,7 +1,8 @@
 """A folder of a task's action-free expert demos, recorded there once and read by every later run.
 
 Meta-World's come from its scripted experts; LIBERO's (a config whose ``demos`` section has ``hdf5_dir``) from
-LIBERO's own demonstration files of the scene's tasks, converted once to the same ``.npz`` episodes."""
+LIBERO's own demonstration files of the scene's tasks, converted once to the same ``.npz`` episodes; the kitchen's
+(``demos.source: kitchen``) from its scripted expert, for each of ``env.tasks``."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from torchrl_vg.data import load_expert_episodes, record_expert_episodes, save_expert_episode
+from torchrl_vg.data import load_expert_episodes, record_expert_episodes, record_kitchen_demos, save_expert_episode
 
 logger = logging.getLogger(__name__)
 
@@ -36,10 +37,16 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
     env, d = cfg["env"], cfg["demos"]
     demo_dir = Path(demo_dir)
     libero = "hdf5_dir" in d  # LIBERO: the scene's tasks from LIBERO's files, n_episodes of each
+    kitchen = d.get("source") == "kitchen"  # the kitchen: env.tasks' subtasks from its scripted expert, n_episodes of each
     if any(demo_dir.glob("*.npz")):
-        episodes = load_expert_episodes(demo_dir, task=None if libero else env["task"]).episodes
+        episodes = load_expert_episodes(demo_dir, task=None if libero or kitchen else env["task"]).episodes
         if libero:
             episodes = _libero_tasks_in(episodes, cfg, demo_dir)
+        elif kitchen:
+            missing = [t for t in env["tasks"] if not any(ep.task == t for ep in episodes)]
+            if missing:
+                raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to record them, or set video.cache_dir=<another folder>")
+            episodes = [ep for ep in episodes if ep.task in env["tasks"]]
         elif len(episodes) < d["n_episodes"]:
             logger.warning("demos.n_episodes=%d but %s holds %d of %s: using those (delete the folder to record %d)",
                            d["n_episodes"], demo_dir, len(episodes), env["task"], d["n_episodes"])
@@ -48,6 +55,11 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
     shutil.rmtree(partial, ignore_errors=True)
     if libero:
         episodes = libero_demo_episodes(cfg, partial)
+    elif kitchen:
+        logger.info("recording %d scripted-expert demos of each of %s in %s", d["n_episodes"], env["tasks"], demo_dir)
+        episodes = [ep for task in env["tasks"] for ep in record_kitchen_demos(
+            task, d["n_episodes"], image_size=env["image_size"], seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"],
+            out_dir=partial).episodes]
     else:
         logger.info("recording %d action-free expert demos in %s (about %.0f s)", d["n_episodes"], demo_dir, 1.5 * d["n_episodes"])
         episodes = record_expert_episodes(
