@@ -29,7 +29,8 @@ demos:                    # torchrl_vg.data.record_kitchen_demos (the scripted e
 
 video:                    # the video model that plans subgoals (torchrl_vg.experiment.make_video_model)
   model: nearest          # nearest[:<demo dir>] (retrieval from the expert's demos: the kitchen starts from nearly one state,
-                          #   so the nearest demo is nearly the oracle's plan) | trained (an AVDC-style model trained on them) | <a checkpoint>
+                          #   so the nearest demo is nearly the oracle's plan) | oracle (the expert in a copy of the kitchen) |
+                          #   trained (an AVDC-style model trained on the demos) | <a checkpoint>
   kind: video             # what `trained` trains: video (AVDCVideoModel) | susie (SubgoalImageModel: the paper's "Ours w/ SuSIE")
   subgoal_steps: [10, 14] # kind=susie: env steps from a frame to its subgoal
   closed_loop: false      # plan each new subgoal from the current observation (false: the paper's plan per reset)

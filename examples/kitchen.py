@@ -2,6 +2,7 @@
 
     python examples/kitchen.py                                   # slide cabinet + light switch, plans retrieved from the demos
     python examples/kitchen.py video=trained out_dir=runs/kt     # a video model trained on the expert's demos (frames only)
+    python examples/kitchen.py video=oracle out_dir=runs/ko      # the expert's plans from each episode's own state
     python examples/kitchen.py out_dir=runs/kt eval_only=true    # score a run's checkpoint again
 
 The kitchen (gymnasium-robotics' FrankaKitchen-v1) stands in for the paper's Calvin tasks. Top to bottom, every part a
@@ -9,7 +10,8 @@ torchrl_vg component built from a section of ``configs/kitchen.yaml``, the main 
 (``torchrl_vg.experiment.make_experiment``) with the kitchen's envs:
   1. the envs (make_kitchen_envs): task text -> env factory for each subtask, per episode kind;
   2. the video model: retrieval from the scripted expert's demos (video=nearest: the kitchen starts from nearly one
-     state, so the nearest demo is nearly an oracle's plan), a model trained on their frames, or a checkpoint;
+     state, so the nearest demo is nearly an oracle's plan), a model trained on their frames, the oracle (the expert in
+     a copy of the kitchen, KitchenOracle) or a checkpoint;
   3. the goal-conditioned chunked diffusion policy, one for the subtasks (9 joint velocities);
   4. one replay buffer and the collector on the paper's schedule;
   5. Algorithm 1 (the trainer's phases, as examples/metaworld_door_open.py writes them out);
@@ -43,16 +45,17 @@ def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     cfg = load_run_config(CONFIG, argv, resolve=kitchen_scene)
     run, env = cfg["run"], cfg["env"]
-    if cfg["video"]["model"] == "oracle":
-        raise ValueError("video=oracle: the kitchen has no oracle video model yet; use nearest (retrieval from the expert's demos), trained or a checkpoint")
     device = resolve_device(run["device"])
     folder = RunFolder.open(cfg)  # one run per out_dir, checked before any long phase
     log.info("preset %s, ablation %s, video %s, subtasks %s, device %s -> %s", run["preset"], run["ablation"], cfg["video"]["model"],
              env["tasks"], device, folder.path.resolve())
 
-    # 1. Task text -> env factory, per episode kind (its step limit).
+    # 1. Task text -> env factory, per episode kind (its step limit); the oracle plans from the envs' exact sim state.
+    oracle = cfg["video"]["model"] == "oracle"
+
     def make_envs(mode: str, max_episode_steps: int) -> dict:
-        return make_kitchen_envs(env["tasks"], image_size=env["image_size"], camera=env["camera"], max_episode_steps=max_episode_steps)
+        return make_kitchen_envs(env["tasks"], image_size=env["image_size"], camera=env["camera"], max_episode_steps=max_episode_steps,
+                                 sim_state=oracle)
 
     # 2-4. Seeded by run.seed: the video model, the policy, the buffer shared by the subtasks, the collector, the trainer.
     x = make_experiment(cfg, device, make_envs=make_envs, action_spec=Bounded(-1.0, 1.0, shape=(9,)))

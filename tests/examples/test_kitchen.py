@@ -19,7 +19,11 @@ def test_smoke_preset_runs_algorithm1_on_a_kitchen_subtask(tmp_path):
     demos = sorted((tmp_path / "cache" / "kitchen_demos_16px").glob("*.npz"))
     assert [p.name for p in demos] == ["slide cabinet_0000.npz"]  # the expert's demo, recorded once into the cache
     assert json.loads((out / "config.json").read_text())["env"]["tasks"] == ["slide cabinet"]
-    for words, message in ((["video=oracle"], "the kitchen has no oracle video model yet"),
-                           (["env.task=kitchen2"], "the kitchen has one scene, 'kitchen'")):
-        with pytest.raises(ValueError, match=message):
-            kitchen.main(["preset=smoke", *words, f"out_dir={tmp_path / 'refused'}"])
+    with pytest.raises(ValueError, match="the kitchen has one scene, 'kitchen'"):
+        kitchen.main(["preset=smoke", "env.task=kitchen2", f"out_dir={tmp_path / 'refused'}"])
+
+
+def test_the_oracle_plans_the_expert_from_each_episodes_state(tmp_path):
+    kitchen = load_script("examples/kitchen.py")
+    results = kitchen.main(["preset=smoke", "video=oracle", "env.tasks=[light switch]", f"out_dir={tmp_path}"])
+    assert "turn on the light switch" in results["final"] and results["exploration"]["turn on the light switch"]["video_episodes"] >= 1

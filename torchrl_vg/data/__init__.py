@@ -11,7 +11,7 @@ from torchrl_vg.data.demos import (
     record_expert_episodes,
     save_expert_episode,
 )
-from torchrl_vg.data.kitchen_expert import KITCHEN_EXPERT_PLANS, KitchenExpertPolicy, record_kitchen_demos
+from torchrl_vg.data.kitchen_expert import KITCHEN_EXPERT_PLANS, KitchenExpertPolicy, KitchenOracle, record_kitchen_demos
 
 __all__ = [
     "KITCHEN_EXPERT_PLANS",
@@ -20,6 +20,7 @@ __all__ = [
     "ExpertEpisode",
     "HindsightReplayBuffer",
     "KitchenExpertPolicy",
+    "KitchenOracle",
     "ScriptedExpertPolicy",
     "load_expert_episodes",
     "record_episodes",

@@ -96,6 +96,7 @@ def make_gym_env(
     seed: int | None = None,
     device: str | torch.device | None = None,
     make_kwargs: Mapping[str, Any] | None = None,
+    extra_observations: Mapping[str, Any] | None = None,
 ):
     """Wraps a gymnasium env (or id) as a TorchRL env with the torchrl_vg contract.
 
@@ -124,6 +125,8 @@ def make_gym_env(
         device: the TorchRL env's device; None (the default) keeps its tensors on the CPU without
             the per-step ``.to(device)`` copy that an explicit ``"cpu"`` makes TorchRL do.
         make_kwargs: extra keyword arguments of ``gymnasium.make`` when an id is given.
+        extra_observations: more observation entries, name -> a callable returning a 1-D array after each reset and
+            step (e.g. the kitchen's ``"sim_state"`` for its oracle; see :class:`PixelTaskWrapper`).
 
     Examples:
         >>> import gymnasium_robotics, gymnasium as gym
@@ -155,6 +158,7 @@ def make_gym_env(
         success_fn=success_fn,
         terminate_on_success=terminate_on_success,
         close_fn=close_fn,
+        extra_observations=extra_observations,
     )
     return to_torchrl(wrapped, device=device, seed=seed)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import gymnasium as gym
+import numpy as np
 import torch
 
 from torchrl_vg.envs.gym_env import make_gym_env
@@ -67,6 +68,7 @@ def make_kitchen_env(
     terminate_on_success: bool = False,
     seed: int | None = None,
     device: str | torch.device | None = None,
+    sim_state: bool = False,
 ):
     """A kitchen subtask as a TorchRL env: uint8 ``"pixels"``, bool ``"success"``, the task text.
 
@@ -83,6 +85,8 @@ def make_kitchen_env(
         state: also return the 59-D robot + object state as ``"observation"``.
         terminate_on_success: end the episode at the first success.
         seed: seeds the initial-state noise of every reset.
+        sim_state: also return the simulator's exact state, ``qpos`` then ``qvel`` (float64), as ``"sim_state"``: what
+            :class:`~torchrl_vg.data.KitchenOracle` plans from.
 
     Examples:
         >>> env = make_kitchen_env("microwave", image_size=32, seed=0)
@@ -92,6 +96,10 @@ def make_kitchen_env(
         >>> env.close()
     """
     base = make_kitchen_gym_env(task, max_episode_steps=max_episode_steps)
+    extra = None
+    if sim_state:
+        data = base.unwrapped.robot_env.data
+        extra = {"sim_state": lambda: np.concatenate([data.qpos, data.qvel])}
     return make_gym_env(
         base,
         image_size=image_size,
@@ -105,6 +113,7 @@ def make_kitchen_env(
         terminate_on_success=terminate_on_success,
         seed=seed,
         device=device,
+        extra_observations=extra,
     )
 
 

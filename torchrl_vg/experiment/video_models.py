@@ -26,6 +26,7 @@ from typing import Any
 import torch
 
 from torchrl_vg.acceleration import resolve_autocast_dtype, resolve_compile
+from torchrl_vg.data.kitchen_expert import KitchenOracle
 from torchrl_vg.experiment.demo_cache import demo_episodes
 from torchrl_vg.video import AVDCVideoModel, DiffusersVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
@@ -177,6 +178,8 @@ def _base_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
     (the diffusion models on ``device``)."""
     v, env = cfg["video"], cfg["env"]
     choice = str(v["model"])
+    if choice == "oracle" and cfg.get("demos", {}).get("source") == "kitchen":  # the kitchen's expert in a copy of its sim
+        return KitchenOracle(image_size=env["image_size"], camera=env["camera"])
     if choice == "oracle":
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
     if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
