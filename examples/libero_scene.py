@@ -82,10 +82,10 @@ def main(argv: list[str]) -> dict:
     # 6. Results: results.json (the last evaluation per task, exploration, buffer, history), eval/iter_*/task_*/ and the table.
     results = folder.finish(x)
     if x.grasp is not None:  # grasps fired in this process's video-guided episodes (a resumed run counts from its restart)
-        on_workers = getattr(x.collector, "workers", None) is not None and len(tasks) > 1
-        results["grasps"] = None if on_workers else x.grasp.grasps  # several tasks' video episodes ran on the workers' copies
+        on_workers = ex["ray"] or (x.collector.num_workers > 1 and len(tasks) > 1)  # the video episodes ran on workers' copies
+        results["grasps"] = None if on_workers else x.grasp.grasps
         if on_workers:
-            log.info("grasps: not counted (the video-guided episodes ran on explore.num_workers worker processes)")
+            log.info("grasps: not counted (the video-guided episodes ran on worker processes)")
         (folder.path / "results.json").write_text(json.dumps(results, indent=2, default=str))
     if results["final"]:
         table = scene_table(env["task"], results["final"], x.envs["eval"])
