@@ -145,7 +145,7 @@ presets:
     train.minutes: 120              # the policy's CPU budget (bootstrap included), as the learning figures were measured
     train.eval_every: 2500
     train.ckpt_every: 2500
-    eval.num_workers: 1             # the figures were measured in-process; 2 workers beside the 2 busy cores took 1.88x (bench/parallel_eval.py)
+    eval.num_workers: 1             # the figures were measured in-process (2 kept workers: 0.56x the time on idle cores, bench/parallel_eval.py)
     explore.num_workers: 1          # the same: random episodes in-process, as when the figures were measured
   smoke:                  # the test suite: everything once, in well under a minute
     env.image_size: 32
