@@ -49,7 +49,7 @@ from torchrl_vg import keys
 from torchrl_vg.collectors.env_workers import resolve_num_workers
 from torchrl_vg.collectors.episode_workers import EpisodeInbox, EpisodeWorkers, WeightsFile, read_weights
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
-from torchrl_vg.envs.pixel_env import PixelTaskWrapper
+from torchrl_vg.envs.pixel_env import PixelTaskWrapper, find_pixel_wrapper
 from torchrl_vg.envs.transforms.video_subgoal import VideoSubgoalTransform
 from torchrl_vg.exploration.chunked_random_policy import ChunkedRandomPolicy
 from torchrl_vg.video_model import VideoModel, video_module
@@ -62,14 +62,6 @@ _SEED_MODES = (*_MODES, "eval")  # evaluation's episodes are seeded by the same 
 #: builds one task's random policy: ``factory(action_spec, seed=..., **random_policy_kwargs)``
 #: (:class:`ChunkedRandomPolicy` and :class:`DiscreteChunkedRandomPolicy` are such factories)
 RandomPolicyFactory = Callable[..., TensorDictModuleBase]
-
-
-def _pixel_wrapper(env: EnvBase) -> PixelTaskWrapper | None:
-    """The :class:`PixelTaskWrapper` under a TorchRL env built by ``to_torchrl``, if there is one."""
-    inner = getattr(getattr(env, "base_env", env), "_env", None)
-    while inner is not None and not isinstance(inner, PixelTaskWrapper):
-        inner = getattr(inner, "env", None)
-    return inner
 
 
 def first_episode(batch, mode: str = "random", task: str = "", limit: int | None = None):
@@ -281,7 +273,7 @@ class VideoGuidedCollector:
             video_env = TransformedEnv(make_video_envs[task](), Compose(InitTracker(), transform))
             video_env.set_seed(seed + 1000 * i + 500)
             for mode, env, pol in (("random", random_env, policy_r), ("video", video_env, policy)):
-                self._seeders[task, mode] = _pixel_wrapper(env)
+                self._seeders[task, mode] = find_pixel_wrapper(env)
                 # reset_at_each_iter: each batch (= one episode) starts from a reset seeded just
                 # before it (see _collect); the collector's own reset after `done` is discarded.
                 self._collectors[task, mode] = Collector(

@@ -25,7 +25,7 @@ from torchrl.envs import InitTracker, TransformedEnv
 from torchrl_vg import keys
 from torchrl_vg.data.demos import record_episodes
 from torchrl_vg.envs.kitchen import KITCHEN_TASK_TEXTS, make_kitchen_env, make_kitchen_gym_env
-from torchrl_vg.envs.pixel_env import PixelTaskWrapper
+from torchrl_vg.envs.pixel_env import find_pixel_wrapper
 from torchrl_vg.expert_episode import ExpertDemos
 from torchrl_vg.video_model import VideoModel
 
@@ -187,10 +187,7 @@ class KitchenOracle(VideoModel):
     def _sim(self, task: str) -> tuple:
         if task not in self._sims:
             env = make_kitchen_env(task, image_size=self.image_size, camera=self.camera, max_episode_steps=self.max_steps + 1, state=True)
-            inner = getattr(getattr(env, "base_env", env), "_env", None)
-            while inner is not None and not isinstance(inner, PixelTaskWrapper):
-                inner = getattr(inner, "env", None)
-            self._sims[task] = (env, inner, KitchenExpertPolicy(task))
+            self._sims[task] = (env, find_pixel_wrapper(env), KitchenExpertPolicy(task))
         return self._sims[task]
 
     def generate(self, pixels: torch.Tensor, tasks: Sequence[str], *, num_frames: int | None = None, generator=None,

@@ -171,6 +171,23 @@ class PixelTaskWrapper(gym.Wrapper):
         return super().close()
 
 
+def find_pixel_wrapper(env) -> PixelTaskWrapper | None:
+    """The :class:`PixelTaskWrapper` under a TorchRL env built by :func:`to_torchrl` (through any transforms), if there
+    is one: how the collector seeds an episode's reset and an oracle reaches its private env's simulator.
+
+    Examples:
+        >>> from torchrl_vg.envs import make_metaworld_env
+        >>> env = make_metaworld_env("handle-press", image_size=16)
+        >>> type(find_pixel_wrapper(env)).__name__
+        'PixelTaskWrapper'
+        >>> env.close()
+    """
+    inner = getattr(getattr(env, "base_env", env), "_env", None)
+    while inner is not None and not isinstance(inner, PixelTaskWrapper):
+        inner = getattr(inner, "env", None)
+    return inner
+
+
 def _flag(value: bool) -> torch.Tensor:
     # a bool [1] tensor; from numpy is ~3x faster than torch.tensor([value]) and this runs 4x per step
     return torch.from_numpy(np.array([value], dtype=bool))
