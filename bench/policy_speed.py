@@ -13,6 +13,14 @@ sample() time to set beside the train step.)
 ``--goal-recipes``: instead, the fp32 train step with each goal pathway recipe (``none``: the
 paper's; a ``policy.goal_augment`` value; an int: ``policy.goal_size``; both joined by a comma),
 timed in turn in the same loop, and each one's ratio to the first recipe's.
+
+``--compile``: instead, the train step of the small preset's goal pathway (``goal_size`` 32 at 64 px,
+``shift+blur+noise``) eager and with ``train.compile`` (``acceleration.compile_networks``: the actor's
+encoders and UNet compiled in place), alternating in one loop after the compiled one's first steps; prints
+the compile time (its first two steps) and the compiled/eager ratio. Inductor caches what it compiled
+(``/tmp/torchinductor_<user>``), so a second run compiles faster::
+
+    python bench/policy_speed.py --compile --presets small --sizes 64 --threads 1
 """
 
 from __future__ import annotations
@@ -25,7 +33,9 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
 
-from torchrl_vg.acceleration import autocast
+import time
+
+from torchrl_vg.acceleration import autocast, compile_networks, resolve_autocast_dtype
 from torchrl_vg.modules import ChunkedDiffusionActor, GoalAugmentation
 from torchrl_vg.objectives import ChunkedDiffusionLoss
 
@@ -83,6 +93,41 @@ def goal_recipes(args, spec: Bounded) -> None:
 
 
 
+def compiled_vs_eager(args, spec: Bounded) -> None:
+    """The train step eager and compiled (``train.compile``), interleaved, with the compile time."""
+    dtype = resolve_autocast_dtype("auto")  # what train.precision=auto runs on this CPU
+    print(f"precision={dtype or 'fp32'}")
+    print(f"{'preset':>6} {'size':>5} {'eager s':>8} {'compiled s':>11} {'ratio':>6} {'compile s':>10}")
+    for preset in args.presets:
+        for size in args.sizes:
+            batch, steps, compile_s = random_batch(args.batch, size), {}, 0.0
+            for name in ("eager", "compiled"):
+                torch.manual_seed(0)
+                actor = ChunkedDiffusionActor(spec, image_size=size, preset=preset, goal_size=32 if size > 32 else None)
+                loss_fn = ChunkedDiffusionLoss(actor, goal_augment=GoalAugmentation("shift+blur+noise"))
+                opt = torch.optim.AdamW(actor.parameters(), lr=1e-4)
+
+                def step(loss_fn=loss_fn, opt=opt):
+                    with autocast("cpu", dtype):
+                        loss = loss_fn(batch)["loss_diffusion"]
+                    opt.zero_grad()
+                    loss.backward()
+                    opt.step()
+
+                if name == "compiled":
+                    compile_networks(actor)
+                    tic = time.perf_counter()
+                    step(), step()  # the forward and the backward graphs compile at the first calls
+                    compile_s = time.perf_counter() - tic
+                steps[name] = step
+            times = {name: [] for name in steps}
+            for _ in range(args.repeats):
+                for name, step in steps.items():
+                    times[name].append(median_seconds(step, 2))
+            eager, compiled = min(times["eager"]), min(times["compiled"])
+            print(f"{preset:>6} {size:>5} {eager:>8.3f} {compiled:>11.3f} {compiled / eager:>6.2f} {compile_s:>10.0f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--presets", nargs="+", default=["small", "paper"])
@@ -91,12 +136,15 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--goal-recipes", nargs="+", default=None, help="compare goal pathway recipes instead (see above)")
+    parser.add_argument("--compile", action="store_true", help="compare the eager and the compiled train step instead (see above)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     spec = Bounded(-1.0, 1.0, shape=(4,))
     print(f"threads={args.threads} batch={args.batch} horizon=16 action_dim=4")
     if args.goal_recipes:
         return goal_recipes(args, spec)
+    if args.compile:
+        return compiled_vs_eager(args, spec)
     print(f"{'preset':>6} {'size':>5} {'params':>8} {'train s':>8} {'bf16 s':>7} {'fp32/bf16':>9} {'DDIM-8 ms':>10} {'DDPM-100 ms':>12} {'DDPM/DDIM':>10}")
     for preset in args.presets:
         for size in args.sizes:

@@ -98,6 +98,7 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   log_every: 100
   minutes: null
   precision: auto
+  compile: auto
 
 eval:                     # torchrl_vg.evaluation.evaluate_tasks: every subtask
   n_episodes: 25          # per subtask
@@ -118,6 +119,7 @@ presets:
   small:                  # CPU, 2 cores
     env.image_size: 64
     policy.preset: small
+    train.compile: false            # as the Meta-World small preset (on a CPU: ~6 min to compile once, then 0.90x per update)
     video.preset: small_p2
     video.model_size: 32
     video.first_frame_prob: 0.5
@@ -144,6 +146,7 @@ presets:
     env.max_episode_steps: 8
     demos.n_episodes: 1
     policy.preset: small
+    train.compile: false            # a first torch.compile takes minutes
     policy.horizon: 4
     policy.n_action_steps: 2
     explore.n_random_init: 1

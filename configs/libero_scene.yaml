@@ -99,6 +99,7 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   log_every: 100
   minutes: null
   precision: auto
+  compile: auto
 
 eval:                     # torchrl_vg.evaluation.evaluate_tasks: every task of the scene
   n_episodes: 25          # per task, from LIBERO's fixed initial states
@@ -119,6 +120,7 @@ presets:
   small:                  # CPU, 2 cores; LIBERO steps+renders at ~20 frames/s on an idle core
     env.image_size: 64
     policy.preset: small
+    train.compile: false            # as the Meta-World small preset (on a CPU: ~6 min to compile once, then 0.90x per update)
     video.preset: small_p2          # the Meta-World small preset's video recipe (docs/grounding.md)
     video.model_size: 32
     video.first_frame_prob: 0.5
@@ -147,6 +149,7 @@ presets:
     demos.rerender: false
     video.model: nearest
     policy.preset: small
+    train.compile: false            # a first torch.compile takes minutes
     policy.horizon: 4
     policy.n_action_steps: 2
     explore.n_random_init: 1

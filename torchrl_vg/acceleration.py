@@ -134,6 +134,35 @@ def resolve_compile(option: bool | str, device: torch.device | str = "cpu") -> b
     return found
 
 
+def compile_networks(module: torch.nn.Module, **compile_kwargs) -> list[str]:
+    """``torch.compile`` in place each child of ``module`` that has trainable weights (an actor's encoders and
+    its UNet or MLP), for the training updates. Returns their names.
+
+    In place (``nn.Module.compile``), so the state dict keeps its names and checkpoints load either way; the
+    module's own forward, and any copy taken before (the EMA policy that acts in envs at batch 1, whose
+    shapes change from call to call), stay eager. Each child compiles lazily, at its first call.
+    ``compile_kwargs`` go to ``torch.compile`` (``backend=``, ``mode=``). Written by hand: TorchRL's own
+    scripts compile a whole update function, which here would also trace the goal augmentation's random
+    draws and the scheduler's noising; the networks are where the time goes.
+
+    Examples:
+        >>> import torch
+        >>> net = torch.nn.Sequential(torch.nn.Linear(2, 3), torch.nn.ReLU(), torch.nn.Linear(3, 1))
+        >>> compile_networks(net, backend="eager")  # children with weights only
+        ['0', '2']
+        >>> list(net.state_dict())  # the names checkpoints use are unchanged
+        ['0.weight', '0.bias', '2.weight', '2.bias']
+        >>> net(torch.ones(4, 2)).shape
+        torch.Size([4, 1])
+    """
+    names = []
+    for name, child in module.named_children():
+        if any(p.requires_grad for p in child.parameters()):
+            child.compile(**compile_kwargs)
+            names.append(name)
+    return names
+
+
 def resolve_device(option: str) -> torch.device:
     """The device of a ``run.device`` option: ``"auto"`` is CUDA when torch sees one, else the CPU; a CUDA
     device asked for on a machine without one is refused in one line.

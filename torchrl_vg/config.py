@@ -121,7 +121,10 @@ def load_experiment_config(
             word = f"{shorthands[name]}={word.split('=', 1)[1] if '=' in word else ''}"
         words.append(word)
     if saved is not None:
-        merged = copy.deepcopy(dict(config))
+        # keys the saved config lacks (added to the file after the run started) take the run's own preset and
+        # ablation's values, then the file's: a newer key of the small preset must not resume with the paper's value
+        own_run = saved.get("run", {})
+        merged = apply_overrides(config, _staged(presets.get(own_run.get("preset"), {})) + _staged(ablations.get(own_run.get("ablation", "none"), {})))
         for section, values in saved.items():
             merged[section] = {**merged.get(section, {}), **values} if isinstance(values, Mapping) else values
         out = apply_overrides(merged, words)
@@ -146,11 +149,14 @@ def load_experiment_config(
     ablation = plain["run"].get("ablation", "none")
     if ablation not in ablations:
         raise ValueError(f"ablation={ablation!r} is unknown; ablations: {sorted(ablations)}")
-    staged = [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}" for k, v in presets[preset].items()]
-    staged += [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}" for k, v in ablations[ablation].items()]
-    out = apply_overrides(config, staged + words)
+    out = apply_overrides(config, _staged(presets[preset]) + _staged(ablations[ablation]) + words)
     out["run"]["preset"] = preset
     return out
+
+
+def _staged(overrides: Mapping[str, Any]) -> list[str]:
+    """A preset's or ablation's ``{"section.key": value}`` as ``section.key=value`` words."""
+    return [f"{k}={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}" for k, v in overrides.items()]
 
 
 def _closest(name: str, valid) -> str:

@@ -32,6 +32,7 @@ import torch
 from torchrl.data import TensorSpec
 from torchrl.envs import EnvBase
 
+from torchrl_vg.acceleration import compile_networks, resolve_compile
 from torchrl_vg.collectors import RayVideoGuidedCollector, VideoGuidedCollector, resolve_num_workers
 from torchrl_vg.data import HindsightReplayBuffer
 from torchrl_vg.envs import make_metaworld_env
@@ -174,6 +175,9 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu", *, 
                 p["goal_size"] or env["image_size"], policy.loss.goal_augment or "none")
 
     b, tr = cfg["buffer"], cfg["train"]
+    if resolve_compile(tr["compile"], device):  # the trained networks only: the EMA copy that acts stays eager
+        logger.info("train.compile: torch.compile of the policy's %s (the first updates compile: minutes on a CPU)",
+                    ", ".join(compile_networks(policy.actor)))
     buffer = HindsightReplayBuffer(
         {"random": b["capacity"], "video": b["capacity"]}, horizon=p["horizon"], batch_size=tr["batch_size"], storage=b["storage"],
         path=out / "replay_memmap", random_fraction=b["random_fraction"],
