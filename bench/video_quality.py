@@ -2,7 +2,7 @@
 
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
-        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25] [--no-ema] [--grid-scale 2] [--grid-layouts 3]
+        [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25] [--consensus 4 8] [--no-ema] [--grid-scale 2] [--grid-layouts 3]
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -17,7 +17,8 @@ to ``--grid``. ``--nearest`` adds :class:`~torchrl_vg.video.NearestDemoVideoMode
 nearest demo frame's continuation) to those plans; ``--edit S [S ...]`` adds, for each checkpoint and
 strength ``S``, :class:`~torchrl_vg.video.RetrievalEditVideoModel` (that retrieved plan noised to ``S`` of
 the schedule and denoised by the checkpoint's model); ``--ddim-steps N [N ...]`` adds each plain checkpoint's
-plans at those DDIM step counts. With ``--held-out`` it also prints each plan's progress: for each of its
+plans at those DDIM step counts; ``--consensus K [K ...]`` adds each plain checkpoint's
+:class:`~torchrl_vg.video.ConsensusVideoModel` (the medoid of ``K`` sampled plans). With ``--held-out`` it also prints each plan's progress: for each of its
 frames, the fraction of the expert's episode at which the expert's frame nearest to it (in pixels) lies
 (the real plan's frames: 1/T, 2/T, ..., 1; copying the start frame: 0), and how many plans end within
 the last 10 % of the episode (the door pulled open, for door-open), and the share of its frames that are
@@ -38,7 +39,7 @@ import torchrl_vg
 torchrl_vg.setup_headless()  # MUJOCO_GL (egl unless set) before anything imports mujoco; triton before GL
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes
 from torchrl_vg.media import save_image_grid
-from torchrl_vg.video import NearestDemoVideoModel, ResizedVideoModel, RetrievalEditVideoModel
+from torchrl_vg.video import ConsensusVideoModel, NearestDemoVideoModel, ResizedVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.resized import resize_frames
 from torchrl_vg.video.training import LeaveOneOutPlans, episode_keyframes, load_video_model, sample_clips
 
@@ -61,12 +62,18 @@ def main() -> None:  # long: its argument list, then one scoring pass per checkp
                         help="also plan by editing the retrieved plans with each checkpoint at these strengths (RetrievalEditVideoModel)")
     parser.add_argument("--ddim-steps", type=int, nargs="*", default=[], metavar="N",
                         help="also plan with each checkpoint (not reference_plan ones) at these DDIM step counts, beside its own count (needs --held-out)")
+    parser.add_argument("--consensus", type=int, nargs="*", default=[], metavar="K",
+                        help="also plan with each checkpoint (not reference_plan ones) as the medoid of K sampled plans (ConsensusVideoModel; needs --held-out)")
     parser.add_argument("--no-ema", action="store_true", help="the checkpoints' trained weights instead of their EMA")
     parser.add_argument("--grid-scale", type=int, default=2, help="the grid's pixels per frame pixel (nearest-neighbour)")
     parser.add_argument("--grid-layouts", type=int, default=None, help="the grid shows the first N held-out layouts (default: all)")
     args = parser.parse_args()
     if args.ddim_steps and not args.held_out:
         parser.error("--ddim-steps plans on held-out layouts: give --held-out N too")
+    if args.consensus and not args.held_out:
+        parser.error("--consensus plans on held-out layouts: give --held-out N too")
+    if any(k < 2 for k in args.consensus):
+        parser.error(f"--consensus {args.consensus}: each K must be >= 2 (plans drawn to take their medoid)")
     if any(not 1 <= n <= 100 for n in args.ddim_steps):
         parser.error(f"--ddim-steps {args.ddim_steps}: each count must be in [1, 100] (the schedule's 100 steps)")
     if args.grid_scale < 1:
@@ -76,6 +83,7 @@ def main() -> None:  # long: its argument list, then one scoring pass per checkp
     torch.set_num_threads(args.threads)
     demos = load_expert_episodes(args.demos or args.checkpoints[0].parent / "demos", task=args.task).episodes
     models = [load_video_model(path, precision=args.precision, use_ema=not args.no_ema) for path in args.checkpoints]
+    labels = checkpoint_labels(args.checkpoints)
     start, frames, tasks, index = sample_clips(demos, args.clips, models[0].num_frames, shift=0, first_frame_prob=float(args.first_frame),
                                                generator=torch.Generator().manual_seed(0), return_index=True)
     references = LeaveOneOutPlans(demos, models[0].num_frames)(index) if any(m.reference_plan for m in models) else None
@@ -88,7 +96,7 @@ def main() -> None:  # long: its argument list, then one scoring pass per checkp
         at = (lambda x: x) if model.image_size == size else (lambda x, s=model.image_size: resize_frames(x, s))  # noqa: E731
         errors = model.denoising_error(at(frames), at(start), tasks, STEPS, generator=torch.Generator().manual_seed(1),
                                        reference=references if model.reference_plan else None)
-        name = f"{path.parent.name}/{path.name} ({'reference ' if model.reference_plan else 'residual ' if model.residual else ''}{model.prediction_type})"
+        name = f"{labels[path]}/{path.name} ({'reference ' if model.reference_plan else 'residual ' if model.residual else ''}{model.prediction_type})"
         if model.image_size != size:
             name += f" at {model.image_size[0]} px (copy: {model.copy_error(at(frames), at(start)):.4f})"
         print(f"{name:<72}" + "".join(f"{errors[t]:>9.4f}" for t in STEPS))
@@ -97,13 +105,15 @@ def main() -> None:  # long: its argument list, then one scoring pass per checkp
         retrieval = NearestDemoVideoModel(demos, num_frames=models[0].num_frames)
         # a model of another size plans through ResizedVideoModel: its plans are scored at the demos' size like the others
         models = [m if m.image_size == size or m.reference_plan else ResizedVideoModel(m, size) for m in models]
-        planners = [(p.parent.name, RetrievalEditVideoModel(m, retrieval) if getattr(m, "reference_plan", False) else m, {}) for p, m in zip(args.checkpoints, models)]
-        planners += [(f"{p.parent.name} ({n} DDIM steps)", m, {"num_inference_steps": n})  # plain models: generate() takes the count
+        planners = [(labels[p], RetrievalEditVideoModel(m, retrieval) if getattr(m, "reference_plan", False) else m, {}) for p, m in zip(args.checkpoints, models)]
+        planners += [(f"{labels[p]} ({n} DDIM steps)", m, {"num_inference_steps": n})  # plain models: generate() takes the count
                      for n in args.ddim_steps for p, m in zip(args.checkpoints, models) if not getattr(m, "reference_plan", False)]
+        planners += [(f"{labels[p]} (medoid of {k} plans)", ConsensusVideoModel(m, samples=k), {})
+                     for k in args.consensus for p, m in zip(args.checkpoints, models) if not getattr(m, "reference_plan", False)]
         if args.nearest:
             planners.append(("nearest demo", retrieval, {}))
         for strength in args.edit:
-            planners += [(f"{p.parent.name} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength), {})
+            planners += [(f"{labels[p]} editing the nearest demo (strength {strength:g})", RetrievalEditVideoModel(m, retrieval, strength=strength), {})
                          for p, m in zip(args.checkpoints, models)]
         names = ["copy start", "real plan", *(name for name, *_ in planners)]
         errors, progress, own = ({name: [] for name in names} for _ in range(3))
@@ -129,6 +139,22 @@ def main() -> None:  # long: its argument list, then one scoring pass per checkp
                   + f"   {done}/{len(held)}   {100 * sum(own[name]) / len(own[name]):.0f} %")
         print(f"grid (per held-out layout: real, then {', '.join(name for name, *_ in planners)}): "
               f"{save_image_grid(rows, args.grid, scale=args.grid_scale)}")
+
+
+def checkpoint_labels(paths: list[Path]) -> dict[Path, str]:
+    """A name per checkpoint for the tables: its folder's, with as many parent folders as it takes to tell them apart
+    (two seeds' caches hold folders of one name; each planner's figures are kept under its name).
+
+    Examples:
+        >>> a, b = Path("s2/m/video_model.pt"), Path("s3/m/video_model.pt")
+        >>> list(checkpoint_labels([a, b]).values()), list(checkpoint_labels([a]).values())
+        (['s2/m', 's3/m'], ['m'])
+    """
+    for depth in range(1, max(len(p.parts) for p in paths)):
+        labels = {p: "/".join(p.parent.parts[-depth:]) for p in paths}
+        if len(set(labels.values())) == len(set(paths)):
+            return labels
+    return {p: str(p) for p in paths}
 
 
 class LayoutPool:

@@ -59,14 +59,17 @@ class VideoModel(abc.ABC):
 
 def video_module(video_model) -> torch.nn.Module | None:
     """The module that holds a video model's weights: the model itself when it is a module, or the module a wrapper
-    keeps as ``.model`` (``ResizedVideoModel``, ``RetrievalEditVideoModel``); ``None`` for a model without weights
+    keeps as ``.model`` (``ResizedVideoModel``, ``RetrievalEditVideoModel``, ``ConsensusVideoModel``; followed through
+    wrappers of wrappers); ``None`` for a model without weights
     (the oracle, retrieval). What a learner hands its worker processes when the weights change (a refined model).
 
     Examples:
         >>> video_module(torch.nn.Linear(1, 1)) is not None, video_module(object())
         (True, None)
     """
-    if isinstance(video_model, torch.nn.Module):
-        return video_model
-    inner = getattr(video_model, "model", None)
-    return inner if isinstance(inner, torch.nn.Module) else None
+    seen = 0
+    while video_model is not None and seen < 8:  # wrappers of wrappers (a consensus of a resized model): the first module
+        if isinstance(video_model, torch.nn.Module):
+            return video_model
+        video_model, seen = getattr(video_model, "model", None), seen + 1
+    return None

@@ -11,18 +11,18 @@ pytestmark = pytest.mark.metaworld  # a real MuJoCo env
 
 
 @pytest.mark.parametrize("task", sorted(KITCHEN_EXPERT_PLANS))
-def test_the_expert_succeeds_at_least_nine_times_in_ten(task):
-    """The issue's figure: demos succeed >= 90 %. Ten attempts from ten noisy initial states (no retries)."""
+def test_the_expert_succeeds_from_every_noisy_start(task):
+    """The issue's figure is demos succeeding >= 90 % (20 of 20 measured per subtask); here five seeded noisy starts, no retries, all succeed."""
     env = TransformedEnv(make_kitchen_env(task, image_size=16, state=True, seed=3, terminate_on_success=True, max_episode_steps=120),
                          InitTracker())
     policy = KitchenExpertPolicy(task)
     successes, lengths = 0, []
-    for _ in range(10):
+    for _ in range(5):
         td = env.rollout(120, policy, break_when_any_done=True)
         successes += bool(td["next", "success"][-1])
         lengths.append(td.shape[0])
     env.close()
-    assert successes >= 9, f"{task}: {successes} of 10"
+    assert successes == 5, f"{task}: {successes} of 5"
     assert max(lengths) < 120 and (td["action"].abs() <= 1).all()
 
 

@@ -96,3 +96,27 @@ def test_susie_refuses_video_model_options_before_any_training(tmp_path):
     with pytest.raises(ValueError, match="video.kind='sussie' is unknown; use video"):
         make_video_model(_cfg(tmp_path, "video.kind=sussie"))
     assert not any(tmp_path.iterdir())  # no demos recorded, nothing trained
+
+
+def test_video_consensus_wraps_the_plans_and_the_refiner_and_workers_still_find_the_diffusion_model(tmp_path, caplog):
+    from torchrl_vg.modules import PolicyEMA
+    from torchrl_vg.video import AVDCVideoModel, ConsensusVideoModel, ResizedVideoModel
+    from torchrl_vg.video.refine import trainable_video_model
+    from torchrl_vg.video.training import save_video_model
+    from torchrl_vg.video_model import video_module
+
+    tiny = AVDCVideoModel("tiny", image_size=16, num_frames=2, text_encoder=lambda texts: torch.ones(len(texts), 1, 384))
+    path = tmp_path / "video_model.pt"
+    save_video_model(tiny, PolicyEMA(tiny), torch.optim.Adam(tiny.parameters()), 0, path)
+    cfg = _cfg(tmp_path, f"video={path}", "video.model_size=16", "video.consensus=3", "video.num_inference_steps=2")
+    model = make_video_model(cfg)
+    assert isinstance(model, ConsensusVideoModel) and model.samples == 3 and isinstance(model.model, ResizedVideoModel)
+    assert model.generate(torch.zeros(1, 3, 32, 32, dtype=torch.uint8), ["open the door"]).shape == (1, 2, 3, 32, 32)
+    inner = trainable_video_model(model)  # what video.refine_every fine-tunes, and what a sync hands the workers
+    assert isinstance(inner, AVDCVideoModel) and video_module(model) is inner
+    assert not isinstance(make_video_model(_cfg(tmp_path, f"video={path}", "video.model_size=16")), ConsensusVideoModel)  # 1: the paper's
+    with pytest.raises(ValueError, match=r"video.consensus=0 must be an int >= 1"):
+        make_video_model(_cfg(tmp_path, "video=oracle", "video.consensus=0"))
+    with caplog.at_level("WARNING"):
+        make_video_model(_cfg(tmp_path, "video=oracle", "video.consensus=2"))
+    assert any("OracleVideoModel plans the same each draw" in r.getMessage() for r in caplog.records)

@@ -28,7 +28,7 @@ import torch
 from torchrl_vg.acceleration import resolve_autocast_dtype, resolve_compile
 from torchrl_vg.data.kitchen_expert import KitchenOracle
 from torchrl_vg.experiment.demo_cache import demo_episodes
-from torchrl_vg.video import AVDCVideoModel, DiffusersVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
+from torchrl_vg.video import AVDCVideoModel, ConsensusVideoModel, DiffusersVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
 from torchrl_vg.video.resized import ResizedVideoModel, resize_frames
 from torchrl_vg.video.subgoal_image_model import (CHECKPOINT as SUBGOAL_CHECKPOINT, SubgoalImageModel, is_subgoal_image_checkpoint,
@@ -133,7 +133,17 @@ def make_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
     if cfg["video"].get("closed_loop"):  # VideoSubgoalTransform reads it (through wrappers) as its replan_each_subgoal
         model.replan_each_subgoal = True
         logger.info("video model: each new subgoal is planned from the current observation (video.closed_loop)")
-    return _wrapped(cfg, model, size, env_size)
+    model = _wrapped(cfg, model, size, env_size)
+    samples = cfg["video"].get("consensus", 1)
+    if not (isinstance(samples, int) and samples >= 1):
+        raise ValueError(f"video.consensus={samples!r} must be an int >= 1 (1: one plan, the paper's; K: the medoid of K sampled plans)")
+    if samples > 1:
+        if isinstance(model, (OracleVideoModel, NearestDemoVideoModel)):
+            logger.warning("video.consensus=%d: %s plans the same each draw, so its consensus is its plan at %dx the cost", samples,
+                           type(model).__name__, samples)
+        logger.info("video model: each plan is the medoid of %d sampled plans (video.consensus)", samples)
+        model = ConsensusVideoModel(model, samples=samples)
+    return model
 
 
 def _check_susie_options(v: dict[str, Any]) -> None:

@@ -32,13 +32,14 @@ from torchrl_vg.expert_episode import ExpertEpisode
 from torchrl_vg.video.avdc_video_model import AVDCVideoModel
 from torchrl_vg.video.resized import resize_frames
 from torchrl_vg.video.training import sample_clips, _train_step
+from torchrl_vg.video_model import video_module
 
 logger = logging.getLogger(__name__)
 
 
 def trainable_video_model(video_model) -> AVDCVideoModel:
-    """The :class:`AVDCVideoModel` that plans for ``video_model`` (itself, or the diffusion model inside a resize or
-    edit wrapper), or a one-line ``ValueError`` when there is none to fine-tune.
+    """The :class:`AVDCVideoModel` that plans for ``video_model`` (itself, or the diffusion model inside its resize,
+    edit or consensus wrappers), or a one-line ``ValueError`` when there is none to fine-tune.
 
     Examples:
         >>> from torchrl_vg.video import OracleVideoModel
@@ -47,7 +48,7 @@ def trainable_video_model(video_model) -> AVDCVideoModel:
         ...
         ValueError: video refinement fine-tunes a diffusion video model (AVDCVideoModel), not OracleVideoModel: use video.model=trained or a checkpoint, or video.refine_every=0
     """
-    inner = video_model if isinstance(video_model, AVDCVideoModel) else getattr(video_model, "model", None)
+    inner = video_module(video_model)  # itself, or the module inside its wrappers
     if not isinstance(inner, AVDCVideoModel):
         raise ValueError(f"video refinement fine-tunes a diffusion video model (AVDCVideoModel), not {type(video_model).__name__}: "
                          "use video.model=trained or a checkpoint, or video.refine_every=0")
