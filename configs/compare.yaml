@@ -1,5 +1,5 @@
 # python examples/compare.py [word=value ...] [section.key=value ...]
-#   words: preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3]
+#   words: env=metaworld|kitchen  preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3] (kitchen: ["slide cabinet"])
 #          methods=[bc,gcbc,dp_bc,dp_gcbc,avdc,ours]  seeds=[0,1]  minutes=<budget per method and task>  out_dir=<folder>
 # Ours runs as the main example does (configs/metaworld_door_open.yaml, through torchrl_vg.experiment) with the
 # same preset, video model, wall-time budget and the env, policy and eval keys below (or reuses finished runs:
@@ -7,6 +7,7 @@
 
 run:
   out_dir: runs/compare
+  env: metaworld           # metaworld | kitchen (torchrl_vg.experiment.benchmarks; ours: examples/kitchen.py's config)
   preset: small
   ablation: none           # (unused here; keeps the config format of the main example)
   tasks: [door-open-v3, handle-press-v3]
@@ -17,7 +18,7 @@ run:
 
 env:
   image_size: 64
-  camera: corner
+  camera: auto             # auto: the env family's own (Meta-World: corner; the kitchen: its free camera)
   max_episode_steps: 120   # ours' random exploration episodes (the baselines learn from demos)
 
 demos:                     # record_expert_episodes(..., keep_actions=True): the baselines' data

@@ -4,12 +4,15 @@
     python examples/compare.py tasks=[door-open-v3] minutes=30 seeds=[0,1] out_dir=runs/cmp
     python examples/compare.py ours.results={door-open-v3: runs/learning/door_open_oracle/results.json}
     python examples/compare.py methods=[avdc]                    # AVDC's action baseline alone (nothing to train)
+    python examples/compare.py env=kitchen tasks=["slide cabinet"] methods=[bc,dp_gcbc,ours] out_dir=runs/cmp_kitchen
 
 For every task: expert demos with actions (the same the video model sees, 20 per task) feed BC,
 GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; ours explores without any
 action label (the main example's run, examples/metaworld_door_open.py, from torchrl_vg.experiment); AVDC
 trains nothing: it reads actions off the video model's plans through dense flow and the simulator's
-depth (torchrl_vg.baselines.AVDCPolicy, the avdc section). Every method is evaluated by
+depth (torchrl_vg.baselines.AVDCPolicy, the avdc section; Meta-World only). ``env=kitchen`` runs the same on the
+kitchen's subtasks (torchrl_vg.experiment.benchmarks: its expert's demos, its oracle, ours through
+examples/kitchen.py's config). Every method is evaluated by
 torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
 comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
 holds an evaluation with the same settings (a call that was stopped, or the same call with more
@@ -29,40 +32,39 @@ import torch
 
 from torchrl_vg.baselines import BASELINES, AVDCPolicy, make_baseline, train_baseline
 from torchrl_vg.config import load_experiment_config
-from torchrl_vg.data import load_expert_episodes, record_expert_episodes
+from torchrl_vg.data import load_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.modules import PRESETS
 from torchrl_vg.evaluation import evaluate, write_comparison_table
 from torchrl_vg.evaluation.comparison_table import METHOD_NAMES
 from torchrl_vg.experiment import check_reusable, run_or_reuse
-from torchrl_vg.video import OracleVideoModel
+from torchrl_vg.experiment.benchmarks import Benchmark, benchmark
 from torchrl_vg.video.training import check_video_model, load_video_model
 
 log = logging.getLogger("compare")
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "compare.yaml"
-OURS_CONFIG = ROOT / "configs" / "metaworld_door_open.yaml"  # the main example's
-SHORTHANDS = {k: f"run.{k}" for k in ("preset", "tasks", "methods", "seeds", "minutes", "video", "out_dir")}
+SHORTHANDS = {k: f"run.{k}" for k in ("env", "preset", "tasks", "methods", "seeds", "minutes", "video", "out_dir")}
 METHODS = (*BASELINES, "avdc", "ours")
 
 
-def run_ours(cfg: dict, task: str, seed: int, out: Path) -> tuple[float, list[dict]]:
-    """Our method as the main example runs it (its config file and words), at the same budget; returns its final success
-    rate and its evaluation history."""
+def run_ours(cfg: dict, bench: Benchmark, task: str, seed: int, out: Path) -> tuple[float, list[dict]]:
+    """Our method as its example runs it (the env family's config file and words), at the same budget; returns its final
+    success rate and its evaluation history."""
     reuse = cfg["ours"]["results"].get(task)
     if reuse:
         results = json.loads(Path(reuse).read_text())
         log.info("ours on %s: reusing %s (iteration %s)", task, reuse, results["final"].get("iteration"))
         return float(results["final"]["success_rate"]), results.get("history", [])
     r = cfg["run"]
-    words = [f"preset={r['preset']}", f"task={task}", f"video={r['video']}", f"seed={seed}", f"out_dir={out}", f"train.minutes={r['minutes']}"]
+    words = [f"preset={r['preset']}", *bench.ours_words(task), f"video={r['video']}", f"seed={seed}", f"out_dir={out}", f"train.minutes={r['minutes']}"]
     # the sections every method shares, so that ours is built and scored as the baselines are
     shared = {"env": ("image_size", "camera", "max_episode_steps"), "policy": ("preset", "horizon", "n_action_steps"),
               "eval": ("n_episodes", "seed", "steps_per_subgoal", "max_episode_steps", "n_videos")}
     words += [f"{section}.{key}={json.dumps(cfg[section][key])}" for section, keys in shared.items() for key in keys]
     words += cfg["ours"]["words"]
     # the main example's run, from the same library parts (reused when an earlier call finished it, resumed when stopped)
-    results = run_or_reuse(OURS_CONFIG, words)
+    results = run_or_reuse(bench.config, words, **bench.ours_kwargs)
     return float(results["final"]["success_rate"]), results["history"]
 
 
@@ -115,7 +117,11 @@ def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS)
     r, env_cfg, p, t, e = cfg["run"], cfg["env"], cfg["policy"], cfg["train"], cfg["eval"]
-    out = Path(r["out_dir"])
+    out, bench = Path(r["out_dir"]), benchmark(r["env"])
+    if env_cfg["camera"] == "auto":  # the family's own camera (Meta-World: corner; the kitchen: its free camera)
+        env_cfg["camera"] = bench.camera
+    if "avdc" in r["methods"] and not bench.avdc:
+        raise ValueError(f"methods=[...avdc...]: AVDC's action baseline needs Meta-World's depth and object masks, not env={bench.name}; drop avdc")
     for key in ("tasks", "methods", "seeds"):
         if not isinstance(r[key], list):
             raise ValueError(f"{key}={r[key]!r} must be a list: write {key}=[{r[key]}]")
@@ -127,18 +133,19 @@ def main(argv: list[str]) -> dict:
     oracle = r["video"] == "oracle"
     if not oracle and not Path(str(r["video"])).is_file():
         raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle or <a checkpoint of examples/train_video_model.py>")
-    video_model = OracleVideoModel(image_size=env_cfg["image_size"], camera=env_cfg["camera"]) if oracle else load_video_model(r["video"])
+    video_model = bench.oracle(image_size=env_cfg["image_size"], camera=env_cfg["camera"]) if oracle else load_video_model(r["video"])
     # checked now, not in the first evaluation after a baseline's whole budget
     check_video_model(video_model, env_cfg["image_size"], name=f"video={r['video']}",
                       text_fix="compare.py plans with MiniLM text; give a checkpoint trained with it")
     results: dict[str, dict[str, list[float]]] = {m: {} for m in r["methods"]}
     curves: dict[str, dict[str, list[list[dict]]]] = {m: {} for m in r["methods"]}  # evaluation histories (AVDC: none)
     # everything a baseline's result depends on, kept beside its run so that a later call reuses it only if it matches
-    settings = {"run": {k: r[k] for k in ("preset", "minutes", "video")}, **{k: cfg[k] for k in ("env", "demos", "policy", "train", "eval")}}
+    # (env only when not Meta-World's: the settings of runs made before it existed stay reusable)
+    settings = {"run": {k: r[k] for k in ("preset", "minutes", "video") + (("env",) if bench.name != "metaworld" else ())}, **{k: cfg[k] for k in ("env", "demos", "policy", "train", "eval")}}
     avdc_settings = {"run": {"video": r["video"]}, **{k: cfg[k] for k in ("env", "eval", "avdc")}}  # AVDC trains nothing
-    for task in r["tasks"]:
-        make_env = functools.partial(make_metaworld_env, task, image_size=env_cfg["image_size"], camera=env_cfg["camera"],
-                                     max_episode_steps=e["max_episode_steps"], sim_state=oracle, state="full" if oracle else None)
+    for task in [bench.resolve_task(t) for t in r["tasks"]]:
+        make_env = functools.partial(bench.make_env, task, image_size=env_cfg["image_size"], camera=env_cfg["camera"],
+                                     max_episode_steps=e["max_episode_steps"], sim_state=oracle)
         probe = make_env()
         task_text, action_spec = probe.task_text, probe.action_spec
         probe.close()
@@ -146,17 +153,17 @@ def main(argv: list[str]) -> dict:
         if not any(m in BASELINES for m in r["methods"]):
             demos = None  # only the baselines with action labels learn from demos
         elif any(demo_dir.glob("*.npz")):
-            demos = load_expert_episodes(demo_dir, task=task)
+            demos = load_expert_episodes(demo_dir)  # the folder of this task's demos
         else:
-            demos = record_expert_episodes(task, cfg["demos"]["n_episodes"], image_size=env_cfg["image_size"], camera=env_cfg["camera"],
-                                           seed=r["seeds"][0], keep_actions=True, max_episode_steps=cfg["demos"]["max_episode_steps"], out_dir=demo_dir)
+            demos = bench.record_demos(task, cfg["demos"]["n_episodes"], image_size=env_cfg["image_size"], camera=env_cfg["camera"],
+                                       seed=r["seeds"][0], max_episode_steps=cfg["demos"]["max_episode_steps"], out_dir=demo_dir)
         for seed in r["seeds"]:
             for method in r["methods"]:
                 run_dir = out / task / method / f"seed_{seed}"
                 log.info("%s on %s (seed %d): %s", method, task, seed, "nothing to train" if method == "avdc" else f"{r['minutes']} min")
                 history = []
                 if method == "ours":
-                    rate, history = run_ours(cfg, task, seed, run_dir)
+                    rate, history = run_ours(cfg, bench, task, seed, run_dir)
                 elif (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
                     check_reusable(run_dir / "settings.json", avdc_settings if method == "avdc" else settings)
                     rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]

@@ -24,21 +24,13 @@ import logging
 import sys
 from pathlib import Path
 
-from torchrl.data import Bounded
-
 from torchrl_vg.acceleration import resolve_device
-from torchrl_vg.envs.kitchen import make_kitchen_envs
+from torchrl_vg.envs.kitchen import kitchen_action_spec, kitchen_scene
 from torchrl_vg.experiment import RunFolder, load_run_config, make_experiment, score_checkpoint
+from torchrl_vg.experiment.benchmarks import kitchen_env_factories
 
 log = logging.getLogger("kitchen")
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "kitchen.yaml"
-
-
-def kitchen_scene(name: str) -> str:
-    """``env.task``: the kitchen has one scene."""
-    if name != "kitchen":
-        raise ValueError(f"env.task={name!r}: the kitchen has one scene, 'kitchen' (its subtasks are env.tasks)")
-    return name
 
 
 def main(argv: list[str]) -> dict:
@@ -50,15 +42,11 @@ def main(argv: list[str]) -> dict:
     log.info("preset %s, ablation %s, video %s, subtasks %s, device %s -> %s", run["preset"], run["ablation"], cfg["video"]["model"],
              env["tasks"], device, folder.path.resolve())
 
-    # 1. Task text -> env factory, per episode kind (its step limit); the oracle plans from the envs' exact sim state.
-    oracle = cfg["video"]["model"] == "oracle"
-
-    def make_envs(mode: str, max_episode_steps: int) -> dict:
-        return make_kitchen_envs(env["tasks"], image_size=env["image_size"], camera=env["camera"], max_episode_steps=max_episode_steps,
-                                 sim_state=oracle)
+    # 1. Task text -> env factory for each subtask, per episode kind (its step limit); the oracle plans from their sim state.
+    make_envs = kitchen_env_factories(cfg)
 
     # 2-4. Seeded by run.seed: the video model, the policy, the buffer shared by the subtasks, the collector, the trainer.
-    x = make_experiment(cfg, device, make_envs=make_envs, action_spec=Bounded(-1.0, 1.0, shape=(9,)))
+    x = make_experiment(cfg, device, make_envs=make_envs, action_spec=kitchen_action_spec())
     trainer = x.trainer
     folder.resume(trainer)  # resume=true / eval_only=true: the checkpoint's weights, buffer, schedule and RNG states
     if run["eval_only"]:

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import gymnasium as gym
 import numpy as np
 import torch
+from torchrl.data import Bounded
 
 from torchrl_vg.envs.gym_env import make_gym_env
 from torchrl_vg.headless import setup_headless
@@ -115,6 +116,28 @@ def make_kitchen_env(
         device=device,
         extra_observations=extra,
     )
+
+
+def kitchen_action_spec() -> Bounded:
+    """The kitchen's action spec without building an env: 9 joint velocities in [-1, 1].
+
+    Examples:
+        >>> kitchen_action_spec().shape
+        torch.Size([9])
+    """
+    return Bounded(-1.0, 1.0, shape=(9,))
+
+
+def kitchen_scene(name: str) -> str:
+    """``env.task`` of the kitchen's configs: it has one scene, ``"kitchen"`` (its subtasks are ``env.tasks``).
+
+    Examples:
+        >>> kitchen_scene("kitchen")
+        'kitchen'
+    """
+    if name != "kitchen":
+        raise ValueError(f"env.task={name!r}: the kitchen has one scene, 'kitchen' (its subtasks are env.tasks)")
+    return name
 
 
 def make_kitchen_envs(tasks: Sequence[str] = KITCHEN_TASKS, **kwargs) -> dict:

@@ -8,8 +8,10 @@ that differ, so that no table mixes runs of different settings.
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -46,10 +48,13 @@ def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run
         )
 
 
-def run_or_reuse(config: str | Path, words: list[str]) -> dict[str, Any]:
+def run_or_reuse(config: str | Path, words: list[str], *, resolve: Callable[[str], str] | None = None,
+                 env_factories: Callable[[dict], Any] | None = None, action_spec=None) -> dict[str, Any]:
     """The main example's run for ``config`` and ``words`` (which name its ``out_dir``), built from the library parts as
     the example builds it: reused when finished with the same config, resumed when stopped, else trained. Returns its
-    ``results.json`` (see :meth:`RunFolder.finish`).
+    ``results.json`` (see :meth:`RunFolder.finish`). Another env family's example (the kitchen's) gives its task
+    resolver (``resolve``), ``env_factories`` (config -> the envs per episode kind) and ``action_spec``
+    (:data:`~torchrl_vg.experiment.benchmarks.BENCHMARKS`' ``ours_kwargs``); the defaults are Meta-World's.
 
     Raises:
         ValueError: the folder holds a run with another config (the sections that differ are named).
@@ -63,7 +68,8 @@ def run_or_reuse(config: str | Path, words: list[str]) -> dict[str, Any]:
         >>> run_or_reuse(config, words) == first            # reused: nothing trained again
         True
     """
-    cfg = load_run_config(config, words)
+    load = functools.partial(load_run_config, config, **({} if resolve is None else {"resolve": resolve}))
+    cfg = load(words)
     out = Path(cfg["run"]["out_dir"])
     finished, stopped = out / "results.json", checkpoint_folder(out) is not None
     if finished.exists() or stopped:  # a run of an earlier call: reused only if it was made with the same config
@@ -72,9 +78,10 @@ def run_or_reuse(config: str | Path, words: list[str]) -> dict[str, Any]:
         logger.info("reusing the finished run %s", out)
         return json.loads(finished.read_text())
     if stopped:  # a run a killed call left: go on from its checkpoint
-        cfg = load_run_config(config, [*words, "resume=true"])
+        cfg = load([*words, "resume=true"])
     folder = RunFolder.open(cfg)
-    experiment = make_experiment(cfg, resolve_device(cfg["run"]["device"]))
+    experiment = make_experiment(cfg, resolve_device(cfg["run"]["device"]), make_envs=None if env_factories is None else env_factories(cfg),
+                                 action_spec=action_spec)
     folder.resume(experiment.trainer)
     experiment.trainer.train()
     return json.loads(json.dumps(folder.finish(experiment), default=str))

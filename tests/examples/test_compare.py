@@ -1,0 +1,31 @@
+"""examples/compare.py on the kitchen (env=kitchen): its expert's demos with actions feed a baseline, ours runs through
+the kitchen example's config, both scored on the same layouts with the kitchen's oracle. (Meta-World's smoke run:
+tests/baselines/test_behaviour_cloning.py.)"""
+
+import json
+
+import pytest
+
+from tests._scripts import load_script
+
+pytestmark = pytest.mark.metaworld  # real MuJoCo envs
+
+
+def test_compare_runs_a_baseline_and_ours_on_a_kitchen_subtask(tmp_path):
+    compare = load_script("examples/compare.py")
+    words = ["preset=smoke", "env=kitchen", 'tasks=["slide cabinet"]', "methods=[bc,ours]", f"out_dir={tmp_path}", "env.image_size=16",
+             "env.max_episode_steps=8", "demos.n_episodes=1", "policy.horizon=4", "policy.n_action_steps=2", "eval.n_episodes=1",
+             "eval.steps_per_subgoal=3", "eval.max_episode_steps=8", "ours.words=[train.ckpt_every=2]"]
+    results = compare.main(words)
+    assert set(results) == {"bc", "ours"} and all(len(r["slide cabinet"]) == 1 for r in results.values())
+    assert (tmp_path / "comparison.md").read_text().splitlines()[0] == "| method | slide cabinet | overall |"
+    ours = json.loads((tmp_path / "slide cabinet" / "ours" / "seed_0" / "config.json").read_text())
+    assert ours["env"]["tasks"] == ["slide cabinet"] and ours["env"]["camera"] is None and ours["policy"]["horizon"] == 4
+    demos = sorted((tmp_path / "demos" / "slide cabinet").glob("*.npz"))
+    assert len(demos) == 1  # the kitchen expert's, with its actions (bc trained on them)
+    settings = json.loads((tmp_path / "slide cabinet" / "bc" / "seed_0" / "settings.json").read_text())
+    assert settings["run"]["env"] == "kitchen" and settings["env"]["camera"] is None
+    with pytest.raises(ValueError, match=r"AVDC's action baseline needs Meta-World's depth and object masks, not env=kitchen"):
+        compare.main([*words[:3], "methods=[avdc]", f"out_dir={tmp_path / 'avdc'}"])
+    with pytest.raises(ValueError, match=r"task='slide cabinets' is not a kitchen subtask"):
+        compare.main(["preset=smoke", "env=kitchen", 'tasks=["slide cabinets"]', "methods=[bc]", f"out_dir={tmp_path / 'bad'}"])

@@ -1,0 +1,143 @@
+"""The env families a sweep runs every method on (``examples/compare.py env=...``): Meta-World and the kitchen.
+
+A :class:`Benchmark` is what a comparison needs of an env family, in one place: one task's env (the oracle's sim
+state when asked), expert demos with actions (the baselines' data), the oracle, the config of our method's example
+and the words that run it on one task, its envs per episode kind and its action spec::
+
+    compare.py env=kitchen tasks=[slide cabinet]  ->  BENCHMARKS["kitchen"]  ->  make_env / record_demos / oracle
+                                                                              ->  ours: run_or_reuse(config, words, **ours_kwargs)
+
+LIBERO is not here: its demos are the user's hdf5 files and it has no oracle (``examples/libero_scene.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from torchrl.envs import EnvBase
+
+from torchrl_vg.data import record_expert_episodes
+from torchrl_vg.data.kitchen_expert import KitchenOracle, record_kitchen_demos
+from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.envs.kitchen import KITCHEN_TASK_TEXTS, kitchen_action_spec, kitchen_scene, make_kitchen_env, make_kitchen_envs
+from torchrl_vg.envs.metaworld import resolve_task
+from torchrl_vg.video import OracleVideoModel
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """An env family, as a sweep uses it.
+
+    Attributes:
+        name: its word (``env=<name>``).
+        camera: its default camera (what ``env.camera=auto`` means).
+        resolve_task: a task's canonical name (or a one-line ``ValueError`` naming the known ones).
+        make_env: ``(task, *, image_size, camera, max_episode_steps, sim_state)`` -> a TorchRL env with uint8 pixels
+            (and the sim state the oracle plans from when ``sim_state``).
+        record_demos: ``(task, n, *, image_size, camera, seed, max_episode_steps, out_dir)`` -> the expert's demos with
+            their actions, saved to ``out_dir``.
+        oracle: ``(*, image_size, camera)`` -> its oracle video model.
+        config: our method's example config.
+        ours_words: a task -> the words that run our example on it alone.
+        ours_kwargs: what :func:`~torchrl_vg.experiment.run_or_reuse` needs beyond the config for this family
+            (``resolve``, ``env_factories``, ``action_spec``; none for Meta-World, the default).
+        avdc: whether AVDC's action baseline (flow + the simulator's depth) runs on it.
+
+    Examples:
+        >>> bench = BENCHMARKS["kitchen"]
+        >>> bench.resolve_task("slide cabinet"), bench.ours_words("slide cabinet"), bench.avdc
+        ('slide cabinet', ['env.tasks=["slide cabinet"]'], False)
+        >>> BENCHMARKS["metaworld"].ours_words(BENCHMARKS["metaworld"].resolve_task("door-open"))
+        ['task=door-open-v3']
+    """
+
+    name: str
+    camera: Any
+    resolve_task: Callable[[str], str]
+    make_env: Callable[..., EnvBase]
+    record_demos: Callable[..., Any]
+    oracle: Callable[..., Any]
+    config: Path
+    ours_words: Callable[[str], list[str]]
+    ours_kwargs: dict[str, Any]
+    avdc: bool
+
+
+def _metaworld_env(task: str, *, image_size, camera, max_episode_steps: int, sim_state: bool) -> EnvBase:
+    return make_metaworld_env(task, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, sim_state=sim_state,
+                              state="full" if sim_state else None)
+
+
+def _metaworld_demos(task: str, n: int, *, image_size, camera, seed: int, max_episode_steps: int, out_dir):
+    return record_expert_episodes(task, n, image_size=image_size, camera=camera, seed=seed, keep_actions=True,
+                                  max_episode_steps=max_episode_steps, out_dir=out_dir)
+
+
+def _kitchen_task(task: str) -> str:
+    if task not in KITCHEN_TASK_TEXTS:
+        raise ValueError(f"task={task!r} is not a kitchen subtask; use one of {sorted(KITCHEN_TASK_TEXTS)}")
+    return task
+
+
+def kitchen_env_factories(cfg: dict[str, Any]):
+    """The kitchen example's envs: ``env.tasks`` (its subtasks), a factory per episode kind (the oracle plans from the
+    envs' exact sim state), as :func:`~torchrl_vg.experiment.components.metaworld_env_factories` gives Meta-World's.
+
+    Examples:
+        >>> make = kitchen_env_factories({"env": {"tasks": ["light switch"], "image_size": 16, "camera": None}, "video": {"model": "oracle"}})
+        >>> list(make("random", 120))
+        ['turn on the light switch']
+    """
+    env, oracle = cfg["env"], cfg["video"]["model"] == "oracle"
+
+    def make_envs(mode: str, max_episode_steps: int) -> dict:
+        return make_kitchen_envs(env["tasks"], image_size=env["image_size"], camera=env["camera"], max_episode_steps=max_episode_steps,
+                                 sim_state=oracle)
+
+    return make_envs
+
+
+def _kitchen_env(task: str, *, image_size, camera, max_episode_steps: int, sim_state: bool) -> EnvBase:
+    return make_kitchen_env(task, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, sim_state=sim_state)
+
+
+def _kitchen_demos(task: str, n: int, *, image_size, camera, seed: int, max_episode_steps: int, out_dir):
+    if camera is not None:
+        raise ValueError(f"env.camera={camera!r}: the kitchen's expert demos are recorded with its own camera; give env.camera=auto")
+    return record_kitchen_demos(task, n, image_size=image_size, seed=seed, keep_actions=True, max_episode_steps=max_episode_steps,
+                                out_dir=out_dir)
+
+
+BENCHMARKS: dict[str, Benchmark] = {
+    "metaworld": Benchmark(
+        "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, OracleVideoModel, CONFIGS / "metaworld_door_open.yaml",
+        lambda task: [f"task={task}"], {}, avdc=True,
+    ),
+    "kitchen": Benchmark(
+        "kitchen", None, _kitchen_task, _kitchen_env, _kitchen_demos, KitchenOracle, CONFIGS / "kitchen.yaml",
+        lambda task: [f'env.tasks=["{task}"]'],
+        {"resolve": kitchen_scene, "env_factories": kitchen_env_factories, "action_spec": kitchen_action_spec()}, avdc=False,
+    ),
+}
+
+
+def benchmark(name: str) -> Benchmark:
+    """The :class:`Benchmark` called ``name``, or a one-line ``ValueError`` naming the known ones.
+
+    Examples:
+        >>> benchmark("kitchen").name
+        'kitchen'
+        >>> benchmark("calvin")
+        Traceback (most recent call last):
+        ...
+        ValueError: env='calvin' is unknown; use one of ['kitchen', 'metaworld'] (LIBERO: examples/libero_scene.py)
+    """
+    if name not in BENCHMARKS:
+        raise ValueError(f"env={name!r} is unknown; use one of {sorted(BENCHMARKS)} (LIBERO: examples/libero_scene.py)")
+    return BENCHMARKS[name]
+
