@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import signal
 import statistics
 import subprocess
 import sys
@@ -90,6 +91,7 @@ def main() -> None:
     args, command = parser.parse_args(argv[:cut]), argv[cut + 1:]  # after --: the bench and its own arguments
     if not command or not command[0].startswith("bench/"):
         parser.error(f"give the bench to run after --, e.g. -- bench/policy_speed.py --sizes 64 (got {command or 'nothing'})")
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a kill still removes the worktree (the finally below)
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "tree"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(tree), args.commit], check=True)
