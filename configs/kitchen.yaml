@@ -120,7 +120,7 @@ presets:
   small:                  # CPU, 2 cores
     env.image_size: 64
     policy.preset: small
-    train.compile: false            # as the Meta-World small preset (on a CPU: ~6 min to compile once, then 0.90x per update)
+    train.compile: false            # as the Meta-World small preset (on a CPU: 0.95x per update after a compile of minutes)
     video.preset: small_p2
     video.model_size: 32
     video.first_frame_prob: 0.5

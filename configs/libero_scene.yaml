@@ -121,7 +121,7 @@ presets:
   small:                  # CPU, 2 cores; LIBERO steps+renders at ~20 frames/s on an idle core
     env.image_size: 64
     policy.preset: small
-    train.compile: false            # as the Meta-World small preset (on a CPU: ~6 min to compile once, then 0.90x per update)
+    train.compile: false            # as the Meta-World small preset (on a CPU: 0.95x per update after a compile of minutes)
     video.preset: small_p2          # the Meta-World small preset's video recipe (docs/grounding.md)
     video.model_size: 32
     video.first_frame_prob: 0.5
