@@ -94,8 +94,8 @@ def main() -> None:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a kill still removes the worktree (the finally below)
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "tree"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(tree), args.commit], check=True)
         try:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(tree), args.commit], check=True)
             check_package(tree)
             check_package(ROOT)
             sides: dict[str, dict[str, list[list[float]]]] = {"other": defaultdict(list), "here": defaultdict(list)}
@@ -114,7 +114,8 @@ def main() -> None:
             print(f"\n{' '.join(command)}: this checkout (medians of {args.rounds} rounds) | this / {args.commit} per number")
             print("\n".join(compare(sides["other"], sides["here"], lines)))
         finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False)
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)], check=False, capture_output=True)
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "prune"], check=False)  # a worktree cut short while being added
 
 
 if __name__ == "__main__":

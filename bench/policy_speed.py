@@ -28,12 +28,11 @@ from __future__ import annotations
 from _timing import median_seconds  # bench/ is on sys.path when a bench runs as a script
 
 import argparse
+import time
 
 import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
-
-import time
 
 from torchrl_vg.acceleration import autocast, compile_networks, resolve_autocast_dtype
 from torchrl_vg.modules import ChunkedDiffusionActor, GoalAugmentation

@@ -154,7 +154,7 @@ def checkpoint_labels(paths: list[Path]) -> dict[Path, str]:
         labels = {p: "/".join(p.parent.parts[-depth:]) for p in paths}
         if len(set(labels.values())) == len(set(paths)):
             return labels
-    return {p: str(p) for p in paths}
+    return {p: str(p.parent / p.stem) for p in paths}  # files of one folder: named by their stems
 
 
 class LayoutPool:

@@ -1,9 +1,10 @@
 # python examples/compare.py [word=value ...] [section.key=value ...]
 #   words: env=metaworld|kitchen  preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3] (kitchen: ["slide cabinet"])
 #          methods=[bc,gcbc,dp_bc,dp_gcbc,avdc,ours]  seeds=[0,1]  minutes=<budget per method and task>  out_dir=<folder>
-# Ours runs as the main example does (configs/metaworld_door_open.yaml, through torchrl_vg.experiment) with the
-# same preset, video model, wall-time budget and the env, policy and eval keys below (or reuses finished runs:
-# ours.results); the baselines train on expert demos with actions; avdc trains nothing (the avdc section).
+# Ours runs as its example does (configs/metaworld_door_open.yaml, or configs/kitchen.yaml for env=kitchen, through
+# torchrl_vg.experiment) with the same preset, video model, wall-time budget and the env, policy and eval keys below
+# (or reuses finished runs: ours.results); the baselines train on expert demos with actions; avdc trains nothing
+# (the avdc section; Meta-World only).
 
 run:
   out_dir: runs/compare
@@ -21,7 +22,7 @@ env:
   camera: auto             # auto: the env family's own (Meta-World: corner; the kitchen: its free camera)
   max_episode_steps: 120   # ours' random exploration episodes (the baselines learn from demos)
 
-demos:                     # record_expert_episodes(..., keep_actions=True): the baselines' data
+demos:                     # the expert's demos with their actions (record_expert_episodes / record_kitchen_demos): the baselines' data
   n_episodes: 20           # 15-20 per task in the paper
   max_episode_steps: 200
 

@@ -99,7 +99,7 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   log_every: 100
   minutes: null
   precision: auto
-  compile: auto
+  compile: false          # torch.compile the policy's networks for the updates: false | true | auto (the paper preset)
 
 eval:                     # torchrl_vg.evaluation.evaluate_tasks: every subtask
   n_episodes: 25          # per subtask
@@ -116,11 +116,11 @@ log:
   wandb_project: torchrl_vg
 
 presets:
-  paper: {}               # the paper's LIBERO hyperparameters (a GPU)
+  paper:                  # the paper's hyperparameters (a GPU)
+    train.compile: auto
   small:                  # CPU, 2 cores
     env.image_size: 64
     policy.preset: small
-    train.compile: false            # as the Meta-World small preset (on a CPU: 0.95x per update after a compile of minutes)
     video.preset: small_p2
     video.model_size: 32
     video.first_frame_prob: 0.5
@@ -147,7 +147,6 @@ presets:
     env.max_episode_steps: 8
     demos.n_episodes: 1
     policy.preset: small
-    train.compile: false            # a first torch.compile takes minutes
     policy.horizon: 4
     policy.n_action_steps: 2
     explore.n_random_init: 1

@@ -100,7 +100,7 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   log_every: 100
   minutes: null
   precision: auto
-  compile: auto
+  compile: false          # torch.compile the policy's networks for the updates: false | true | auto (the paper preset)
 
 eval:                     # torchrl_vg.evaluation.evaluate_tasks: every task of the scene
   n_episodes: 25          # per task, from LIBERO's fixed initial states
@@ -117,11 +117,11 @@ log:
   wandb_project: torchrl_vg
 
 presets:
-  paper: {}               # the paper's hyperparameters (a GPU; the paper: ~36 h for 200k steps)
+  paper:                  # the paper's hyperparameters (a GPU; the paper: ~36 h for 200k steps)
+    train.compile: auto
   small:                  # CPU, 2 cores; LIBERO steps+renders at ~20 frames/s on an idle core
     env.image_size: 64
     policy.preset: small
-    train.compile: false            # as the Meta-World small preset (on a CPU: 0.95x per update after a compile of minutes)
     video.preset: small_p2          # the Meta-World small preset's video recipe (docs/grounding.md)
     video.model_size: 32
     video.first_frame_prob: 0.5
@@ -150,7 +150,6 @@ presets:
     demos.rerender: false
     video.model: nearest
     policy.preset: small
-    train.compile: false            # a first torch.compile takes minutes
     policy.horizon: 4
     policy.n_action_steps: 2
     explore.n_random_init: 1

@@ -103,8 +103,8 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   log_every: 100
   minutes: null           # wall-time budget (bootstrap included); null: all the iterations
   precision: auto         # the updates' forward: auto (bf16 where the CPU/GPU has it in hardware, fp16 + loss scaling on GPUs without) | bf16 | fp16 | fp32
-  compile: auto           # torch.compile the policy's networks for the updates (the EMA that acts stays eager): auto (CUDA, or a
-                          #   CPU with a C++ compiler) | true | false; CPU: 0.95x the update after minutes of compiling (bench/policy_speed.py --compile)
+  compile: false          # torch.compile the policy's networks for the updates (the EMA that acts stays eager): false | true | auto (CUDA,
+                          #   or a CPU with a C++ compiler); the paper preset: auto. CPU: 0.95x the update after minutes of compiling
 
 eval:                     # torchrl_vg.evaluation.evaluate
   n_episodes: 25
@@ -123,12 +123,12 @@ log:
   wandb_project: torchrl_vg
 
 presets:
-  paper: {}               # the paper's hyperparameters (a GPU: ~1 day)
+  paper:                  # the paper's hyperparameters (a GPU: ~1 day)
+    train.compile: auto             # compiled updates where it can (not measured on a GPU yet)
   small:                  # CPU, 2 cores: about 1 h for the video model + 2 h for the policy
     env.image_size: 64
     demos.n_episodes: 200           # the video model's figures were measured on 200 demos (~5 min to record)
     policy.preset: small
-    train.compile: false            # the figures were measured eager (compiled: 0.95x per update, not worth a first compile of minutes)
     policy.goal_size: 32            # with goal_augment below: door-open with the trained model's plans 12 % at iteration 2,000
     policy.goal_augment: shift+blur+noise   #   and exploration 18 % vs 0 % / 0 % for the paper's goal pathway (docs/grounding.md)
     video.preset: small_p2          # small on 2x2 pixel patches: x0 error at t = 99 0.016 vs 0.023 after a CPU hour
@@ -161,7 +161,6 @@ presets:
     video.minutes: 0.05
     video.compile: false            # a first torch.compile takes minutes on a fresh machine
     policy.preset: small
-    train.compile: false            # a first torch.compile takes minutes
     explore.n_random_init: 2
     explore.n_random_extra: 1
     explore.random_every: 4

@@ -51,7 +51,7 @@ METHODS = (*BASELINES, "avdc", "ours")
 def run_ours(cfg: dict, bench: Benchmark, task: str, seed: int, out: Path) -> tuple[float, list[dict]]:
     """Our method as its example runs it (the env family's config file and words), at the same budget; returns its final
     success rate and its evaluation history."""
-    reuse = cfg["ours"]["results"].get(task)
+    reuse = {bench.resolve_task(t): path for t, path in cfg["ours"]["results"].items()}.get(task)  # door-open names door-open-v3
     if reuse:
         results = json.loads(Path(reuse).read_text())
         log.info("ours on %s: reusing %s (iteration %s)", task, reuse, results["final"].get("iteration"))

@@ -64,12 +64,10 @@ def test_a_saved_run_config_is_the_base_of_a_resumed_one(tmp_path):
     short = {"preset": "run.preset", "ablation": "run.ablation", "task": "env.task"}
     path = _experiment_yaml(tmp_path)
     first = load_experiment_config(path, ["preset=small", "task=handle-press-v3", "ablation=no_video"], shorthands=short)
-    del first["explore"]  # a section the YAML has gained since the run was made: the run's own ablation's values, then the YAML's
+    del first["explore"]  # a section the YAML has gained since the run was made keeps its base values (what the code did before it)
     again = load_experiment_config(path, ["env.image_size=32"], shorthands=short, saved=first)
     assert again["env"] == {"image_size": 32, "task": "handle-press-v3"} and again["run"]["preset"] == "small"
-    assert again["explore"] == {"video_every": 0}
-    older = {**first, "env": {"task": "handle-press-v3"}}  # a key gained since: the run's own preset's value (small: 64), not the paper's 128
-    assert load_experiment_config(path, [], shorthands=short, saved=older)["env"]["image_size"] == 64
+    assert again["explore"] == {"video_every": 200}  # not the preset's or ablation's newer value: the run goes on as it ran
     with pytest.raises(ValueError, match=r"preset='paper' differs from the run's own preset \('small'"):
         load_experiment_config(path, ["preset=paper"], shorthands=short, saved=first)
     # the keys the saved weights were built for stay; the others may change

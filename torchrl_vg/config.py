@@ -121,10 +121,9 @@ def load_experiment_config(
             word = f"{shorthands[name]}={word.split('=', 1)[1] if '=' in word else ''}"
         words.append(word)
     if saved is not None:
-        # keys the saved config lacks (added to the file after the run started) take the run's own preset and
-        # ablation's values, then the file's: a newer key of the small preset must not resume with the paper's value
-        own_run = saved.get("run", {})
-        merged = apply_overrides(config, _staged(presets.get(own_run.get("preset"), {})) + _staged(ablations.get(own_run.get("ablation", "none"), {})))
+        # keys the saved config lacks (added to the file after the run started) take the file's base values, which
+        # are what the code did before each key existed (a preset's newer value would change a run mid-way)
+        merged = copy.deepcopy(dict(config))
         for section, values in saved.items():
             merged[section] = {**merged.get(section, {}), **values} if isinstance(values, Mapping) else values
         out = apply_overrides(merged, words)
@@ -152,6 +151,23 @@ def load_experiment_config(
     out = apply_overrides(config, _staged(presets[preset]) + _staged(ablations[ablation]) + words)
     out["run"]["preset"] = preset
     return out
+
+
+def config_defaults(path: str | Path) -> dict[str, Any]:
+    """A config file's base values, without its presets and ablations: what a key that a saved run config lacks
+    stands for (the behaviour before the key existed).
+
+    Examples:
+        >>> import tempfile, pathlib
+        >>> p = pathlib.Path(tempfile.mkdtemp()) / "c.yaml"
+        >>> _ = p.write_text("train: {compile: false}\\npresets: {paper: {train.compile: auto}}\\n")
+        >>> config_defaults(p)
+        {'train': {'compile': False}}
+    """
+    with open(path) as f:
+        config = yaml.safe_load(f) or {}
+    config.pop("presets", None), config.pop("ablations", None)
+    return config
 
 
 def _staged(overrides: Mapping[str, Any]) -> list[str]:

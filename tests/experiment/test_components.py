@@ -28,7 +28,7 @@ def test_train_compile_compiles_the_trained_networks_not_the_acting_copy(tmp_pat
         assert torch.isfinite(torch.tensor(loss)) and list(actor.state_dict()) == names  # checkpoints keep their names
     finally:
         x.shutdown()
-    # the small and smoke presets stay eager (their figures were measured so)
-    for preset in ("small", "smoke"):
-        cfg = load_run_config(config, [f"preset={preset}", f"out_dir={tmp_path / preset}"])
-        assert cfg["train"]["compile"] is False
+    # eager by default (the small preset's figures were measured so, and a run started before the key resumes as it ran);
+    # the paper preset compiles where it can
+    for preset, value in (("small", False), ("smoke", False), ("paper", "auto")):
+        assert load_run_config(config, [f"preset={preset}", f"out_dir={tmp_path / preset}"])["train"]["compile"] == value

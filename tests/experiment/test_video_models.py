@@ -115,8 +115,9 @@ def test_video_consensus_wraps_the_plans_and_the_refiner_and_workers_still_find_
     inner = trainable_video_model(model)  # what video.refine_every fine-tunes, and what a sync hands the workers
     assert isinstance(inner, AVDCVideoModel) and video_module(model) is inner
     assert not isinstance(make_video_model(_cfg(tmp_path, f"video={path}", "video.model_size=16")), ConsensusVideoModel)  # 1: the paper's
-    with pytest.raises(ValueError, match=r"video.consensus=0 must be an int >= 1"):
-        make_video_model(_cfg(tmp_path, "video=oracle", "video.consensus=0"))
+    for bad in (0, 2):
+        with pytest.raises(ValueError, match=rf"video.consensus={bad} must be 1 \(one plan, the paper's\) or an int >= 3"):
+            make_video_model(_cfg(tmp_path, "video=oracle", f"video.consensus={bad}"))
     with caplog.at_level("WARNING"):
-        make_video_model(_cfg(tmp_path, "video=oracle", "video.consensus=2"))
-    assert any("OracleVideoModel plans the same each draw" in r.getMessage() for r in caplog.records)
+        make_video_model(_cfg(tmp_path, "video=oracle", "video.consensus=3"))
+    assert any("OracleVideoModel has no network that samples" in r.getMessage() for r in caplog.records)

@@ -30,6 +30,11 @@ def test_the_medoid_of_each_start_frames_draws_is_returned_and_inputs_are_repeat
     (n, tasks, conditions), = inner.calls  # one batched call for all the draws
     assert n == 6 and tasks == ["a", "a", "a", "b", "b", "b"] and conditions["sim_state"].flatten().tolist() == [1, 1, 1, 2, 2, 2]
     assert medoid(torch.tensor([[[3.0], [3.0], [0.0]]])).tolist() == [0]  # a tie goes to the first
+    lists = Draws([1, 2, 3])
+    ConsensusVideoModel(lists, samples=3).generate(start[:1], ["a"], layout=["kitchen"])
+    assert lists.calls[0][2]["layout"] == ["kitchen"] * 3  # a list of one entry per start frame is repeated too
+    with pytest.raises(TypeError, match=r"repeats each start frame's 'layout' per draw: give a tensor \(or a list\) of 1 rows, not str"):
+        ConsensusVideoModel(Draws([1, 2, 3]), samples=3).generate(start[:1], ["a"], layout="kitchen")
 
 
 def test_a_diffusion_models_consensus_is_one_of_its_draws_and_seeded():
@@ -46,8 +51,8 @@ def test_a_diffusion_models_consensus_is_one_of_its_draws_and_seeded():
     assert not all(torch.equal(draws[0], d) for d in draws[1:4])  # the draws differ: there was a choice
     resized = ResizedVideoModel(model, 16)  # composes with the other wrappers
     assert resized.generate(torch.zeros(1, 3, 16, 16, dtype=torch.uint8), ["open the door"]).shape == (1, 2, 3, 16, 16)
-    with pytest.raises(ValueError, match=r"samples=1 must be an int >= 2"):
-        ConsensusVideoModel(inner, samples=1)
+    with pytest.raises(ValueError, match=r"samples=2 must be an int >= 3"):
+        ConsensusVideoModel(inner, samples=2)
 
 
 @pytest.mark.metaworld
@@ -59,7 +64,7 @@ def test_the_consensus_of_the_oracle_on_a_real_env_is_the_oracles_plan():
     td = env.reset()
     oracle = OracleVideoModel(image_size=16, num_frames=3, max_steps=60)
     plan = oracle.generate(td["pixels"][None], [env.task_text], sim_state=td["sim_state"][None])
-    consensus = ConsensusVideoModel(oracle, samples=2).generate(td["pixels"][None], [env.task_text], sim_state=td["sim_state"][None])
+    consensus = ConsensusVideoModel(oracle, samples=3).generate(td["pixels"][None], [env.task_text], sim_state=td["sim_state"][None])
     assert torch.equal(plan, consensus) and consensus.float().std() > 5
     oracle.close()
     env.close()

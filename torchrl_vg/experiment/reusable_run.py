@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from torchrl_vg.acceleration import resolve_device
+from torchrl_vg.config import config_defaults
 from torchrl_vg.experiment.components import make_experiment
 from torchrl_vg.experiment.run_config import load_run_config
 from torchrl_vg.experiment.run_folder import RunFolder
@@ -24,9 +25,11 @@ from torchrl_vg.trainers import checkpoint_folder
 logger = logging.getLogger(__name__)
 
 
-def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run with other settings") -> None:
+def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run with other settings", *, defaults: dict | None = None) -> None:
     """Raises unless the JSON ``saved_file`` (a finished run's settings or config) holds ``expected``;
-    the error names the run folder, ``what`` it holds and the top-level sections that differ.
+    the error names the run folder, ``what`` it holds and the top-level sections that differ. ``defaults`` (a config
+    file's base values, :func:`~torchrl_vg.config.config_defaults`) stand for the keys the saved file lacks (a run
+    made before they existed ran with them), as a resumed run reads them.
 
     Examples:
         >>> import json, tempfile
@@ -40,6 +43,10 @@ def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run
         a finished run with other settings (train differ); use another out_dir, or delete that folder to train it again
     """
     saved = json.loads(saved_file.read_text()) if saved_file.exists() else None
+    if saved is not None and defaults:
+        saved = {**json.loads(json.dumps(defaults)), **saved}
+        saved = {k: {**defaults[k], **v} if isinstance(v, dict) and isinstance(defaults.get(k), dict) else v for k, v in saved.items()}
+        saved = json.loads(json.dumps(saved))
     if saved != expected:
         changed = sorted(k for k in expected if saved is None or saved.get(k) != expected[k])
         raise ValueError(
@@ -67,13 +74,18 @@ def run_or_reuse(config: str | Path, words: list[str], *, resolve: Callable[[str
         >>> first = run_or_reuse(config, words)             # trained
         >>> run_or_reuse(config, words) == first            # reused: nothing trained again
         True
+        >>> saved = Path(words[-1].split("=", 1)[1]) / "config.json"  # a run made before train.compile existed ran eagerly:
+        >>> own = json.loads(saved.read_text()); del own["train"]["compile"]; _ = saved.write_text(json.dumps(own))
+        >>> run_or_reuse(config, words) == first            # still the same run (the key's base value: false)
+        True
     """
     load = functools.partial(load_run_config, config, **({} if resolve is None else {"resolve": resolve}))
     cfg = load(words)
     out = Path(cfg["run"]["out_dir"])
     finished, stopped = out / "results.json", checkpoint_folder(out) is not None
     if finished.exists() or stopped:  # a run of an earlier call: reused only if it was made with the same config
-        check_reusable(out / "config.json", json.loads(json.dumps(cfg)), f"a {'finished' if finished.exists() else 'stopped'} run with another config")
+        check_reusable(out / "config.json", json.loads(json.dumps(cfg)), f"a {'finished' if finished.exists() else 'stopped'} run with another config",
+                       defaults=config_defaults(config))
     if finished.exists():
         logger.info("reusing the finished run %s", out)
         return json.loads(finished.read_text())

@@ -34,6 +34,7 @@ from torchrl_vg.video.resized import ResizedVideoModel, resize_frames
 from torchrl_vg.video.subgoal_image_model import (CHECKPOINT as SUBGOAL_CHECKPOINT, SubgoalImageModel, is_subgoal_image_checkpoint,
                                                   load_subgoal_image_model, train_subgoal_image_model)
 from torchrl_vg.video.text import make_text_encoder
+from torchrl_vg.video_model import video_module
 from torchrl_vg.video.training import load_video_model, train_video_model
 
 #: what ``video=trained`` trains (``video.kind``)
@@ -135,12 +136,12 @@ def make_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
         logger.info("video model: each new subgoal is planned from the current observation (video.closed_loop)")
     model = _wrapped(cfg, model, size, env_size)
     samples = cfg["video"].get("consensus", 1)
-    if not (isinstance(samples, int) and samples >= 1):
-        raise ValueError(f"video.consensus={samples!r} must be an int >= 1 (1: one plan, the paper's; K: the medoid of K sampled plans)")
+    if not (isinstance(samples, int) and (samples == 1 or samples >= 3)):
+        raise ValueError(f"video.consensus={samples!r} must be 1 (one plan, the paper's) or an int >= 3 (the medoid of K sampled plans)")
     if samples > 1:
-        if isinstance(model, (OracleVideoModel, NearestDemoVideoModel)):
-            logger.warning("video.consensus=%d: %s plans the same each draw, so its consensus is its plan at %dx the cost", samples,
-                           type(model).__name__, samples)
+        if video_module(model) is None:  # no network, nothing sampled: an oracle, retrieval
+            logger.warning("video.consensus=%d: %s has no network that samples; it plans the same each draw, so its consensus is "
+                           "its plan at %dx the cost", samples, type(model).__name__, samples)
         logger.info("video model: each plan is the medoid of %d sampled plans (video.consensus)", samples)
         model = ConsensusVideoModel(model, samples=samples)
     return model

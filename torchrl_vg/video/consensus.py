@@ -42,7 +42,8 @@ class ConsensusVideoModel(VideoModel):
         model: any video model that samples (a diffusion model; a deterministic one gives ``samples`` equal plans).
 
     Keyword Args:
-        samples: plans drawn per start frame (``K`` >= 2), in one batched ``generate`` call.
+        samples: plans drawn per start frame (``K`` >= 3: of two, neither is more typical), in one batched ``generate``
+            call (``K`` times the batch: mind a GPU's memory with large batches).
 
     Examples:
         >>> import torch
@@ -54,8 +55,9 @@ class ConsensusVideoModel(VideoModel):
     """
 
     def __init__(self, model: VideoModel, *, samples: int) -> None:
-        if not (isinstance(samples, int) and samples >= 2):
-            raise ValueError(f"samples={samples!r} must be an int >= 2 (plans drawn per start frame to take their medoid)")
+        if not (isinstance(samples, int) and samples >= 3):  # of two plans, each is as far from the other: no medoid
+            raise ValueError(f"samples={samples!r} must be an int >= 3 (plans drawn per start frame to take their medoid; "
+                             "of 2, neither is more typical)")
         self.model, self.samples = model, samples
         self.num_frames = model.num_frames
         self.image_size = getattr(model, "image_size", None)
@@ -65,7 +67,16 @@ class ConsensusVideoModel(VideoModel):
                  generator: torch.Generator | None = None, **conditions) -> torch.Tensor:
         self.check_inputs(pixels, tasks)
         k, batch = self.samples, pixels.shape[0]
-        repeated = {name: value.repeat_interleave(k, 0) if isinstance(value, torch.Tensor) else value for name, value in conditions.items()}
+        rows = torch.arange(batch).repeat_interleave(k)  # each start frame's conditions (its sim state), once per draw
+        repeated = {}
+        for name, value in conditions.items():
+            if isinstance(value, torch.Tensor):
+                repeated[name] = value[rows]
+            elif isinstance(value, (list, tuple)) and len(value) == batch:
+                repeated[name] = type(value)(value[i] for i in rows.tolist())
+            else:
+                raise TypeError(f"ConsensusVideoModel repeats each start frame's {name!r} per draw: give a tensor (or a list) of "
+                                f"{batch} rows, not {type(value).__name__}")
         plans = self.model.generate(pixels.repeat_interleave(k, 0), [t for t in tasks for _ in range(k)], num_frames=num_frames,
                                     generator=generator, **repeated)
         plans = plans.view(batch, k, *plans.shape[1:])

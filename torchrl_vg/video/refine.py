@@ -23,6 +23,7 @@ import collections
 import logging
 import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import torch
 from diffusers.training_utils import EMAModel
@@ -251,3 +252,47 @@ class VideoModelRefiner:
         self.ema.average.to(device=device)
         self.generator.set_state(state["generator"])
         self.seen, self.kept, self.rounds, self.total_steps = (int(v) for v in state["counts"])
+
+
+def save_refined_video_model(refiner_state: Mapping, base_checkpoint: str | Path, path: str | Path) -> Path:
+    """Writes a video model checkpoint holding a run's refined weights, for everything that takes one
+    (:func:`~torchrl_vg.video.training.load_video_model`, ``video=<path>``, ``bench/video_quality.py``): the base model's
+    checkpoint (the one the run started from) with its EMA weights replaced by the refiner's planning weights and its
+    training weights by the refiner's; ``refined`` records the rounds, steps and kept episodes.
+
+    Args:
+        refiner_state: :meth:`VideoModelRefiner.state_dict` (a trainer checkpoint's ``"refiner"``).
+        base_checkpoint: the video model checkpoint the run refined.
+        path: where to write it.
+
+    Examples:
+        >>> import tempfile, torch
+        >>> from pathlib import Path
+        >>> from torchrl_vg.modules import PolicyEMA
+        >>> from torchrl_vg.video.training import load_video_model, save_video_model
+        >>> text = lambda texts: torch.ones(len(texts), 1, 384)
+        >>> model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=text)
+        >>> folder = Path(tempfile.mkdtemp())
+        >>> save_video_model(model, PolicyEMA(model), torch.optim.Adam(model.parameters()), 0, folder / "base.pt")
+        >>> refiner = VideoModelRefiner(model, every=1, steps=2, batch_size=2)
+        >>> _ = refiner.observe(torch.randint(0, 255, (5, 3, 8, 8), dtype=torch.uint8), True, "open the door")
+        >>> refined = load_video_model(save_refined_video_model(refiner.state_dict(), folder / "base.pt", folder / "refined.pt"), text_encoder=text)
+        >>> all(torch.equal(a, b) for a, b in zip(refined.net.state_dict().values(), model.net.state_dict().values()))
+        True
+    """
+    ckpt = torch.load(Path(base_checkpoint), map_location="cpu", weights_only=True)
+    if not (isinstance(ckpt, dict) and "ema" in ckpt and "model" in ckpt):
+        raise ValueError(f"{base_checkpoint} is not a torchrl_vg video model checkpoint (no 'ema' / 'model' weights); give the one the run refined")
+    for key, weights in (("ema", refiner_state["planning"]), ("model", refiner_state["train_weights"])):
+        missing = [k for k in weights if f"net.{k}" not in ckpt[key]]
+        if missing:
+            raise ValueError(f"the refined weights do not fit {base_checkpoint} (e.g. net.{missing[0]} is not in it); give the checkpoint the run refined")
+        ckpt[key] = {**ckpt[key], **{f"net.{k}": v.cpu() for k, v in weights.items()}}
+    seen, kept, rounds, steps = (int(v) for v in refiner_state["counts"])
+    ckpt["refined"] = {"from": str(base_checkpoint), "episodes_seen": seen, "successes_kept": kept, "rounds": rounds, "steps": steps}
+    ckpt.pop("optimizer", None)  # the base's optimiser state belongs to its own training, not to these weights
+    path = Path(path)
+    torch.save(ckpt, path)
+    logger.info("refined video model (%d rounds, %d steps, %d successes kept): %s", rounds, steps, kept, path)
+    return path
+

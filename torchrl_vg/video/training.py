@@ -28,6 +28,7 @@ from torchrl_vg.progress import BudgetProgress
 from torchrl_vg.video.avdc_unet import AVDCUnetConfig
 from torchrl_vg.video.avdc_video_model import AVDCVideoModel
 from torchrl_vg.video.nearest_demo import NearestDemoVideoModel
+from torchrl_vg.video_model import video_module
 
 logger = logging.getLogger(__name__)
 
@@ -431,7 +432,7 @@ def check_video_model(video_model, image_size, *, name: str, text_fix: str) -> N
         ...
         ValueError: the video model plans (8, 8) frames but env.image_size=16: give env.image_size=8 (or preset=...) or a video model of that size
     """
-    inner = getattr(video_model, "model", video_model)  # an edit or resize wrapper's diffusion model
+    inner = video_module(video_model) or video_model  # the diffusion model inside its edit, resize or consensus wrappers
     size = getattr(video_model, "image_size", getattr(inner, "image_size", None))  # a resize wrapper plans at its own
     if size is not None and as_image_size(size) != as_image_size(image_size):
         raise ValueError(f"the video model plans {as_image_size(size)} frames but env.image_size={image_size}: give "
