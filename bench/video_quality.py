@@ -3,6 +3,7 @@
     python bench/video_quality.py runs/video_model_door_open/video_model.pt [other.pt ...]
         [--demos runs/video_model_door_open/demos] [--clips 16] [--first-frame] [--held-out 2] [--grid docs/plans.png]
         [--precision fp32] [--nearest] [--edit 0.2 0.4] [--ddim-steps 3 25] [--consensus 4 8] [--no-ema] [--grid-scale 2] [--grid-layouts 3]
+    python bench/video_quality.py --refined RUN [RUN ...] --held-out 16   # a refining run's video model before and after
 
 For each checkpoint, prints the mean squared error (frames in [-1, 1]) of the frames its network
 predicts from demo clips noised to t = 0, 9, 19, 39, 59, 79, 99 (of 100), beside the error of a plan
@@ -18,7 +19,9 @@ nearest demo frame's continuation) to those plans; ``--edit S [S ...]`` adds, fo
 strength ``S``, :class:`~torchrl_vg.video.RetrievalEditVideoModel` (that retrieved plan noised to ``S`` of
 the schedule and denoised by the checkpoint's model); ``--ddim-steps N [N ...]`` adds each plain checkpoint's
 plans at those DDIM step counts; ``--consensus K [K ...]`` adds each plain checkpoint's
-:class:`~torchrl_vg.video.ConsensusVideoModel` (the medoid of ``K`` sampled plans). With ``--held-out`` it also prints each plan's progress: for each of its
+:class:`~torchrl_vg.video.ConsensusVideoModel` (the medoid of ``K`` sampled plans). ``--refined RUN`` scores the video model a run refined
+(``video.refine_every``: its last checkpoint's weights, written to ``RUN/refined_video_model.pt``) beside the model
+it started from. With ``--held-out`` it also prints each plan's progress: for each of its
 frames, the fraction of the expert's episode at which the expert's frame nearest to it (in pixels) lies
 (the real plan's frames: 1/T, 2/T, ..., 1; copying the start frame: 0), and how many plans end within
 the last 10 % of the episode (the door pulled open, for door-open), and the share of its frames that are
@@ -30,6 +33,7 @@ beside their leave-one-out retrieved plans, and plans beside the retrieved plan 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import torch
@@ -48,7 +52,9 @@ STEPS = (0, 9, 19, 39, 59, 79, 99)
 
 def main() -> None:  # long: its argument list, then one scoring pass per checkpoint
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("checkpoints", nargs="+", type=Path)
+    parser.add_argument("checkpoints", nargs="*", type=Path)
+    parser.add_argument("--refined", nargs="*", type=Path, default=[], metavar="RUN",
+                        help="runs that refined their video model: score its last refined weights beside the model they started from")
     parser.add_argument("--demos", type=Path, default=None, help="demo folder (default: the first checkpoint's demos/)")
     parser.add_argument("--task", default="door-open-v3")
     parser.add_argument("--clips", type=int, default=16)
@@ -68,6 +74,11 @@ def main() -> None:  # long: its argument list, then one scoring pass per checkp
     parser.add_argument("--grid-scale", type=int, default=2, help="the grid's pixels per frame pixel (nearest-neighbour)")
     parser.add_argument("--grid-layouts", type=int, default=None, help="the grid shows the first N held-out layouts (default: all)")
     args = parser.parse_args()
+    for run in args.refined:  # the model a run started from, then its refined weights
+        base, refined = refined_checkpoint(run)
+        args.checkpoints += [c for c in (base, refined) if c not in args.checkpoints]
+    if not args.checkpoints:
+        parser.error("give checkpoints to score, or --refined RUN")
     if args.ddim_steps and not args.held_out:
         parser.error("--ddim-steps plans on held-out layouts: give --held-out N too")
     if args.consensus and not args.held_out:
@@ -139,6 +150,23 @@ def main() -> None:  # long: its argument list, then one scoring pass per checkp
                   + f"   {done}/{len(held)}   {100 * sum(own[name]) / len(own[name]):.0f} %")
         print(f"grid (per held-out layout: real, then {', '.join(name for name, *_ in planners)}): "
               f"{save_image_grid(rows, args.grid, scale=args.grid_scale)}")
+
+
+def refined_checkpoint(run: Path) -> tuple[Path, Path]:
+    """``(the video model checkpoint the run started from, its refined weights as a checkpoint)`` of a run made with
+    ``video.refine_every`` (the refined one written to ``run/refined_video_model.pt`` from the run's last checkpoint)."""
+    from torchrl_vg.experiment import trained_video_dir
+    from torchrl_vg.trainers import checkpoint_folder
+    from torchrl_vg.video.refine import save_refined_video_model
+
+    cfg = json.loads((run / "config.json").read_text())
+    model = str(cfg["video"]["model"])
+    base = trained_video_dir(cfg) / "video_model.pt" if model == "trained" else Path(model)
+    folder = checkpoint_folder(run)
+    state = None if folder is None else torch.load(folder / "trainer.pt", map_location="cpu", weights_only=True).get("refiner")
+    if state is None:
+        raise SystemExit(f"{run} holds no refined video model (no checkpoint, or a run without video.refine_every)")
+    return base, save_refined_video_model(state, base, run / "refined_video_model.pt")
 
 
 def checkpoint_labels(paths: list[Path]) -> dict[Path, str]:

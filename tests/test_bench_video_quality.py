@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from tests._scripts import load_script
@@ -36,3 +37,33 @@ def test_layout_pool_tells_a_plan_of_its_own_layout_from_one_of_another():
     plan = left[[5, 10, 15]]
     assert pool.match(plan, 0) == 1.0
     assert pool.match(plan, 1) == 0.0
+
+
+def test_a_refining_runs_last_weights_are_scored_as_a_checkpoint_beside_the_model_it_started_from(tmp_path):
+    import json
+
+
+
+    from torchrl_vg.modules import PolicyEMA
+    from torchrl_vg.video import AVDCVideoModel, VideoModelRefiner
+    from torchrl_vg.video.training import load_video_model, save_video_model
+
+    bench = load_script("bench/video_quality.py")
+    text = lambda texts: torch.ones(len(texts), 1, 384)  # noqa: E731
+    model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=text)
+    base = tmp_path / "base.pt"
+    save_video_model(model, PolicyEMA(model), torch.optim.Adam(model.parameters()), 0, base)
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"video": {"model": str(base)}}))
+    refiner = VideoModelRefiner(model, every=1, steps=2, batch_size=2)
+    refiner.observe(torch.randint(0, 255, (5, 3, 8, 8), dtype=torch.uint8), True, "open the door")
+    torch.save({"refiner": refiner.state_dict()}, run / "checkpoints" / "trainer.pt")
+    found, refined = bench.refined_checkpoint(run)
+    assert found == base and refined == run / "refined_video_model.pt"
+    before, after = load_video_model(base, text_encoder=text), load_video_model(refined, text_encoder=text)
+    assert any(not torch.equal(a, b) for a, b in zip(before.net.state_dict().values(), after.net.state_dict().values()))
+    assert torch.load(refined, weights_only=True)["refined"]["rounds"] == 1
+    torch.save({}, run / "checkpoints" / "trainer.pt")
+    with pytest.raises(SystemExit, match="holds no refined video model"):
+        bench.refined_checkpoint(run)
