@@ -7,7 +7,9 @@ one evaluation per plan source (``--video``: any ``video=`` value of the example
 ``trained``, ``nearest[:<demo dir>]``, a checkpoint, ``avdc:<model-24.pt>``), all on the same layouts
 (the run's eval section: 25 episodes, ``eval.seed=1000`` unless words say otherwise; the same policy
 weights, the EMA). The *grounding gap* of a video model is the success with ``oracle`` plans minus
-the success with its plans, so ``oracle`` is evaluated first whether named or not. The table also
+the success with its plans, so ``oracle`` is evaluated first whether named or not. When the run's own last
+evaluation scored the same checkpoint on the same layouts (``results.json``), it is a row too (the run's own video
+model, not evaluated again). The table also
 gives the run's own video-guided exploration: the share of its exploration episodes that succeeded
 (with the plans it trained with). Writes ``RUN_DIR/grounding_gap.json``; the evaluations' videos
 are under ``RUN_DIR/eval_only/``. Extra ``section.key=value`` words go to every evaluation (e.g.
@@ -34,10 +36,29 @@ def grounding_gap(run: Path, videos: list[str], words: list[str]) -> dict:
         exploration = summary.get("exploration", exploration)
         rows.append({"video": video, "success_rate": summary["result"]["success_rate"], "iteration": summary["iteration"],
                      "n_episodes": summary["eval"]["n_episodes"], "eval_seed": summary["eval"]["seed"]})
+    own = own_final_row(run, rows[0], words)
+    if own is not None and own["video"] not in sources:
+        rows.append(own)
     oracle = rows[0]["success_rate"]
     for row in rows:
         row["gap"] = oracle - row["success_rate"]
     return {"run": str(run), "words": words, "exploration": exploration, "rows": rows}
+
+
+def own_final_row(run: Path, oracle_row: dict, words: list[str]) -> dict | None:
+    """The run's own last evaluation (its ``results.json``, with the plans it trained with) as a row, when it scored the
+    same checkpoint on the same layouts (the same iteration, ``eval.seed`` and episode count; no other words): the
+    gap of the run's own video model without evaluating it again. ``None`` otherwise."""
+    results, config = run / "results.json", run / "config.json"
+    if words or not (results.is_file() and config.is_file()):
+        return None
+    final, cfg = json.loads(results.read_text()).get("final") or {}, json.loads(config.read_text())
+    same = (final.get("iteration") == oracle_row["iteration"] and cfg["eval"]["seed"] == oracle_row["eval_seed"]
+            and cfg["eval"]["n_episodes"] == oracle_row["n_episodes"])
+    if not same:
+        return None
+    return {"video": f"{cfg['video']['model']} (the run's own final evaluation)", "success_rate": final["success_rate"],
+            "iteration": final["iteration"], "n_episodes": cfg["eval"]["n_episodes"], "eval_seed": cfg["eval"]["seed"]}
 
 
 def print_gap(result: dict) -> None:

@@ -28,6 +28,11 @@ def test_grounding_gap_scores_one_checkpoint_with_each_planner(tmp_path, capsys)
     printed = capsys.readouterr().out
     assert "gap (points)" in printed and "video-guided episodes" in printed
     assert len(list((out / "eval_only").glob("*_oracle"))) == 1 and len(list((out / "eval_only").glob("*_nearest"))) == 1
+    # no words: the run's own last evaluation (same checkpoint, same layouts) is a row, not evaluated again
+    again = bench.grounding_gap(out, ["oracle"], [])
+    final = json.loads((out / "results.json").read_text())["final"]
+    assert [r["video"] for r in again["rows"]] == ["oracle", "oracle (the run's own final evaluation)"]
+    assert again["rows"][1]["success_rate"] == final["success_rate"] and again["rows"][1]["iteration"] == final["iteration"]
 
 
 def test_grounding_gap_needs_a_run_folder(tmp_path):
