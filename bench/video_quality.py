@@ -83,8 +83,8 @@ def main() -> None:  # long: its argument list, then one scoring pass per checkp
         parser.error("--ddim-steps plans on held-out layouts: give --held-out N too")
     if args.consensus and not args.held_out:
         parser.error("--consensus plans on held-out layouts: give --held-out N too")
-    if any(k < 2 for k in args.consensus):
-        parser.error(f"--consensus {args.consensus}: each K must be >= 2 (plans drawn to take their medoid)")
+    if any(k < 3 for k in args.consensus):
+        parser.error(f"--consensus {args.consensus}: each K must be >= 3 (plans drawn to take their medoid; of 2, neither is more typical)")
     if any(not 1 <= n <= 100 for n in args.ddim_steps):
         parser.error(f"--ddim-steps {args.ddim_steps}: each count must be in [1, 100] (the schedule's 100 steps)")
     if args.grid_scale < 1:

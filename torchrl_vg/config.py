@@ -121,12 +121,7 @@ def load_experiment_config(
             word = f"{shorthands[name]}={word.split('=', 1)[1] if '=' in word else ''}"
         words.append(word)
     if saved is not None:
-        # keys the saved config lacks (added to the file after the run started) take the file's base values, which
-        # are what the code did before each key existed (a preset's newer value would change a run mid-way)
-        merged = copy.deepcopy(dict(config))
-        for section, values in saved.items():
-            merged[section] = {**merged.get(section, {}), **values} if isinstance(values, Mapping) else values
-        out = apply_overrides(merged, words)
+        out = apply_overrides(with_defaults(saved, config), words)
         for key in ("preset", "ablation"):
             if out["run"].get(key) != saved.get("run", {}).get(key):
                 raise ValueError(
@@ -168,6 +163,21 @@ def config_defaults(path: str | Path) -> dict[str, Any]:
         config = yaml.safe_load(f) or {}
     config.pop("presets", None), config.pop("ablations", None)
     return config
+
+
+def with_defaults(saved: Mapping[str, Any], defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """A saved run config completed by a config file's base values (:func:`config_defaults`): the keys it lacks were added
+    to the file after the run started, and their base values are what the code did before each key existed (a preset's
+    newer value would change a run mid-way). A copy; neither argument is changed.
+
+    Examples:
+        >>> with_defaults({"train": {"lr": 0.001}}, {"train": {"lr": 0.0001, "compile": False}, "log": {"wandb": "offline"}})
+        {'train': {'lr': 0.001, 'compile': False}, 'log': {'wandb': 'offline'}}
+    """
+    merged = copy.deepcopy(dict(defaults))
+    for section, values in saved.items():
+        merged[section] = {**merged.get(section, {}), **copy.deepcopy(dict(values))} if isinstance(values, Mapping) else copy.deepcopy(values)
+    return merged
 
 
 def _staged(overrides: Mapping[str, Any]) -> list[str]:

@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import Any
 
 from torchrl_vg.acceleration import resolve_device
-from torchrl_vg.config import config_defaults
+from torchrl_vg.config import config_defaults, with_defaults
 from torchrl_vg.experiment.components import make_experiment
-from torchrl_vg.experiment.run_config import load_run_config
+from torchrl_vg.experiment.run_config import load_run_config, metaworld_task
 from torchrl_vg.experiment.run_folder import RunFolder
 from torchrl_vg.trainers import checkpoint_folder
 
@@ -44,9 +44,7 @@ def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run
     """
     saved = json.loads(saved_file.read_text()) if saved_file.exists() else None
     if saved is not None and defaults:
-        saved = {**json.loads(json.dumps(defaults)), **saved}
-        saved = {k: {**defaults[k], **v} if isinstance(v, dict) and isinstance(defaults.get(k), dict) else v for k, v in saved.items()}
-        saved = json.loads(json.dumps(saved))
+        saved = json.loads(json.dumps(with_defaults(saved, defaults)))  # as a resumed run reads it (JSON types: lists, not tuples)
     if saved != expected:
         changed = sorted(k for k in expected if saved is None or saved.get(k) != expected[k])
         raise ValueError(
@@ -55,7 +53,7 @@ def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run
         )
 
 
-def run_or_reuse(config: str | Path, words: list[str], *, resolve: Callable[[str], str] | None = None,
+def run_or_reuse(config: str | Path, words: list[str], *, resolve: Callable[[str], str] = metaworld_task,
                  env_factories: Callable[[dict], Any] | None = None, action_spec=None) -> dict[str, Any]:
     """The main example's run for ``config`` and ``words`` (which name its ``out_dir``), built from the library parts as
     the example builds it: reused when finished with the same config, resumed when stopped, else trained. Returns its
@@ -79,7 +77,7 @@ def run_or_reuse(config: str | Path, words: list[str], *, resolve: Callable[[str
         >>> run_or_reuse(config, words) == first            # still the same run (the key's base value: false)
         True
     """
-    load = functools.partial(load_run_config, config, **({} if resolve is None else {"resolve": resolve}))
+    load = functools.partial(load_run_config, config, resolve=resolve)
     cfg = load(words)
     out = Path(cfg["run"]["out_dir"])
     finished, stopped = out / "results.json", checkpoint_folder(out) is not None
