@@ -1,5 +1,5 @@
 # python examples/libero_scene.py [word=value ...] [section.key=value ...]
-#   words: preset=paper|small|smoke  scene=scene5|scene6  video=trained|nearest[:<demo dir>]|<checkpoint.pt>
+#   words: preset=paper|small|smoke  scene=scene5|scene6  video=trained|nearest[:<demo dir>]|oracle|<checkpoint.pt>
 #          seed=<int>  out_dir=<folder>  resume=true  eval_only=true  ablation=<name>  device=cpu|cuda
 # Order: this file, then the preset, then the ablation, then the command line. Sections mirror the torchrl_vg components
 # they feed (torchrl_vg.experiment.make_experiment, as configs/metaworld_door_open.yaml).
@@ -21,16 +21,20 @@ env:                      # torchrl_vg.envs.make_libero_envs
   camera: agentview       # LIBERO's front camera
   max_episode_steps: 120  # the paper's episode length (its random-bootstrapping table)
 
-demos:                    # LIBERO's own demonstrations (frames only), for the video model and retrieval
+demos:                    # action-free demos (frames only), for the video model and retrieval
+  source: auto            # auto: hdf5 when hdf5_dir is set, else expert | hdf5 (LIBERO's own demonstrations) |
+                          #   expert (torchrl_vg.data.record_libero_demos: a scripted pick-and-place, from the task's initial states)
   hdf5_dir: null          # the folder of libero_90's <task>_demo.hdf5 files (LIBERO's dataset; nothing is downloaded here)
   n_episodes: 20          # per task: the paper trains its video model on 20 demos per task (160 in all)
+  max_episode_steps: 200  # source=expert: its step limit (it takes 65-130 steps)
   rerender: true          # render the demos again from their recorded states with the env's own renderer (the frames
                           #   the env shows); false: LIBERO's recorded frames (robosuite's renderer), resized
   image_key: agentview_rgb  # the recorded stream read when rerender is false
 
 video:                    # the video model that plans subgoals (torchrl_vg.experiment.make_video_model)
   model: trained          # trained (an AVDC-style model trained on the scene's demos, cached) | nearest[:<demo dir>] (retrieval
-                          #   from the demos: the nearest first frame's demo) | <a checkpoint> (examples/train_video_model.py)
+                          #   from the demos: the nearest first frame's demo) | oracle (LiberoOracle: the scripted expert in a
+                          #   copy of the task, from the episode's exact state) | <a checkpoint> (examples/train_video_model.py)
   kind: video             # what `trained` trains: video (AVDCVideoModel) | susie (SubgoalImageModel: the paper's "Ours w/ SuSIE")
   subgoal_steps: [10, 14] # kind=susie: env steps from a frame to its subgoal
   closed_loop: false      # plan each new subgoal from the current observation (false: the paper's plan per reset)

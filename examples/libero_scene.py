@@ -1,6 +1,8 @@
 """Video-guided exploration on LIBERO: one scene's four tasks, one multi-task policy (Algorithm 1 of Luo & Du, 2025).
 
-    python examples/libero_scene.py demos.hdf5_dir=<libero_90 folder>                     # scene 5, a video model trained on its demos
+    python examples/libero_scene.py                                                       # scene 5, a video model trained on the scripted expert's demos
+    python examples/libero_scene.py video=oracle                                          # the scripted expert's plans (an upper bound)
+    python examples/libero_scene.py demos.hdf5_dir=<libero_90 folder>                     # a video model trained on LIBERO's own demos
     python examples/libero_scene.py scene=scene6 video=nearest demos.hdf5_dir=<folder>     # plans retrieved from the demos
     python examples/libero_scene.py preset=small video=<checkpoint.pt> out_dir=runs/lb5     # a trained video model's checkpoint
     python examples/libero_scene.py out_dir=runs/lb5 eval_only=true                        # score a run's checkpoint again
@@ -9,9 +11,10 @@ Top to bottom, every part a torchrl_vg component built from a section of ``confi
 machinery (``torchrl_vg.experiment.make_experiment``) with LIBERO's envs:
   1. the envs (make_libero_envs): task text -> env factory for each task of the scene, per episode kind; the
      video-guided ones also give the wrist camera's depth to the release's grasp primitive (explore.grasp_primitive);
-  2. the video model: trained on the frames of LIBERO's own demonstrations (20 per task, the paper's), retrieval
-     from them (video=nearest), or a checkpoint. (No oracle: LIBERO's demos start from their own initial states,
-     not from the evaluation's, so replaying one is no plan for the episode at hand.)
+  2. the video model: trained on the frames of 20 demos per task (the paper's count): LIBERO's own demonstrations
+     (demos.hdf5_dir) or, without them, our scripted pick-and-place expert's (record_libero_demos); retrieval from
+     them (video=nearest); the oracle (video=oracle: that expert in a copy of the task, from the episode's exact
+     state); or a checkpoint.
   3. the goal-conditioned chunked diffusion policy (the paper's table), one for the scene's tasks;
   4. one replay buffer for the tasks and the collector on the paper's LIBERO schedule (n_r = 50, n_r' = 2 per task,
      random chunks with orientation means in +-0.01);
@@ -46,18 +49,17 @@ def main(argv: list[str]) -> dict:
     # The config: the YAML, its preset and ablation, then the words (a resumed run: its own config.json), checked.
     cfg = load_run_config(CONFIG, argv, shorthands=WORDS, resolve=resolve_scene)
     run, env, ex, tr, e = cfg["run"], cfg["env"], cfg["explore"], cfg["train"], cfg["eval"]
-    if cfg["video"]["model"] == "oracle":
-        raise ValueError("video=oracle: LIBERO has no oracle here (its demos start elsewhere than the episodes); use trained, nearest or a checkpoint")
     device = resolve_device(run["device"])
     folder = RunFolder.open(cfg)  # one run per out_dir, checked before any long phase
     tasks = scene_tasks(env["task"], env["tasks"])
     log.info("preset %s, ablation %s, video %s, scene %s (%d tasks), grasp primitive %s, device %s -> %s", run["preset"], run["ablation"],
              cfg["video"]["model"], env["task"], len(tasks), "on" if ex["grasp_primitive"] else "off", device, folder.path.resolve())
 
-    # 1. Task text -> env factory, per episode kind (its step limit); the video-guided envs give the grasp primitive its depth.
+    # 1. Task text -> env factory, per episode kind (its step limit); the video-guided envs give the grasp primitive its depth,
+    #    and every env its exact sim state when the oracle plans from it.
     def make_envs(mode: str, max_episode_steps: int) -> dict:
         return make_libero_envs(tasks, image_size=env["image_size"], camera=env["camera"], max_episode_steps=max_episode_steps,
-                                grasp_probe=bool(ex["grasp_primitive"]) and mode == "video")
+                                grasp_probe=bool(ex["grasp_primitive"]) and mode == "video", sim_state=cfg["video"]["model"] == "oracle")
 
     # 2-4. Seeded by run.seed: x.video_model (frozen from here on), x.policy (actor, loss, EMA, env_policy), x.buffer (shared
     #      by the tasks), x.collector (the grasp primitive around the acting policy) and x.trainer (evaluating every task).

@@ -233,6 +233,7 @@ def make_libero_env(
     grasp_probe: bool = False,
     wrist_depth_size: int = 128,
     terminate_on_success: bool = False,
+    sim_state: bool = False,
     seed: int | None = None,
     device: str | torch.device | None = None,
 ):
@@ -255,6 +256,9 @@ def make_libero_env(
             other tasks). A second render per step: give it to the envs of video-guided episodes only.
         wrist_depth_size: the depth image's side (128: the release's; the primitive reads a band of it by fractions).
         terminate_on_success: end the episode at the first success.
+        sim_state: also return the simulator's exact state (LIBERO's flattened state: time, qpos, qvel; float64) as
+            ``"sim_state"``: what :class:`~torchrl_vg.data.LiberoOracle` plans from and
+            :class:`~torchrl_vg.data.LiberoExpertPolicy` acts on.
         seed: seeds which initial state each reset starts from.
 
     Examples:
@@ -266,14 +270,16 @@ def make_libero_env(
     """
     base = LiberoGymEnv(task, suite=suite, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, max_mesh_faces=max_mesh_faces,
                         wrist_depth_size=wrist_depth_size if grasp_probe else None)
-    extra = None
+    extra = {}
     if grasp_probe:
         descent = np.array(GRASP_DESCENT.get(task, (-0.11, -0.10)), dtype=np.float32)
-        extra = {keys.WRIST_DEPTH: base.wrist_depth, keys.EEF_POS: base.eef_pos, keys.GRASP_DESCENT: descent.copy}
+        extra |= {keys.WRIST_DEPTH: base.wrist_depth, keys.EEF_POS: base.eef_pos, keys.GRASP_DESCENT: descent.copy}
+    if sim_state:
+        extra[keys.SIM_STATE] = lambda: np.asarray(base.env.get_sim_state(), dtype=np.float64)
     wrapped = PixelTaskWrapper(
         base, render_pixels=base.render_pixels, task_name=task, task_text=base.task_text,
         success_fn=lambda info: info["success"], terminate_on_success=terminate_on_success, close_fn=base.close,
-        extra_observations=extra,
+        extra_observations=extra or None,
     )
     return to_torchrl(wrapped, device=device, seed=seed)
 

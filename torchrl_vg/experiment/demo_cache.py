@@ -1,8 +1,9 @@
 """A folder of a task's action-free expert demos, recorded there once and read by every later run.
 
 Meta-World's come from its scripted experts; LIBERO's (a config whose ``demos`` section has ``hdf5_dir``) from
-LIBERO's own demonstration files of the scene's tasks, converted once to the same ``.npz`` episodes; the kitchen's
-(``demos.source: kitchen``) from its scripted expert, for each of ``env.tasks``."""
+LIBERO's own demonstration files of the scene's tasks, converted once to the same ``.npz`` episodes, or from our scripted
+pick-and-place expert (``demos.source: expert``, :func:`libero_demo_source`); the kitchen's (``demos.source: kitchen``)
+from its scripted expert, for each of ``env.tasks``."""
 
 from __future__ import annotations
 
@@ -17,6 +18,27 @@ from tqdm.auto import tqdm
 from torchrl_vg.data import load_expert_episodes, record_expert_episodes, record_kitchen_demos, save_expert_episode
 
 logger = logging.getLogger(__name__)
+#: where a LIBERO run's demos come from (``demos.source``)
+LIBERO_DEMO_SOURCES = ("auto", "hdf5", "expert")
+
+
+def libero_demo_source(demos: dict[str, Any]) -> str | None:
+    """Where a LIBERO config's demos come from: ``hdf5`` (LIBERO's files in ``demos.hdf5_dir``) or ``expert``
+    (:func:`~torchrl_vg.data.record_libero_demos`); ``auto`` is ``hdf5`` when ``hdf5_dir`` is set. ``None`` for a config
+    of another benchmark (no ``hdf5_dir`` key).
+
+    Examples:
+        >>> libero_demo_source({"hdf5_dir": None}), libero_demo_source({"hdf5_dir": "lb90", "source": "auto"})
+        ('expert', 'hdf5')
+        >>> libero_demo_source({"source": "kitchen"}) is None
+        True
+    """
+    if "hdf5_dir" not in demos:
+        return None
+    source = demos.get("source", "auto")
+    if source not in LIBERO_DEMO_SOURCES:
+        raise ValueError(f"demos.source={source!r} is unknown for LIBERO; use one of {list(LIBERO_DEMO_SOURCES)}")
+    return ("hdf5" if demos["hdf5_dir"] else "expert") if source == "auto" else source
 
 
 def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
@@ -93,6 +115,8 @@ def libero_demo_episodes(cfg: dict[str, Any], out_dir: str | Path) -> list:
     null) from LIBERO's files ``<demos.hdf5_dir>/<task>_demo.hdf5``, at ``env.image_size``, saved to ``out_dir``
     as ``.npz`` episodes: frames rendered again from the recorded states by the env's renderer
     (``demos.rerender``), else LIBERO's recorded ``demos.image_key`` frames resized. Nothing is downloaded.
+    With ``demos.source: expert`` (or ``auto`` and no ``hdf5_dir``), :func:`~torchrl_vg.data.record_libero_demos`
+    records them instead, seeded by ``run.seed``.
 
     Raises:
         ValueError: ``demos.hdf5_dir`` is not set; FileNotFoundError: a task's file is missing.
@@ -100,20 +124,28 @@ def libero_demo_episodes(cfg: dict[str, Any], out_dir: str | Path) -> list:
     Examples:
         >>> import tempfile
         >>> cfg = {"env": {"task": "LIVING_ROOM_SCENE6", "tasks": [2], "image_size": 16},
-        ...        "demos": {"hdf5_dir": None, "n_episodes": 2, "rerender": False, "image_key": "agentview_rgb"}}
+        ...        "demos": {"source": "hdf5", "hdf5_dir": None, "n_episodes": 2, "rerender": False, "image_key": "agentview_rgb"}}
         >>> try:
         ...     libero_demo_episodes(cfg, tempfile.mkdtemp())
         ... except ValueError as err:
-        ...     print(str(err)[:57])
-        demos.hdf5_dir=None: the trained and nearest video models
+        ...     print(str(err)[:51])
+        demos.hdf5_dir=None: demos.source=hdf5 reads LIBERO
     """
     from torchrl_vg.envs.libero import read_libero_demos, render_libero_demos, scene_tasks
     from torchrl_vg.video.resized import resize_frames
 
     env, d = cfg["env"], cfg["demos"]
+    if libero_demo_source(d) == "expert":
+        from torchrl_vg.data.libero_expert import record_libero_demos
+
+        tasks = scene_tasks(env["task"], env["tasks"])
+        logger.info("recording %d scripted-expert demos of each of %d LIBERO tasks in %s", d["n_episodes"], len(tasks), out_dir)
+        return [ep for task in tasks for ep in record_libero_demos(
+            task, d["n_episodes"], image_size=env["image_size"], camera=env.get("camera", "agentview"), seed=cfg["run"]["seed"],
+            max_episode_steps=d.get("max_episode_steps", 200), out_dir=out_dir).episodes]
     if not d["hdf5_dir"]:
-        raise ValueError(f"demos.hdf5_dir={d['hdf5_dir']}: the trained and nearest video models learn from LIBERO's demonstration files; "
-                         "set demos.hdf5_dir=<the folder of libero_90's <task>_demo.hdf5 files> (LIBERO's dataset, downloaded elsewhere)")
+        raise ValueError(f"demos.hdf5_dir={d['hdf5_dir']}: demos.source=hdf5 reads LIBERO's demonstration files; set demos.hdf5_dir="
+                         "<the folder of libero_90's <task>_demo.hdf5 files> (LIBERO's dataset, downloaded elsewhere), or demos.source=expert")
     folder, out = Path(d["hdf5_dir"]), Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     episodes = []

@@ -27,7 +27,7 @@ import torch
 
 from torchrl_vg.acceleration import resolve_autocast_dtype, resolve_compile
 from torchrl_vg.data.kitchen_expert import KitchenOracle
-from torchrl_vg.experiment.demo_cache import demo_episodes
+from torchrl_vg.experiment.demo_cache import demo_episodes, libero_demo_source
 from torchrl_vg.video import AVDCVideoModel, ConsensusVideoModel, DiffusersVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
 from torchrl_vg.video.resized import ResizedVideoModel, resize_frames
@@ -72,7 +72,13 @@ def trained_video_dir(cfg: dict[str, Any]) -> Path:
                f"{'_first%g' % v['first_frame_prob'] if v['first_frame_prob'] else ''}{'_clip' * (v['text_encoder'] != 'minilm')}")
     at = f"_at{own_size(cfg)}" if own_size(cfg) else ""  # trained at its own size
     kind = "_susie%d-%d" % tuple(_subgoal_steps(v)) if _kind(v) == "susie" else ""  # the video kind's names stay as they were
-    return Path(v["cache_dir"]) / f"{env['task']}{kind}_{v['preset']}{options}_{env['image_size']}px{at}_{v['minutes']}min"
+    return Path(v["cache_dir"]) / f"{_demo_key(cfg)}{kind}_{v['preset']}{options}_{env['image_size']}px{at}_{v['minutes']}min"
+
+
+def _demo_key(cfg: dict[str, Any]) -> str:
+    """The task part of the cache folders' names: ``env.task``, and ``_expert`` after a LIBERO scene whose demos come from
+    the scripted expert (not LIBERO's files), so that the two never share a folder."""
+    return cfg["env"]["task"] + ("_expert" if libero_demo_source(cfg.get("demos", {})) == "expert" else "")
 
 
 def _kind(v: dict[str, Any]) -> str:
@@ -110,7 +116,7 @@ def nearest_demo_dir(cfg: dict[str, Any]) -> Path:
         own = trained_video_dir(cfg) / "demos" if choice == "trained" else Path(choice.removeprefix("avdc:").removeprefix("diffusers:")).parent / "demos"
         if any(own.glob("*.npz")):
             return own
-    return Path(v["cache_dir"]) / f"{env['task']}_demos_{env['image_size']}px"
+    return Path(v["cache_dir"]) / f"{_demo_key(cfg)}_demos_{env['image_size']}px"
 
 
 def make_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
@@ -191,6 +197,10 @@ def _base_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
     choice = str(v["model"])
     if choice == "oracle" and cfg.get("demos", {}).get("source") == "kitchen":  # the kitchen's expert in a copy of its sim
         return KitchenOracle(image_size=env["image_size"], camera=env["camera"])
+    if choice == "oracle" and libero_demo_source(cfg.get("demos", {})) is not None:  # LIBERO's scripted expert in a copy of the task
+        from torchrl_vg.data.libero_expert import LiberoOracle
+
+        return LiberoOracle(image_size=env["image_size"], camera=env["camera"])
     if choice == "oracle":
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
     if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
