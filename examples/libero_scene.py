@@ -30,8 +30,9 @@ import sys
 from pathlib import Path
 
 from torchrl_vg.acceleration import resolve_device
-from torchrl_vg.envs.libero import libero_action_spec, make_libero_envs, resolve_scene, scene_tasks
+from torchrl_vg.envs.libero import libero_action_spec, resolve_scene, scene_tasks
 from torchrl_vg.experiment import SHORTHANDS, RunFolder, load_run_config, make_experiment, score_checkpoint
+from torchrl_vg.experiment.benchmarks import libero_env_factories
 
 log = logging.getLogger("libero_scene")
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "libero_scene.yaml"
@@ -57,9 +58,7 @@ def main(argv: list[str]) -> dict:
 
     # 1. Task text -> env factory, per episode kind (its step limit); the video-guided envs give the grasp primitive its depth,
     #    and every env its exact sim state when the oracle plans from it.
-    def make_envs(mode: str, max_episode_steps: int) -> dict:
-        return make_libero_envs(tasks, image_size=env["image_size"], camera=env["camera"], max_episode_steps=max_episode_steps,
-                                grasp_probe=bool(ex["grasp_primitive"]) and mode == "video", sim_state=cfg["video"]["model"] == "oracle")
+    make_envs = libero_env_factories(cfg)
 
     # 2-4. Seeded by run.seed: x.video_model (frozen from here on), x.policy (actor, loss, EMA, env_policy), x.buffer (shared
     #      by the tasks), x.collector (the grasp primitive around the acting policy) and x.trainer (evaluating every task).

@@ -27,5 +27,7 @@ def test_compare_runs_a_baseline_and_ours_on_a_kitchen_subtask(tmp_path):
     assert settings["run"]["env"] == "kitchen" and settings["env"]["camera"] is None
     with pytest.raises(ValueError, match=r"AVDC's action baseline needs Meta-World's depth and object masks, not env=kitchen"):
         compare.main([*words[:3], "methods=[avdc]", f"out_dir={tmp_path / 'avdc'}"])
+    with pytest.raises(ValueError, match=r"task='open the door' is not one of the paper's LIBERO tasks; use a name or text of"):
+        compare.main(["preset=smoke", "env=libero", 'tasks=["open the door"]', "methods=[bc]", f"out_dir={tmp_path / 'libero'}"])
     with pytest.raises(ValueError, match=r"task='slide cabinets' is not a kitchen subtask"):
         compare.main(["preset=smoke", "env=kitchen", 'tasks=["slide cabinets"]', "methods=[bc]", f"out_dir={tmp_path / 'bad'}"])

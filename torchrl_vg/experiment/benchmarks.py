@@ -1,4 +1,4 @@
-"""The env families a sweep runs every method on (``examples/compare.py env=...``): Meta-World and the kitchen.
+"""The env families a sweep runs every method on (``examples/compare.py env=...``): Meta-World, the kitchen and LIBERO.
 
 A :class:`Benchmark` is what a comparison needs of an env family, in one place: one task's env (the oracle's sim
 state when asked), expert demos with actions (the baselines' data), the oracle, the config of our method's example
@@ -7,7 +7,8 @@ and the words that run it on one task, its envs per episode kind and its action 
     compare.py env=kitchen tasks=[slide cabinet]  ->  BENCHMARKS["kitchen"]  ->  make_env / record_demos / oracle
                                                                               ->  ours: run_or_reuse(config, words, **ours_kwargs)
 
-LIBERO is not here: its demos are the user's hdf5 files and it has no oracle (``examples/libero_scene.py``).
+LIBERO's demos and oracle are its scripted expert's (:mod:`torchrl_vg.data.libero_expert`); ours runs through
+``examples/libero_scene.py``'s config on the one task.
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ from torchrl.envs import EnvBase
 
 from torchrl_vg.data import record_expert_episodes
 from torchrl_vg.data.kitchen_expert import KitchenOracle, record_kitchen_demos
+from torchrl_vg.data.libero_expert import LiberoOracle, record_libero_demos
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.envs.kitchen import KITCHEN_TASK_TEXTS, kitchen_action_spec, kitchen_scene, make_kitchen_env, make_kitchen_envs
+from torchrl_vg.envs.libero import PAPER_TASKS, libero_action_spec, make_libero_env, make_libero_envs, resolve_scene, scene_tasks, task_text
 from torchrl_vg.envs.metaworld import resolve_task
 from torchrl_vg.video import OracleVideoModel
 
@@ -54,6 +57,8 @@ class Benchmark:
         ('slide cabinet', ['env.tasks=["slide cabinet"]'], False)
         >>> BENCHMARKS["metaworld"].ours_words(BENCHMARKS["metaworld"].resolve_task("door-open"))
         ['task=door-open-v3']
+        >>> BENCHMARKS["libero"].ours_words(BENCHMARKS["libero"].resolve_task("put the red mug on the plate"))
+        ['env.task=LIVING_ROOM_SCENE6', 'env.tasks=[LIVING_ROOM_SCENE6_put_the_red_mug_on_the_plate]']
     """
 
     name: str
@@ -113,6 +118,48 @@ def _kitchen_demos(task: str, n: int, *, image_size, camera, seed: int, max_epis
                                 out_dir=out_dir)
 
 
+def _libero_task(task: str) -> str:
+    """A paper LIBERO task's name from its name or its text."""
+    by_text = {task_text(t): t for t in PAPER_TASKS}
+    if task in PAPER_TASKS or task in by_text:
+        return by_text.get(task, task)
+    raise ValueError(f"task={task!r} is not one of the paper's LIBERO tasks; use a name or text of {sorted(by_text)}")
+
+
+def _libero_scene_of(task: str) -> str:
+    return next(scene for scene in ("LIVING_ROOM_SCENE5", "LIVING_ROOM_SCENE6") if task.startswith(scene + "_"))
+
+
+def libero_env_factories(cfg: dict[str, Any]):
+    """The LIBERO example's envs: the scene's tasks (``env.task``, ``env.tasks``), a factory per episode kind; the
+    video-guided ones give the grasp primitive its depth (``explore.grasp_primitive``) and every env its exact sim state
+    when the oracle plans from it.
+
+    Examples:
+        >>> cfg = {"env": {"task": "LIVING_ROOM_SCENE6", "tasks": [2], "image_size": 16, "camera": "agentview"},
+        ...        "explore": {"grasp_primitive": True}, "video": {"model": "oracle"}}
+        >>> list(libero_env_factories(cfg)("video", 120))  # builds nothing yet
+        ['put the red mug on the plate']
+    """
+    env, grasp, oracle = cfg["env"], bool(cfg["explore"]["grasp_primitive"]), cfg["video"]["model"] == "oracle"
+    tasks = scene_tasks(env["task"], env["tasks"])
+
+    def make_envs(mode: str, max_episode_steps: int) -> dict:
+        return make_libero_envs(tasks, image_size=env["image_size"], camera=env["camera"], max_episode_steps=max_episode_steps,
+                                grasp_probe=grasp and mode == "video", sim_state=oracle)
+
+    return make_envs
+
+
+def _libero_env(task: str, *, image_size, camera, max_episode_steps: int, sim_state: bool) -> EnvBase:
+    return make_libero_env(task, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, sim_state=sim_state)
+
+
+def _libero_demos(task: str, n: int, *, image_size, camera, seed: int, max_episode_steps: int, out_dir):
+    return record_libero_demos(task, n, image_size=image_size, camera=camera, seed=seed, keep_actions=True, max_episode_steps=max_episode_steps,
+                               out_dir=out_dir)
+
+
 BENCHMARKS: dict[str, Benchmark] = {
     "metaworld": Benchmark(
         "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, OracleVideoModel, CONFIGS / "metaworld_door_open.yaml",
@@ -122,6 +169,11 @@ BENCHMARKS: dict[str, Benchmark] = {
         "kitchen", None, _kitchen_task, _kitchen_env, _kitchen_demos, KitchenOracle, CONFIGS / "kitchen.yaml",
         lambda task: [f'env.tasks=["{task}"]'],
         {"resolve": kitchen_scene, "env_factories": kitchen_env_factories, "action_spec": kitchen_action_spec()}, avdc=False,
+    ),
+    "libero": Benchmark(
+        "libero", "agentview", _libero_task, _libero_env, _libero_demos, LiberoOracle, CONFIGS / "libero_scene.yaml",
+        lambda task: [f"env.task={_libero_scene_of(task)}", f"env.tasks=[{task}]"],
+        {"resolve": resolve_scene, "env_factories": libero_env_factories, "action_spec": libero_action_spec()}, avdc=False,
     ),
 }
 
@@ -135,9 +187,9 @@ def benchmark(name: str) -> Benchmark:
         >>> benchmark("calvin")
         Traceback (most recent call last):
         ...
-        ValueError: env='calvin' is unknown; use one of ['kitchen', 'metaworld'] (LIBERO: examples/libero_scene.py)
+        ValueError: env='calvin' is unknown; use one of ['kitchen', 'libero', 'metaworld']
     """
     if name not in BENCHMARKS:
-        raise ValueError(f"env={name!r} is unknown; use one of {sorted(BENCHMARKS)} (LIBERO: examples/libero_scene.py)")
+        raise ValueError(f"env={name!r} is unknown; use one of {sorted(BENCHMARKS)}")
     return BENCHMARKS[name]
 
