@@ -83,6 +83,9 @@ explore:                  # torchrl_vg.collectors.VideoGuidedCollector; counts a
   video_episode_steps: 336      # the whole 7-frame plan at 48 steps a frame
   grasp_primitive: true   # the release's grasp primitive in video-guided episodes (torchrl_vg.exploration.GraspPrimitive: the wrist
                           #   camera's depth says an object is under a low gripper -> descend, close); the ablation no_grasp: off
+  grasp_probe: calibrated # when it fires (torchrl_vg.exploration.grasp_primitive.PROBES): calibrated (on our renders: fires over
+                          #   the object 32 / 32, lifts it 28 / 32; bench/grasp_probe.py) | release (its band and heights as read:
+                          #   0 / 32 here, its band sees the table beyond the fingers)
   num_workers: auto
   ray: false
   ray_address: null

@@ -7,6 +7,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from torchrl_vg import keys
 from torchrl_vg.exploration import GraspPrimitive
+from torchrl_vg.exploration.grasp_primitive import PROBES
 
 
 class Recorder(TensorDictModuleBase):
@@ -85,6 +86,17 @@ def test_the_env_gives_the_descent_range_and_the_band_is_read_where_the_release_
     assert not grasp.probe(elsewhere[keys.WRIST_DEPTH], elsewhere[keys.EEF_POS]).any()
 
 
+def test_the_calibrated_probe_reads_its_band_and_the_depth_instead_of_the_height():
+    calibrated = GraspPrimitive(Recorder(), **PROBES["calibrated"])
+    td = observation(1, depth=0.20, z=0.60)  # a gripper above the release's 0.56 m (the tall red mug's grasp point is)
+    td[keys.WRIST_DEPTH][0, 72:96, 45:83] = 0.17  # rows 56-75 %: a surface 0.43 below the grip site, within reach
+    assert calibrated.probe(td[keys.WRIST_DEPTH], td[keys.EEF_POS]).item()
+    assert not GraspPrimitive(Recorder(), **PROBES["release"]).probe(td[keys.WRIST_DEPTH], td[keys.EEF_POS]).item()
+    far = observation(1, depth=0.20, z=0.60)
+    far[keys.WRIST_DEPTH][0, 72:96, 45:83] = 0.19  # the same object seen farther than the descent reaches
+    assert not calibrated.probe(far[keys.WRIST_DEPTH], far[keys.EEF_POS]).item()
+
+
 def test_missing_probe_and_bad_arguments_are_named():
     td = observation(1, depth=0.2, z=0.5).exclude(keys.WRIST_DEPTH)
     with pytest.raises(KeyError, match="grasp_probe=True"):
@@ -99,9 +111,8 @@ def test_missing_probe_and_bad_arguments_are_named():
 @pytest.mark.skipif(importlib.util.find_spec("libero") is None, reason="LIBERO is not installed")
 def test_on_a_real_libero_env_the_probe_reads_the_table_and_a_grasp_descends_and_closes_the_gripper():
     """The env gives what the primitive reads; high above the table nothing fires; a grasp (its state set as the probe
-    sets it) descends and closes the fingers on a real LIBERO scene, from
-    the start pose (free space below). (Whether the release's band and 0.36 m gap see the mug in our renders is not
-    asserted: seen here, they do only from a few poses just above it.)"""
+    sets it) descends and closes the fingers on a real LIBERO scene, from the start pose (free space below); just above
+    the mug's rim the calibrated probe fires and the release's does not (its band sees the table beyond the fingers)."""
     from torchrl_vg.envs.libero import PAPER_TASKS, make_libero_env
 
     env = make_libero_env(PAPER_TASKS[0], image_size=32, max_episode_steps=400, grasp_probe=True, seed=0)
@@ -123,5 +134,23 @@ def test_on_a_real_libero_env_the_probe_reads_the_table_and_a_grasp_descends_and
         assert float(td[keys.EEF_POS][2]) < z0 - 0.01  # seen: ~2 cm down (OSC lags the 16 x 5 mm asked for)
         assert sum(abs(sim.data.get_joint_qpos(j)) for j in fingers) < 0.8 * opened  # the fingers closed
         assert td[keys.GRASP_STATE][0] == 24  # the scripted part done: the policy acts again, the gripper closed
+        # over the mug, 5 mm above the scripted expert's grasp point (its rim): the calibrated probe fires, the release's not
+        from torchrl_vg.data import LiberoExpertPolicy
+        from torchrl_vg.envs.pixel_env import find_pixel_wrapper
+
+        base = find_pixel_wrapper(env).unwrapped
+        td = env.reset()
+        expert = LiberoExpertPolicy(PAPER_TASKS[0], env=base)
+        expert.act(0, base.env.get_sim_state(), True)
+        grasp_point = expert._rows[0]["grasp"]
+        for target in (grasp_point + [0.0, 0.0, 0.10], grasp_point + [0.0, 0.0, 0.005]):  # above it first, then down
+            for _ in range(100):
+                error = target - base.eef_pos()
+                if abs(error).max() < 0.004:
+                    break
+                base.step(list(map(float, (20 * error).clip(-1, 1))) + [0.0, 0.0, 0.0, -1.0])
+        depth, eef = torch.from_numpy(base.wrist_depth())[None], torch.from_numpy(base.eef_pos())[None]
+        assert GraspPrimitive(Recorder(), **PROBES["calibrated"]).probe(depth, eef).item()
+        assert not GraspPrimitive(Recorder(), **PROBES["release"]).probe(depth, eef).item()
     finally:
         env.close()

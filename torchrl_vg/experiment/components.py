@@ -39,6 +39,7 @@ from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.envs.metaworld import TASK_TEXTS
 from torchrl_vg.evaluation import EvaluationWorkers, evaluate_tasks
 from torchrl_vg.exploration import GraspPrimitive
+from torchrl_vg.exploration.grasp_primitive import PROBES
 from torchrl_vg.experiment.policy import Policy, make_policy
 from torchrl_vg.experiment.demo_cache import demo_episodes
 from torchrl_vg.experiment.video_models import make_video_model, trained_video_dir
@@ -187,8 +188,14 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu", *, 
     collector_class, on_ray = VideoGuidedCollector, {"num_workers": ex["num_workers"]}
     if ex["ray"]:
         collector_class, on_ray = RayVideoGuidedCollector, {"num_workers": ex["ray_workers"], "address": ex["ray_address"]}
-    # the release's grasp primitive in video-guided episodes (LIBERO: its envs then give the wrist camera's depth)
-    acting = GraspPrimitive(policy.env_policy, check_every=p["n_action_steps"]) if ex.get("grasp_primitive") else policy.env_policy
+    # the release's grasp primitive in video-guided episodes (LIBERO: its envs then give the wrist camera's depth), with the
+    # probe explore.grasp_probe names (configs written before it: the release's)
+    acting = policy.env_policy
+    if ex.get("grasp_primitive"):
+        probe = ex.get("grasp_probe", "release")
+        if probe not in PROBES:
+            raise ValueError(f"explore.grasp_probe={probe!r} is unknown; use one of {sorted(PROBES)}")
+        acting = GraspPrimitive(policy.env_policy, check_every=p["n_action_steps"], **PROBES[probe])
     collector = collector_class(
         envs["random"], video_model, acting, buffer, make_video_envs=envs["video"], **on_ray,
         episode_steps=env["max_episode_steps"], video_episode_steps=ex["video_episode_steps"],

@@ -34,6 +34,18 @@ from torchrl_vg import keys
 
 #: the probe band of the upright wrist depth image: (row start, row end), (column start, column end) as fractions
 RELEASE_BAND = ((0.18, 0.25), (0.35, 0.65))
+#: the band where our renders show the object under the open fingers (measured with LIBERO's scripted expert at its grasp
+#: points: bench/grasp_probe.py); the release's rows see only the table beyond it
+CALIBRATED_BAND = ((0.56, 0.75), (0.35, 0.65))
+#: the probes (``explore.grasp_probe``): the release's rule as read, and ours calibrated on our renders: something at least
+#: 2 cm above the table seen in the band (z_gap) and within reach of the descent (max_depth, the band's mean depth),
+#: instead of the release's absolute height (the tall red mug's grasp point is above its 0.56 m). bench/grasp_probe.py,
+#: slow descents over the object / the bare table: release 0 / 20 fires (0 lifts), 1 / 20 false; calibrated 20 / 20,
+#: 17 / 20 lifts, 0 / 20 false on the 5 tasks x 4 states it was set on; 12 / 12, 11 / 12, 1 / 12 on 3 other tasks x 4 other states
+PROBES = {
+    "release": {"band": RELEASE_BAND, "z_gap": 0.36, "max_height": 0.56, "max_depth": None},
+    "calibrated": {"band": CALIBRATED_BAND, "z_gap": 0.355, "max_height": None, "max_depth": 0.178},
+}
 
 
 class GraspPrimitive(TensorDictModuleBase):
@@ -44,7 +56,9 @@ class GraspPrimitive(TensorDictModuleBase):
 
     Keyword Args:
         z_gap: fire when ``|eef z - mean band depth|`` exceeds it (metres; the release's 0.36).
-        max_height: ... and the end effector is below this world height (the release's 0.56).
+        max_height: ... and the end effector is below this world height (the release's 0.56; ``None``: any).
+        max_depth: ... and the band's mean depth is below this (metres; ``None``, the release's: any). :data:`PROBES`
+            holds the release's rule and ours calibrated on our renders.
         band: the probe band of the upright depth image, fractions ``((row0, row1), (col0, col1))``.
         check_every: policy steps between probes (the policy's executed chunk: 8).
         down_steps, close_steps: the grasp's scripted steps: descend, then close (16 and 8).
@@ -77,7 +91,8 @@ class GraspPrimitive(TensorDictModuleBase):
         policy: TensorDictModuleBase,
         *,
         z_gap: float = 0.36,
-        max_height: float = 0.56,
+        max_height: float | None = 0.56,
+        max_depth: float | None = None,
         band: Sequence[Sequence[float]] = RELEASE_BAND,
         check_every: int = 8,
         down_steps: int = 16,
@@ -96,7 +111,9 @@ class GraspPrimitive(TensorDictModuleBase):
         if len(descent) != 2 or descent[0] > descent[1]:
             raise ValueError(f"descent={descent!r} must be a range (low, high) with low <= high")
         self.policy = policy
-        self.z_gap, self.max_height, self.band = float(z_gap), float(max_height), ((r0, r1), (c0, c1))
+        self.z_gap, self.band = float(z_gap), ((r0, r1), (c0, c1))
+        self.max_height = None if max_height is None else float(max_height)
+        self.max_depth = None if max_depth is None else float(max_depth)
         self.check_every, self.down_steps, self.close_steps = check_every, down_steps, close_steps
         self.descent, self.force, self.gripper_dim = (float(descent[0]), float(descent[1])), float(force), gripper_dim
         #: grasps fired since this wrapper was built (all envs, all episodes)
@@ -121,7 +138,12 @@ class GraspPrimitive(TensorDictModuleBase):
         rows, cols = slice(round(h * r0), max(round(h * r1), round(h * r0) + 1)), slice(round(w * c0), max(round(w * c1), round(w * c0) + 1))
         mean = depth[:, rows, cols].mean((-1, -2))
         z = eef_pos[:, 2]
-        return ((z - mean).abs() > self.z_gap) & (z < self.max_height)
+        fire = (z - mean).abs() > self.z_gap
+        if self.max_height is not None:
+            fire = fire & (z < self.max_height)
+        if self.max_depth is not None:
+            fire = fire & (mean < self.max_depth)
+        return fire
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         batch, n = tensordict.batch_size, max(1, tensordict.batch_size.numel())
