@@ -149,7 +149,7 @@ presets:
     train.ckpt_every: 2500
     eval.num_workers: 1
     explore.num_workers: 1
-  smoke:                  # the test suite: one task, every phase once (the test gives demos.hdf5_dir)
+  smoke:                  # the test suite: one task, every phase once (its tests give video=oracle)
     env.tasks: [0]
     env.image_size: 32
     env.max_episode_steps: 8
