@@ -25,7 +25,7 @@ _REAL_ENV_CALLS = (
     "OracleVideoModel(",
     "ScriptedExpertPolicy(",
 )
-_LIBERO_CALLS = ("make_libero_env(", "libero_task_names(")
+_LIBERO_CALLS = ("make_libero_env(", "libero_task_names(", "record_libero_demos(")
 
 
 def pytest_collection_modifyitems(items):

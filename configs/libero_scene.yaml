@@ -26,7 +26,8 @@ demos:                    # action-free demos (frames only), for the video model
                           #   expert (torchrl_vg.data.record_libero_demos: a scripted pick-and-place, from the task's initial states)
   hdf5_dir: null          # the folder of libero_90's <task>_demo.hdf5 files (LIBERO's dataset; nothing is downloaded here)
   n_episodes: 20          # per task: the paper trains its video model on 20 demos per task (160 in all)
-  max_episode_steps: 200  # source=expert: its step limit (it takes 65-130 steps)
+  max_episode_steps: 200  # source=expert: its step limit (it takes 60-99 steps; from the tasks' 50 fixed initial states,
+                          #   which the evaluation draws from too, as LIBERO's own protocol does)
   rerender: true          # render the demos again from their recorded states with the env's own renderer (the frames
                           #   the env shows); false: LIBERO's recorded frames (robosuite's renderer), resized
   image_key: agentview_rgb  # the recorded stream read when rerender is false
@@ -83,9 +84,9 @@ explore:                  # torchrl_vg.collectors.VideoGuidedCollector; counts a
   video_episode_steps: 336      # the whole 7-frame plan at 48 steps a frame
   grasp_primitive: true   # the release's grasp primitive in video-guided episodes (torchrl_vg.exploration.GraspPrimitive: the wrist
                           #   camera's depth says an object is under a low gripper -> descend, close); the ablation no_grasp: off
-  grasp_probe: calibrated # when it fires (torchrl_vg.exploration.grasp_primitive.PROBES): calibrated (on our renders: fires over
-                          #   the object 32 / 32, lifts it 28 / 32; bench/grasp_probe.py) | release (its band and heights as read:
-                          #   0 / 32 here, its band sees the table beyond the fingers)
+  grasp_probe: release    # when it fires (torchrl_vg.exploration.grasp_primitive.PROBES): release (its band and heights as read:
+                          #   fires over the object 0 / 32 here, its band sees the table beyond the fingers) | calibrated (on our
+                          #   renders: fires 32 / 32, lifts it 28 / 32; bench/grasp_probe.py; the presets' choice)
   num_workers: auto
   ray: false
   ray_address: null
@@ -126,6 +127,7 @@ log:
 presets:
   paper:                  # the paper's hyperparameters (a GPU; the paper: ~36 h for 200k steps)
     train.compile: auto
+    explore.grasp_probe: calibrated
   small:                  # CPU, 2 cores; LIBERO steps+renders at ~20 frames/s on an idle core
     env.image_size: 64
     policy.preset: small
@@ -136,6 +138,7 @@ presets:
     video.lr: 0.001
     video.residual: true
     video.prediction_type: sample
+    explore.grasp_probe: calibrated
     explore.n_random_init: 20       # 4 tasks x 20 x 120 steps: ~8 min on an idle core
     explore.n_random_extra: 1
     explore.random_every: 250
@@ -156,6 +159,7 @@ presets:
     demos.n_episodes: 1
     demos.rerender: false
     video.model: nearest
+    explore.grasp_probe: calibrated
     policy.preset: small
     policy.horizon: 4
     policy.n_action_steps: 2

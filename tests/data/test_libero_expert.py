@@ -14,10 +14,10 @@ from torchrl_vg.envs.pixel_env import find_pixel_wrapper
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(importlib.util.find_spec("libero") is None, reason="LIBERO is not installed")]
 
 
-@pytest.mark.parametrize("task", [PAPER_TASKS[0], PAPER_TASKS[5]], ids=["mug-on-plate", "pudding-beside-plate"])
-def test_expert_succeeds_from_the_tasks_initial_states(task):
-    """A mug by its rim onto a plate, the pudding box onto a region of the table: every attempt succeeds (the figure over
-    all 8 tasks, 10 attempts each, is in the closing note of the commit that added the expert)."""
+def test_expert_succeeds_from_the_tasks_initial_states():
+    """The pudding box onto a region of the table: every attempt succeeds (a mug by its rim onto a plate: the oracle's
+    test below and record_libero_demos' example; all 8 tasks, 10 attempts each: docs/results.md)."""
+    task = PAPER_TASKS[5]
     demos = record_libero_demos(task, 3, image_size=16, seed=3, progress=False)
     assert len(demos) == 3 and demos.n_failed == 0
     assert all(40 < ep.frames.shape[0] < 150 for ep in demos)  # the whole pick and place, well inside the 200-step limit

@@ -118,7 +118,7 @@ class LiberoExpertPolicy(TensorDictModuleBase):
 
     def _kinematics(self, state: np.ndarray) -> None:
         nq, nv = self.model.nq, self.model.nv
-        if state.shape[0] < 1 + nq + nv:
+        if state.shape[0] != 1 + nq + nv:
             raise ValueError(f"the LIBERO expert reads the {1 + nq + nv}-D flattened sim state (time, qpos, qvel), got "
                              f"{state.shape[0]}-D: make the env with make_libero_env(..., sim_state=True)")
         self._data.qpos[:] = state[1:1 + nq]

@@ -173,6 +173,8 @@ class LiberoGymEnv(gym.Env):
         if self.renderer is None:
             raise RuntimeError(f"LIBERO env {self.task_name!r} is closed; make a new one with make_libero_env")
         self._reset_simulation()
+        for robot in self.env.env.robots:  # the gripper's command integrates over steps (robosuite's PandaGripper) and, with
+            robot.gripper.current_action[:] = 0.0  # one simulator kept across resets, would carry the last episode's over
         state = self.init_states[int(self.np_random.integers(len(self.init_states)))]
         self.env.set_init_state(state)
         for _ in range(5):  # let objects settle, as LIBERO's evaluation does (zero actions)
