@@ -5,8 +5,9 @@ For each task and initial state, the gripper (open) is driven over the task's ob
 point (:class:`~torchrl_vg.data.LiberoExpertPolicy`), 10 cm above it, and lowered slowly (z action -0.3) to the grasp
 height; the probe (:meth:`~torchrl_vg.exploration.GraspPrimitive.probe`) is read at every step. Where it fires, the
 primitive's own scripted grasp runs (16 steps down at the task's descent, 8 closing), then the arm lifts 8 cm: a
-*lift* is the object 4 cm or more above where it stood. The same descent over a bare patch of the table (the
-object's grasp point moved 20 cm along y, away from the other objects when possible) counts false fires. Every probe of
+*lift* is the object 4 cm or more above where it stood. The same descent 20 cm along y from the grasp point, towards the
+middle of the table, counts false fires (mostly bare table; now and then another object). Each env reset is seeded by
+the state's number and draws one of the task's 50 fixed initial states. Every probe of
 :data:`~torchrl_vg.exploration.grasp_primitive.PROBES` is measured on the same episodes.
 
     python bench/grasp_probe.py                       # scene 5's and 6's mug and pudding tasks, 4 initial states each
@@ -26,27 +27,26 @@ torchrl_vg.setup_headless()
 
 
 def drive(env, target, grip: float, steps: int, tol: float = 0.004) -> None:
+    from torchrl_vg.data.libero_expert import move_towards
+
     for _ in range(steps):
-        err = target - env.eef_pos()
-        if np.linalg.norm(err) < tol:
+        if np.linalg.norm(target - env.eef_pos()) < tol:
             return
-        action = np.zeros(7)
-        action[:3] = np.clip(20 * err, -1, 1)
-        action[6] = grip
-        env.step(action)
+        env.step(move_towards(target, env.eef_pos(), grip))
 
 
 def trial(env, expert, probe, over_object: bool, state: int) -> tuple[bool, bool]:
     """(fired, lifted) of one slow descent with ``probe``."""
+    from torchrl_vg.envs.libero import grasp_descent
+
     env.reset(seed=state)
-    expert.act(0, env.env.get_sim_state(), True)
-    point = expert._rows[0]["grasp"].copy()
-    if not over_object:
+    point = expert.grasp_point(env.env.get_sim_state())
+    if not over_object:  # 20 cm along y, towards the middle of the table
         point[1] += 0.2 if point[1] < 0 else -0.2
     body = expert._object
     start = env.env.sim.data.body_xpos[body][2]
     drive(env, point + [0, 0, 0.10], -1.0, 100)
-    descent = np.mean(grasp_descent(env))
+    descent = np.mean(grasp_descent(env.task_name))
     for _ in range(60):
         fired = bool(probe.probe(torch.from_numpy(env.wrist_depth())[None], torch.from_numpy(env.eef_pos())[None])[0])
         if fired:
@@ -62,12 +62,6 @@ def trial(env, expert, probe, over_object: bool, state: int) -> tuple[bool, bool
     return False, False
 
 
-def grasp_descent(env):
-    from torchrl_vg.envs.libero import GRASP_DESCENT
-
-    return GRASP_DESCENT.get(env.task_name, (-0.11, -0.10))
-
-
 def main() -> None:
     from tensordict.nn import TensorDictModule
 
@@ -79,7 +73,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--tasks", type=int, nargs="+", default=[0, 2, 3, 4, 6], help="indices of PAPER_TASKS")
     parser.add_argument("--states", type=int, default=4, help="initial states per task")
-    parser.add_argument("--first-state", type=int, default=0, help="the first initial state (seed of the env's reset)")
+    parser.add_argument("--first-state", type=int, default=0, help="the first reset's seed (each seed draws one of the task's fixed states)")
     args = parser.parse_args()
     still = TensorDictModule(torch.nn.Identity(), in_keys=["pixels"], out_keys=["action"])
     probes = {name: GraspPrimitive(still, **kwargs) for name, kwargs in PROBES.items()}

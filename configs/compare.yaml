@@ -21,10 +21,10 @@ run:
 
 env:
   image_size: 64
-  camera: auto             # auto: the env family's own (Meta-World: corner; the kitchen: its free camera)
+  camera: auto             # auto: the env family's own (Meta-World: corner; the kitchen: its free camera; LIBERO: agentview)
   max_episode_steps: 120   # ours' random exploration episodes (the baselines learn from demos)
 
-demos:                     # the expert's demos with their actions (record_expert_episodes / record_kitchen_demos): the baselines' data
+demos:                     # the expert's demos with their actions (record_expert_episodes / _kitchen_ / _libero_demos): the baselines' data
   n_episodes: 20           # 15-20 per task in the paper
   max_episode_steps: 200
 

@@ -52,7 +52,7 @@ video:                    # the video model that plans subgoals (torchrl_vg.expe
   num_inference_steps: 10 # DDIM steps per plan
   precision: auto
   compile: auto
-  cache_dir: runs/video_models   # trained video models and converted demos (<scene>_demos_<size>px) are kept here
+  cache_dir: runs/video_models   # trained video models and the demos (<scene>_demos_<size>px; the expert's: <scene>_expert_...) are kept here
   edit: null
   consensus: 1            # K > 1: the medoid of K sampled plans (ConsensusVideoModel); 1: the paper's one plan
   refine_every: 0
@@ -83,7 +83,7 @@ explore:                  # torchrl_vg.collectors.VideoGuidedCollector; counts a
   steps_per_subgoal: [32, 48]   # 4-6 policy calls of 8 actions per plan frame (the release's)
   video_episode_steps: 336      # the whole 7-frame plan at 48 steps a frame
   grasp_primitive: true   # the release's grasp primitive in video-guided episodes (torchrl_vg.exploration.GraspPrimitive: the wrist
-                          #   camera's depth says an object is under a low gripper -> descend, close); the ablation no_grasp: off
+                          #   camera's depth says an object is under the gripper, within reach -> descend, close); no_grasp: off
   grasp_probe: release    # when it fires (torchrl_vg.exploration.grasp_primitive.PROBES): release (its band and heights as read:
                           #   fires over the object 0 / 32 here, its band sees the table beyond the fingers) | calibrated (on our
                           #   renders: fires 32 / 32, lifts it 28 / 32; bench/grasp_probe.py; the presets' choice)

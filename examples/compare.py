@@ -5,14 +5,15 @@
     python examples/compare.py ours.results={door-open-v3: runs/learning/door_open_oracle/results.json}
     python examples/compare.py methods=[avdc]                    # AVDC's action baseline alone (nothing to train)
     python examples/compare.py env=kitchen tasks=["slide cabinet"] methods=[bc,dp_gcbc,ours] out_dir=runs/cmp_kitchen
+    python examples/compare.py env=libero tasks=["put the red mug on the plate"] methods=[bc,ours] out_dir=runs/cmp_libero
 
 For every task: expert demos with actions (the same the video model sees, 20 per task) feed BC,
 GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; ours explores without any
 action label (the main example's run, examples/metaworld_door_open.py, from torchrl_vg.experiment); AVDC
 trains nothing: it reads actions off the video model's plans through dense flow and the simulator's
-depth (torchrl_vg.baselines.AVDCPolicy, the avdc section; Meta-World only). ``env=kitchen`` runs the same on the
-kitchen's subtasks (torchrl_vg.experiment.benchmarks: its expert's demos, its oracle, ours through
-examples/kitchen.py's config). Every method is evaluated by
+depth (torchrl_vg.baselines.AVDCPolicy, the avdc section; Meta-World only). ``env=kitchen`` and ``env=libero`` run the
+same on the kitchen's subtasks and the paper's LIBERO tasks (torchrl_vg.experiment.benchmarks: their scripted experts'
+demos, their oracles, ours through examples/kitchen.py's or examples/libero_scene.py's config). Every method is evaluated by
 torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
 comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
 holds an evaluation with the same settings (a call that was stopped, or the same call with more

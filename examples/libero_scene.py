@@ -10,7 +10,8 @@
 Top to bottom, every part a torchrl_vg component built from a section of ``configs/libero_scene.yaml``, the main example's
 machinery (``torchrl_vg.experiment.make_experiment``) with LIBERO's envs:
   1. the envs (make_libero_envs): task text -> env factory for each task of the scene, per episode kind; the
-     video-guided ones also give the wrist camera's depth to the release's grasp primitive (explore.grasp_primitive);
+     video-guided ones also give the wrist camera's depth to the release's grasp primitive (explore.grasp_primitive,
+     with the probe explore.grasp_probe: calibrated on our renders in the presets);
   2. the video model: trained on the frames of 20 demos per task (the paper's count): LIBERO's own demonstrations
      (demos.hdf5_dir) or, without them, our scripted pick-and-place expert's (record_libero_demos); retrieval from
      them (video=nearest); the oracle (video=oracle: that expert in a copy of the task, from the episode's exact

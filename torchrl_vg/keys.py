@@ -45,7 +45,8 @@ FROM_RANDOM_POOL = "from_random_pool"
 #: Per-env state of the chunked random policy (kept in the tensordict, restarted on ``is_init``).
 RANDOM_CHUNK_MEAN = "random_chunk_mean"
 RANDOM_CHUNK_STEP = "random_chunk_step"
-#: Meta-World's simulator state (layout, qpos, qvel, mocap), float64, for the oracle video model.
+#: The simulator's exact state, float64, that an oracle video model plans from (Meta-World: layout, qpos, qvel, mocap; the
+#: kitchen: qpos, qvel; LIBERO: its flattened time, qpos, qvel).
 SIM_STATE = "sim_state"
 #: Index of the current subgoal frame in the plan, steps spent on it, and steps it is given.
 SUBGOAL_INDEX = "subgoal_index"

@@ -71,3 +71,12 @@ def test_demo_sources_are_checked_with_the_fix(tmp_path):
         example.main(["preset=smoke", "demos.source=hdf5", f"out_dir={tmp_path / 'b'}", f"video.cache_dir={tmp_path / 'cache'}"])
     with pytest.raises(ValueError, match=r"demos.source='libero' is unknown for LIBERO; use one of \['auto', 'hdf5', 'expert'\]"):
         example.main(["preset=smoke", "demos.source=libero", f"out_dir={tmp_path / 'c'}", f"video.cache_dir={tmp_path / 'cache'}"])
+    with pytest.raises(ValueError, match=r"demos.source=expert records the scripted expert's demos but demos.hdf5_dir=lb90 is set"):
+        example.main(["preset=smoke", "demos.source=expert", "demos.hdf5_dir=lb90", f"out_dir={tmp_path / 'd'}"])
+    # without LIBERO's files the scripted expert's demos are used, in a folder of their own (never mixed with converted ones)
+    from torchrl_vg.experiment import load_run_config, nearest_demo_dir, trained_video_dir
+
+    load = lambda *words: load_run_config(example.CONFIG, ["preset=smoke", *words], shorthands=example.WORDS, resolve=example.resolve_scene)
+    assert nearest_demo_dir(load()).name == "LIVING_ROOM_SCENE5_expert_demos_32px"
+    assert nearest_demo_dir(load("demos.hdf5_dir=lb90")).name == "LIVING_ROOM_SCENE5_demos_32px"
+    assert trained_video_dir(load("video=trained")).name.startswith("LIVING_ROOM_SCENE5_expert_")

@@ -89,7 +89,7 @@ def test_the_env_gives_the_descent_range_and_the_band_is_read_where_the_release_
 def test_the_calibrated_probe_reads_its_band_and_the_depth_instead_of_the_height():
     calibrated = GraspPrimitive(Recorder(), **PROBES["calibrated"])
     td = observation(1, depth=0.20, z=0.60)  # a gripper above the release's 0.56 m (the tall red mug's grasp point is)
-    td[keys.WRIST_DEPTH][0, 72:96, 45:83] = 0.17  # rows 56-75 %: a surface 0.43 below the grip site, within reach
+    td[keys.WRIST_DEPTH][0, 72:96, 45:83] = 0.17  # rows 56-75 %: something tall seen (|z - depth| = 0.43) and near (0.17 m)
     assert calibrated.probe(td[keys.WRIST_DEPTH], td[keys.EEF_POS]).item()
     assert not GraspPrimitive(Recorder(), **PROBES["release"]).probe(td[keys.WRIST_DEPTH], td[keys.EEF_POS]).item()
     far = observation(1, depth=0.20, z=0.60)
@@ -136,19 +136,18 @@ def test_on_a_real_libero_env_the_probe_reads_the_table_and_a_grasp_descends_and
         assert td[keys.GRASP_STATE][0] == 24  # the scripted part done: the policy acts again, the gripper closed
         # over the mug, 5 mm above the scripted expert's grasp point (its rim): the calibrated probe fires, the release's not
         from torchrl_vg.data import LiberoExpertPolicy
+        from torchrl_vg.data.libero_expert import move_towards
         from torchrl_vg.envs.pixel_env import find_pixel_wrapper
 
         base = find_pixel_wrapper(env).unwrapped
         td = env.reset()
         expert = LiberoExpertPolicy(PAPER_TASKS[0], env=base)
-        expert.act(0, base.env.get_sim_state(), True)
-        grasp_point = expert._rows[0]["grasp"]
+        grasp_point = expert.grasp_point(base.env.get_sim_state())
         for target in (grasp_point + [0.0, 0.0, 0.10], grasp_point + [0.0, 0.0, 0.005]):  # above it first, then down
             for _ in range(100):
-                error = target - base.eef_pos()
-                if abs(error).max() < 0.004:
+                if abs(target - base.eef_pos()).max() < 0.004:
                     break
-                base.step(list(map(float, (20 * error).clip(-1, 1))) + [0.0, 0.0, 0.0, -1.0])
+                base.step(move_towards(target, base.eef_pos(), -1.0))
         depth, eef = torch.from_numpy(base.wrist_depth())[None], torch.from_numpy(base.eef_pos())[None]
         assert GraspPrimitive(Recorder(), **PROBES["calibrated"]).probe(depth, eef).item()
         assert not GraspPrimitive(Recorder(), **PROBES["release"]).probe(depth, eef).item()

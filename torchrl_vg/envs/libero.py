@@ -55,6 +55,20 @@ SCENES = {"LIVING_ROOM_SCENE5": PAPER_TASKS[:4], "LIVING_ROOM_SCENE6": PAPER_TAS
 GRASP_DESCENT = {task: (-0.99, -0.98) if "pudding" in task else (-0.11, -0.10) for task in PAPER_TASKS}
 #: the wrist camera (robosuite's eye-in-hand camera of the Franka)
 WRIST_CAMERA = "robot0_eye_in_hand"
+#: where a reset starts from: ``fixed``, one of the task's 50 fixed initial states (LIBERO's evaluation protocol);
+#: ``sampled``, a fresh placement of the objects in their BDDL regions (the scripted expert's demos: other starts than the
+#: evaluation's)
+INITIAL_STATES = ("fixed", "sampled")
+
+
+def grasp_descent(task: str) -> tuple[float, float]:
+    """The grasp primitive's z-action range for ``task`` (:data:`GRASP_DESCENT`; the mugs' for other tasks).
+
+    Examples:
+        >>> grasp_descent(PAPER_TASKS[4]), grasp_descent("KITCHEN_SCENE1_open_the_drawer")
+        ((-0.99, -0.98), (-0.11, -0.1))
+    """
+    return GRASP_DESCENT.get(task, (-0.11, -0.10))
 
 
 def resolve_scene(name: str) -> str:
@@ -128,7 +142,10 @@ class LiberoGymEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, task: str, *, suite: str = "libero_90", image_size=128, camera: str = "agentview", max_episode_steps: int = 120,
-                 max_mesh_faces: int | None = None, wrist_depth_size: int | None = None) -> None:
+                 max_mesh_faces: int | None = None, wrist_depth_size: int | None = None, initial_states: str = "fixed") -> None:
+        if initial_states not in INITIAL_STATES:
+            raise ValueError(f"initial_states={initial_states!r} is unknown; use one of {list(INITIAL_STATES)}")
+        self.initial_states = initial_states
         setup_headless()  # robosuite reads MUJOCO_GL when it loads
         bench = _benchmark(suite)
         names = list(bench.get_task_names())
@@ -172,11 +189,18 @@ class LiberoGymEnv(gym.Env):
         super().reset(seed=seed)
         if self.renderer is None:
             raise RuntimeError(f"LIBERO env {self.task_name!r} is closed; make a new one with make_libero_env")
-        self._reset_simulation()
+        if self.initial_states == "fixed":
+            self._reset_simulation()
+            self.env.set_init_state(self.init_states[int(self.np_random.integers(len(self.init_states)))])
+        else:  # robosuite places the objects in their BDDL regions with numpy's global generator: seeded from ours, then restored
+            outer = np.random.get_state()
+            np.random.seed(int(self.np_random.integers(2**32)))
+            try:
+                self._reset_simulation()
+            finally:
+                np.random.set_state(outer)
         for robot in self.env.env.robots:  # the gripper's command integrates over steps (robosuite's PandaGripper) and, with
             robot.gripper.current_action[:] = 0.0  # one simulator kept across resets, would carry the last episode's over
-        state = self.init_states[int(self.np_random.integers(len(self.init_states)))]
-        self.env.set_init_state(state)
         for _ in range(5):  # let objects settle, as LIBERO's evaluation does (zero actions)
             self.env.step(np.zeros(7))
         self.steps = 0
@@ -236,6 +260,7 @@ def make_libero_env(
     wrist_depth_size: int = 128,
     terminate_on_success: bool = False,
     sim_state: bool = False,
+    initial_states: str = "fixed",
     seed: int | None = None,
     device: str | torch.device | None = None,
 ):
@@ -261,6 +286,8 @@ def make_libero_env(
         sim_state: also return the simulator's exact state (LIBERO's flattened state: time, qpos, qvel; float64) as
             ``"sim_state"``: what :class:`~torchrl_vg.data.LiberoOracle` plans from and
             :class:`~torchrl_vg.data.LiberoExpertPolicy` acts on.
+        initial_states: ``fixed`` (one of the task's fixed initial states, LIBERO's protocol) or ``sampled`` (a fresh
+            placement of the objects), :data:`INITIAL_STATES`.
         seed: seeds which initial state each reset starts from.
 
     Examples:
@@ -271,10 +298,10 @@ def make_libero_env(
         >>> env.close()
     """
     base = LiberoGymEnv(task, suite=suite, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, max_mesh_faces=max_mesh_faces,
-                        wrist_depth_size=wrist_depth_size if grasp_probe else None)
+                        wrist_depth_size=wrist_depth_size if grasp_probe else None, initial_states=initial_states)
     extra = {}
     if grasp_probe:
-        descent = np.array(GRASP_DESCENT.get(task, (-0.11, -0.10)), dtype=np.float32)
+        descent = np.array(grasp_descent(task), dtype=np.float32)
         extra |= {keys.WRIST_DEPTH: base.wrist_depth, keys.EEF_POS: base.eef_pos, keys.GRASP_DESCENT: descent.copy}
     if sim_state:
         extra[keys.SIM_STATE] = lambda: np.asarray(base.env.get_sim_state(), dtype=np.float64)

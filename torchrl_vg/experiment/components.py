@@ -190,11 +190,10 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu", *, 
         collector_class, on_ray = RayVideoGuidedCollector, {"num_workers": ex["ray_workers"], "address": ex["ray_address"]}
     # the release's grasp primitive in video-guided episodes (LIBERO: its envs then give the wrist camera's depth), with the
     # probe explore.grasp_probe names (configs written before it: the release's)
-    acting = policy.env_policy
+    acting, probe = policy.env_policy, ex.get("grasp_probe", "release")
+    if probe not in PROBES:
+        raise ValueError(f"explore.grasp_probe={probe!r} is unknown; use one of {sorted(PROBES)}")
     if ex.get("grasp_primitive"):
-        probe = ex.get("grasp_probe", "release")
-        if probe not in PROBES:
-            raise ValueError(f"explore.grasp_probe={probe!r} is unknown; use one of {sorted(PROBES)}")
         acting = GraspPrimitive(policy.env_policy, check_every=p["n_action_steps"], **PROBES[probe])
     collector = collector_class(
         envs["random"], video_model, acting, buffer, make_video_envs=envs["video"], **on_ray,

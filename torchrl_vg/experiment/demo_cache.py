@@ -38,6 +38,9 @@ def libero_demo_source(demos: dict[str, Any]) -> str | None:
     source = demos.get("source", "auto")
     if source not in LIBERO_DEMO_SOURCES:
         raise ValueError(f"demos.source={source!r} is unknown for LIBERO; use one of {list(LIBERO_DEMO_SOURCES)}")
+    if source == "expert" and demos["hdf5_dir"]:
+        raise ValueError(f"demos.source=expert records the scripted expert's demos but demos.hdf5_dir={demos['hdf5_dir']} is set: "
+                         "use demos.source=auto (or hdf5) to read those files, or drop hdf5_dir")
     return ("hdf5" if demos["hdf5_dir"] else "expert") if source == "auto" else source
 
 
@@ -105,7 +108,7 @@ def _libero_tasks_in(episodes: list, cfg: dict[str, Any], demo_dir: Path) -> lis
     wanted = scene_tasks(cfg["env"]["task"], cfg["env"]["tasks"])
     missing = [t for t in wanted if not any(ep.task == t for ep in episodes)]
     if missing:
-        raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to convert the scene's demos again, "
+        raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to convert (or record) the scene's demos again, "
                          "or set video.cache_dir=<another folder>")
     return [ep for ep in episodes if ep.task in wanted]
 
@@ -119,7 +122,7 @@ def libero_demo_episodes(cfg: dict[str, Any], out_dir: str | Path) -> list:
     records them instead, seeded by ``run.seed``.
 
     Raises:
-        ValueError: ``demos.hdf5_dir`` is not set; FileNotFoundError: a task's file is missing.
+        ValueError: ``demos.source=hdf5`` and ``demos.hdf5_dir`` is not set; FileNotFoundError: a task's file is missing.
 
     Examples:
         >>> import tempfile
