@@ -35,9 +35,8 @@ def test_smoke_preset_runs_algorithm1_on_a_real_libero_task_with_the_oracle(tmp_
     the task, from the envs' exact state), random and video-guided episodes with the grasp primitive, updates,
     evaluation, the scene table."""
     out = tmp_path / "run"
-    result = run_example("preset=smoke", "video=oracle", f"out_dir={out}", f"video.cache_dir={tmp_path / 'cache'}")
-    assert result.returncode == 0, result.stderr[-3000:]
-    summary = json.loads((out / "results.json").read_text())
+    load_script("examples/libero_scene.py").main(["preset=smoke", "video=oracle", f"out_dir={out}", f"video.cache_dir={tmp_path / 'cache'}"])
+    summary = json.loads((out / "results.json").read_text())  # (in-process: an interpreter costs ~10 s)
     assert [h["iteration"] for h in summary["history"]] == [0, 2]
     (text, stats), = summary["exploration"].items()
     assert stats["video_episodes"] >= 1 and stats["random_episodes"] >= 2

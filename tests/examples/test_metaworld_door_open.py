@@ -1,5 +1,6 @@
 import csv
 import json
+import logging
 import subprocess
 import sys
 from pathlib import Path
@@ -17,7 +18,7 @@ def run_example(*words, timeout=300):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env={"OMP_NUM_THREADS": "1", **__import__("os").environ})
 
 
-def test_smoke_preset_runs_end_to_end_and_resumes(tmp_path):
+def test_smoke_preset_runs_end_to_end_and_resumes(tmp_path, caplog):
     out = tmp_path / "run"
     result = run_example("preset=smoke", f"out_dir={out}")
     assert result.returncode == 0, result.stderr[-3000:]
@@ -32,10 +33,10 @@ def test_smoke_preset_runs_end_to_end_and_resumes(tmp_path):
         assert len(list(csv.reader(f))) >= 6  # a loss every 2 updates
     assert "results:" in result.stderr and "final success rate" in result.stderr
 
-    # resume=true continues from the last checkpoint (step 12) to the new end
-    again = run_example("preset=smoke", f"out_dir={out}", "resume=true", "train.iterations=10", "train.eval_every=5")
-    assert again.returncode == 0, again.stderr[-3000:]
-    assert "resumed from" in again.stderr and "at step 12" in again.stderr
+    # resume=true continues from the last checkpoint (step 12) to the new end (in-process: an interpreter costs ~10 s)
+    caplog.set_level(logging.INFO)
+    load_example().main(["preset=smoke", f"out_dir={out}", "resume=true", "train.iterations=10", "train.eval_every=5"])
+    assert "resumed from" in caplog.text and "at step 12" in caplog.text
     history = json.loads((out / "results.json").read_text())["history"]
     assert [h["iteration"] for h in history] == [0, 4, 8, 10]
 
