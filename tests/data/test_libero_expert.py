@@ -22,6 +22,7 @@ def test_expert_succeeds_from_the_tasks_initial_states():
     assert len(demos) == 3 and demos.n_failed == 0
     assert all(40 < ep.frames.shape[0] < 150 for ep in demos)  # the whole pick and place, well inside the 200-step limit
     assert demos[0].frames.dtype == torch.uint8 and demos[0].task == task
+    assert not torch.equal(demos[0].frames[0], demos[1].frames[0])  # fresh placements of the objects, not one fixed state
 
 
 def test_oracle_plans_from_the_envs_exact_state_and_reaches_success():
