@@ -229,7 +229,7 @@ def test_package_has_no_import_cycles():
 
 
 #: the bottom layer: utilities and interfaces that every other part may import (they import only each other)
-BOTTOM = {f"{PACKAGE}.{name}" for name in ("keys", "image_size", "headless", "expert_episode", "video_model", "progress", "media", "acceleration")}
+BOTTOM = {f"{PACKAGE}.{name}" for name in ("keys", "image_size", "headless", "expert_episode", "expert_oracle", "video_model", "progress", "media", "acceleration")}
 
 
 def test_bottom_layer_imports_only_itself():

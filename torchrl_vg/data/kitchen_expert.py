@@ -27,7 +27,7 @@ from torchrl_vg.data.demos import record_episodes
 from torchrl_vg.envs.kitchen import KITCHEN_TASK_TEXTS, make_kitchen_env, make_kitchen_gym_env
 from torchrl_vg.envs.pixel_env import find_pixel_wrapper
 from torchrl_vg.expert_episode import ExpertDemos
-from torchrl_vg.video_model import VideoModel
+from torchrl_vg.expert_oracle import ExpertOracle
 
 #: subtask -> (the site of its handle, waypoints as offsets from it in metres, world frame); measured on the kitchen
 #: of gymnasium-robotics 1.4 (tests/envs/test_kitchen_expert.py: 10 of 10 attempts succeed on each)
@@ -157,7 +157,7 @@ def record_kitchen_demos(
                            progress=progress)
 
 
-class KitchenOracle(VideoModel):
+class KitchenOracle(ExpertOracle):
     """The kitchen's oracle video model: :class:`KitchenExpertPolicy` in a copy of the kitchen, started from the env's
     exact state (``make_kitchen_env(..., sim_state=True)``), its frames spaced to its success (the success frame last).
 
@@ -171,56 +171,31 @@ class KitchenOracle(VideoModel):
         >>> env.close()
     """
 
-    condition_keys = (keys.SIM_STATE,)
+    name, env_hint = "the kitchen's oracle", "make the env with make_kitchen_env(..., sim_state=True)"
 
     def __init__(self, *, image_size: int | Sequence[int] = 128, camera=None, num_frames: int = 7, max_steps: int = 120) -> None:
-        if not (isinstance(num_frames, int) and num_frames >= 1):
-            raise ValueError(f"num_frames={num_frames!r} must be a positive int")
-        self.image_size, self.camera, self.num_frames, self.max_steps = image_size, camera, num_frames, max_steps
-        self._sims: dict[str, tuple] = {}
-        #: whether the expert reached success in each plan of the last call
-        self.last_success: list[bool] = []
+        super().__init__(image_size=image_size, camera=camera, num_frames=num_frames, max_steps=max_steps)
 
-    def __getstate__(self) -> dict:  # pickled to worker processes without its sims (MuJoCo objects); each rebuilds its own
-        return {**self.__dict__, "_sims": {}}
-
-    def _sim(self, task: str) -> tuple:
+    def rollout(self, text: str, state: np.ndarray, size: tuple[int, int]) -> tuple[list[np.ndarray], bool]:
+        task = {t: name for name, t in KITCHEN_TASK_TEXTS.items()}.get(text)
+        if task not in KITCHEN_EXPERT_PLANS:
+            raise ValueError(f"the kitchen's oracle plans {sorted(KITCHEN_TASK_TEXTS[t] for t in KITCHEN_EXPERT_PLANS)}, not {text!r}")
         if task not in self._sims:
             env = make_kitchen_env(task, image_size=self.image_size, camera=self.camera, max_episode_steps=self.max_steps + 1, state=True)
             self._sims[task] = (env, find_pixel_wrapper(env), KitchenExpertPolicy(task))
-        return self._sims[task]
-
-    def generate(self, pixels: torch.Tensor, tasks: Sequence[str], *, num_frames: int | None = None, generator=None,
-                 sim_state: torch.Tensor | None = None) -> torch.Tensor:
-        self.check_inputs(pixels, tasks)
-        if sim_state is None:
-            raise ValueError("the kitchen's oracle needs the env's sim_state: make the env with make_kitchen_env(..., sim_state=True)")
-        n, plans, self.last_success = num_frames or self.num_frames, [], []
-        by_text = {text: task for task, text in KITCHEN_TASK_TEXTS.items()}
-        for i, text in enumerate(tasks):
-            task = by_text.get(text)
-            if task not in KITCHEN_EXPERT_PLANS:
-                raise ValueError(f"the kitchen's oracle plans {sorted(KITCHEN_TASK_TEXTS[t] for t in KITCHEN_EXPERT_PLANS)}, not {text!r}")
-            _, wrapper, expert = self._sim(task)
-            obs, _ = wrapper.reset()
-            robot = wrapper.unwrapped.robot_env
-            state = sim_state[i].detach().cpu().double().numpy()
-            nq, nv = robot.model.nq, robot.model.nv
-            robot.set_state(state[:nq], state[nq:nq + nv])
-            robot._last_robot_qpos = state[:9].copy()  # the arm's position commands are relative to it (FrankaRobot)
-            observation = wrapper._observe(wrapper.unwrapped._get_obs(robot._get_obs()))
-            if observation[keys.PIXELS].shape[1:] != tuple(pixels.shape[-2:]):
-                raise ValueError(f"the oracle renders {observation[keys.PIXELS].shape[1:]} frames but the env gives "
-                                 f"{tuple(pixels.shape[-2:])}: set image_size to match")
-            frames, success = [], False
-            for t in range(self.max_steps):
-                action = expert._act(0, observation[keys.OBSERVATION][-59:].astype(np.float64), t == 0)
-                observation, _, _, _, info = wrapper.step(action.astype(np.float32))
-                frames.append(observation[keys.PIXELS])
-                if bool(info[keys.SUCCESS][0]):
-                    success = True
-                    break
-            last = len(frames) - 1
-            plans.append(torch.from_numpy(np.stack([frames[round((k + 1) * last / n)] for k in range(n)])))
-            self.last_success.append(success)
-        return torch.stack(plans).to(pixels.device)
+        _, wrapper, expert = self._sims[task]
+        wrapper.reset()
+        robot = wrapper.unwrapped.robot_env
+        nq, nv = robot.model.nq, robot.model.nv
+        robot.set_state(state[:nq], state[nq:nq + nv])
+        robot._last_robot_qpos = state[:9].copy()  # the arm's position commands are relative to it (FrankaRobot)
+        observation = wrapper._observe(wrapper.unwrapped._get_obs(robot._get_obs()))
+        self.check_size(observation[keys.PIXELS], size)
+        frames = []
+        for t in range(self.max_steps):
+            action = expert._act(0, observation[keys.OBSERVATION][-59:].astype(np.float64), t == 0)
+            observation, _, _, _, info = wrapper.step(action.astype(np.float32))
+            frames.append(observation[keys.PIXELS])
+            if bool(info[keys.SUCCESS][0]):
+                return frames, True
+        return frames, False
