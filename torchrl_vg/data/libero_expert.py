@@ -26,6 +26,8 @@ from torchrl.envs import InitTracker, TransformedEnv
 
 from torchrl_vg import keys
 from torchrl_vg.data.demos import record_episodes
+from torchrl_vg.envs.libero import PAPER_TASKS, LiberoGymEnv, make_libero_env, task_text
+from torchrl_vg.envs.pixel_env import find_pixel_wrapper
 from torchrl_vg.expert_episode import ExpertDemos
 from torchrl_vg.expert_oracle import ExpertOracle
 
@@ -94,8 +96,6 @@ class LiberoExpertPolicy(TensorDictModuleBase):
     def __init__(self, task: str, *, env=None, gain: float = 20.0) -> None:
         super().__init__()
         import mujoco
-
-        from torchrl_vg.envs.libero import LiberoGymEnv
 
         own = env is None
         env = LiberoGymEnv(task, image_size=8) if own else env
@@ -235,9 +235,6 @@ def record_libero_demos(
         >>> len(demos), demos[0].task_text, demos[0].frames.dtype
         (1, 'put the red mug on the plate', torch.uint8)
     """
-    from torchrl_vg.envs.libero import make_libero_env
-    from torchrl_vg.envs.pixel_env import find_pixel_wrapper
-
     env = make_libero_env(task, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, sim_state=True, seed=seed,
                           terminate_on_success=True, initial_states=initial_states)
     policy = LiberoExpertPolicy(task, env=find_pixel_wrapper(env).unwrapped)  # the env's own model: no second build
@@ -276,8 +273,6 @@ class LiberoOracle(ExpertOracle):
 
     def rollout(self, text: str, state: np.ndarray, size: tuple[int, int]) -> tuple[list[np.ndarray], bool]:
         if text not in self._sims:
-            from torchrl_vg.envs.libero import PAPER_TASKS, LiberoGymEnv, task_text
-
             by_text = {task_text(t): t for t in PAPER_TASKS}
             if text not in by_text:
                 raise ValueError(f"LIBERO's oracle plans the paper's tasks {sorted(by_text)}, not {text!r}")

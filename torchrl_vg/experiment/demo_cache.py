@@ -15,7 +15,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from torchrl_vg.data import load_expert_episodes, record_expert_episodes, record_kitchen_demos, save_expert_episode
+from torchrl_vg.data import load_expert_episodes, record_expert_episodes, record_kitchen_demos, record_libero_demos, save_expert_episode
 
 logger = logging.getLogger(__name__)
 #: where a LIBERO run's demos come from (``demos.source``)
@@ -139,8 +139,6 @@ def libero_demo_episodes(cfg: dict[str, Any], out_dir: str | Path) -> list:
 
     env, d = cfg["env"], cfg["demos"]
     if libero_demo_source(d) == "expert":
-        from torchrl_vg.data.libero_expert import record_libero_demos
-
         tasks = scene_tasks(env["task"], env["tasks"])
         logger.info("recording %d scripted-expert demos of each of %d LIBERO tasks in %s", d["n_episodes"], len(tasks), out_dir)
         return [ep for task in tasks for ep in record_libero_demos(

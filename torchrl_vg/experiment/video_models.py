@@ -27,6 +27,7 @@ import torch
 
 from torchrl_vg.acceleration import resolve_autocast_dtype, resolve_compile
 from torchrl_vg.data.kitchen_expert import KitchenOracle
+from torchrl_vg.data.libero_expert import LiberoOracle
 from torchrl_vg.experiment.demo_cache import demo_episodes, libero_demo_source
 from torchrl_vg.video import AVDCVideoModel, ConsensusVideoModel, DiffusersVideoModel, NearestDemoVideoModel, OracleVideoModel, RetrievalEditVideoModel
 from torchrl_vg.video.avdc_video_model import preset_config
@@ -198,8 +199,6 @@ def _base_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
     if choice == "oracle" and cfg.get("demos", {}).get("source") == "kitchen":  # the kitchen's expert in a copy of its sim
         return KitchenOracle(image_size=env["image_size"], camera=env["camera"])
     if choice == "oracle" and libero_demo_source(cfg.get("demos", {})) is not None:  # LIBERO's scripted expert in a copy of the task
-        from torchrl_vg.data.libero_expert import LiberoOracle
-
         return LiberoOracle(image_size=env["image_size"], camera=env["camera"])
     if choice == "oracle":
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
