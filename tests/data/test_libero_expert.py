@@ -44,6 +44,16 @@ def test_oracle_plans_from_the_envs_exact_state_and_reaches_success():
     # the expert on the env's own model (no second build) refuses an env without the state it reads, and another task's env
     base = find_pixel_wrapper(env).unwrapped
     expert = LiberoExpertPolicy(task, env=base)
+    # rows of a batch are separate episodes: a row that starts again (is_init) restarts its phases, the other goes on
+    state = td["sim_state"].double()
+    batch = TensorDict({"sim_state": torch.stack([state, state]), "is_init": torch.ones(2, 1, dtype=torch.bool)}, [2])
+    for _ in range(3):
+        expert(batch)
+        batch["is_init"] = torch.zeros(2, 1, dtype=torch.bool)
+    assert expert._rows[0]["steps"] == expert._rows[1]["steps"] == 3
+    batch["is_init"] = torch.tensor([[True], [False]])
+    action = expert(batch)["action"]
+    assert action.shape == (2, 7) and expert._rows[0]["steps"] == 1 and expert._rows[1]["steps"] == 4
     with pytest.raises(KeyError, match="make the env with make_libero_env"):
         expert(TensorDict({"is_init": torch.ones(1, dtype=torch.bool)}, []))
     with pytest.raises(KeyError, match="wrap the env with torchrl's InitTracker"):
