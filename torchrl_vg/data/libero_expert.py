@@ -26,7 +26,7 @@ from torchrl.envs import InitTracker, TransformedEnv
 
 from torchrl_vg import keys
 from torchrl_vg.data.demos import record_episodes
-from torchrl_vg.envs.libero import PAPER_TASKS, LiberoGymEnv, make_libero_env, task_text
+from torchrl_vg.envs.libero import PAPER_TASKS_BY_TEXT, LiberoGymEnv, make_libero_env
 from torchrl_vg.envs.pixel_env import find_pixel_wrapper
 from torchrl_vg.expert_episode import ExpertDemos
 from torchrl_vg.expert_oracle import ExpertOracle
@@ -273,10 +273,9 @@ class LiberoOracle(ExpertOracle):
 
     def rollout(self, text: str, state: np.ndarray, size: tuple[int, int]) -> tuple[list[np.ndarray], bool]:
         if text not in self._sims:
-            by_text = {task_text(t): t for t in PAPER_TASKS}
-            if text not in by_text:
-                raise ValueError(f"LIBERO's oracle plans the paper's tasks {sorted(by_text)}, not {text!r}")
-            env = LiberoGymEnv(by_text[text], image_size=self.image_size, camera=self.camera, max_episode_steps=self.max_steps + 1)
+            if text not in PAPER_TASKS_BY_TEXT:
+                raise ValueError(f"LIBERO's oracle plans the paper's tasks {sorted(PAPER_TASKS_BY_TEXT)}, not {text!r}")
+            env = LiberoGymEnv(PAPER_TASKS_BY_TEXT[text], image_size=self.image_size, camera=self.camera, max_episode_steps=self.max_steps + 1)
             self._sims[text] = (env, LiberoExpertPolicy(env.task_name, env=env))
         env, expert = self._sims[text]
         env.reset()  # (the gripper's integrated command to zero, as at the env's own reset)

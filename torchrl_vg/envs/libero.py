@@ -136,6 +136,10 @@ def task_text(name: str) -> str:
     return " ".join(re.sub(r"^[A-Z_]+SCENE\d+_", "", name).split("_"))
 
 
+#: the paper's tasks by their instruction (what the collector and the oracles are given) -> their names
+PAPER_TASKS_BY_TEXT = {task_text(name): name for name in PAPER_TASKS}
+
+
 class LiberoGymEnv(gym.Env):
     """One LIBERO task as a gymnasium env (the raw layer under :func:`make_libero_env`)."""
 

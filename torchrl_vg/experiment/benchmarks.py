@@ -25,7 +25,8 @@ from torchrl_vg.data.kitchen_expert import KitchenOracle, record_kitchen_demos
 from torchrl_vg.data.libero_expert import LiberoOracle, record_libero_demos
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.envs.kitchen import KITCHEN_TASK_TEXTS, kitchen_action_spec, kitchen_scene, make_kitchen_env, make_kitchen_envs
-from torchrl_vg.envs.libero import PAPER_TASKS, libero_action_spec, make_libero_env, make_libero_envs, resolve_scene, scene_tasks, task_text
+from torchrl_vg.envs.libero import (PAPER_TASKS, PAPER_TASKS_BY_TEXT, SCENES, libero_action_spec, make_libero_env, make_libero_envs,
+                                    resolve_scene, scene_tasks)
 from torchrl_vg.envs.metaworld import resolve_task
 from torchrl_vg.video import OracleVideoModel
 
@@ -120,14 +121,13 @@ def _kitchen_demos(task: str, n: int, *, image_size, camera, seed: int, max_epis
 
 def _libero_task(task: str) -> str:
     """A paper LIBERO task's name from its name or its text."""
-    by_text = {task_text(t): t for t in PAPER_TASKS}
-    if task in PAPER_TASKS or task in by_text:
-        return by_text.get(task, task)
-    raise ValueError(f"task={task!r} is not one of the paper's LIBERO tasks; use a name or text of {sorted(by_text)}")
+    if task in PAPER_TASKS or task in PAPER_TASKS_BY_TEXT:
+        return PAPER_TASKS_BY_TEXT.get(task, task)
+    raise ValueError(f"task={task!r} is not one of the paper's LIBERO tasks; use a name or text of {sorted(PAPER_TASKS_BY_TEXT)}")
 
 
 def _libero_scene_of(task: str) -> str:
-    return next(scene for scene in ("LIVING_ROOM_SCENE5", "LIVING_ROOM_SCENE6") if task.startswith(scene + "_"))
+    return next(scene for scene, tasks in SCENES.items() if task in tasks)
 
 
 def libero_env_factories(cfg: dict[str, Any]):
