@@ -95,6 +95,7 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   lr: 0.0001
   grad_clip: 1.0
   eval_every: 10000
+  eval_after_warm_start: true  # the evaluation at iteration 0, right after the warm start (false: only every eval_every and at the end)
   ckpt_every: 5000
   log_every: 100
   minutes: null

@@ -104,6 +104,7 @@ train:                    # torchrl_vg.trainers.VideoGuidedTrainer
   lr: 0.0001
   grad_clip: 1.0
   eval_every: 10000
+  eval_after_warm_start: true  # the evaluation at iteration 0, right after the warm start (false: only every eval_every and at the end)
   ckpt_every: 5000
   log_every: 100
   minutes: null
@@ -148,7 +149,8 @@ presets:
     train.warm_start_steps: 2000
     train.iterations: 30000
     train.minutes: 120
-    train.eval_every: 10000         # 100 evaluation episodes of up to 336 steps cost ~30 min: after the warm start and at the end
+    train.eval_every: 10000         # 100 evaluation episodes of up to 336 steps cost ~25 min on an idle core (15 s each):
+    train.eval_after_warm_start: false  #   one at the end of the budget only, so the budget goes to exploration
     train.ckpt_every: 2500
     eval.num_workers: 1
     explore.num_workers: 1

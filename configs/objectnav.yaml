@@ -13,6 +13,8 @@ env:                      # torchrl_vg.envs.make_objectnav_envs
   scene: studio           # studio | apartment | office | house (3 targets each)
   image_size: 128         # the paper's (its iTHOR video model: 128x128)
   max_episode_steps: 50   # the paper's iTHOR episode length
+  done_ends_episode: false  # false: a done away from the target is a wasted step (the paper's env checks success after every
+                          #   action; AI2-THOR's Done is a no-op) | true: it ends the episode, failed (the ObjectNav challenge's STOP)
 
 video:                    # the video model that plans subgoals
   model: oracle           # oracle (ObjectNavOracle: the scripted expert in a copy of the scene) | <a video model checkpoint (video_model.pt)

@@ -47,8 +47,10 @@ def main(argv: list[str]) -> dict:
     log.info("preset %s, scene %s, video %s -> %s", run["preset"], env["scene"], v["model"], out.resolve())
 
     # 1. Task text -> env factory, one per target (random and video-guided episodes alike; eval with its own step limit).
-    make_envs = make_objectnav_envs(env["scene"], image_size=env["image_size"], max_episode_steps=env["max_episode_steps"], sim_state=True)
-    eval_envs = make_objectnav_envs(env["scene"], image_size=env["image_size"], max_episode_steps=e["max_episode_steps"], sim_state=True)
+    make_envs = make_objectnav_envs(env["scene"], image_size=env["image_size"], max_episode_steps=env["max_episode_steps"], sim_state=True,
+                                    done_ends_episode=env["done_ends_episode"])
+    eval_envs = make_objectnav_envs(env["scene"], image_size=env["image_size"], max_episode_steps=e["max_episode_steps"], sim_state=True,
+                                    done_ends_episode=env["done_ends_episode"])
     # 2. The video model, frozen.
     if v["model"] == "oracle":
         video_model = ObjectNavOracle(image_size=env["image_size"], num_frames=v["num_frames"], max_steps=env["max_episode_steps"])

@@ -39,15 +39,24 @@ def test_contract_specs_and_tasks():
 def test_done_succeeds_only_near_the_visible_target():
     world = make_objectnav_gym_env("studio", "red box", image_size=16)
     world.reset(seed=0)
-    _, _, terminated, _, info = world.step(DONE)  # from the random start: (almost surely) not there
-    assert terminated and info["success"] == world.target_reached()
+    assert not world.target_reached()  # from the random start: not there
+    _, _, terminated, _, info = world.step(DONE)  # a failed done is a wasted step (the paper's env)
+    assert not terminated and not info["success"] and world.step_count == 1
+    stopping = make_objectnav_gym_env("studio", "red box", image_size=16, done_ends_episode=True)
+    stopping.reset(seed=0)
+    _, _, terminated, _, info = stopping.step(DONE)  # the ObjectNav challenge's STOP: the episode ends, failed
+    assert terminated and not info["success"]
+    for _ in range(world.max_episode_steps - 1):  # done after done: the step limit still truncates
+        _, _, terminated, truncated, _ = world.step(DONE)
+    assert truncated and not terminated
     # put the agent 0.5 m in front of the box, facing it: done succeeds; facing away: it fails
     world.reset(seed=0)
     box = world.target.pos
     world.agent.pos = box + np.array([-(world.target.radius + 0.5), 0.0, 0.0])
     world.agent.dir = 0.0  # MiniWorld heading 0 looks along +x
     assert world.target_reached()
-    assert world.step(DONE)[-1]["success"]
+    _, reward, terminated, _, info = world.step(DONE)
+    assert info["success"] and terminated and reward == 1.0
     world.reset(seed=0)
     world.agent.pos = world.target.pos + np.array([-(world.target.radius + 0.5), 0.0, 0.0])
     world.agent.dir = np.pi  # facing away

@@ -47,12 +47,12 @@ def test_algorithm1_runs_on_discrete_navigation(tmp_path):
     assert pools["random"]["episodes"] == 2 * 5 and pools["video"]["episodes"] == 2 * 2
     for task, row in collector.summary().items():
         assert row["random_episodes"] == 5 and row["video_episodes"] == 2, task
-    # episodes end at their first done (the 'done' action, or the step limit): no episode is longer than STEPS steps,
-    # and uniform random actions say 'done' early in most of them
+    # episodes end at a success or at the step limit: no episode is longer than STEPS steps, and a 'done' away from the
+    # target is a wasted step, not the end, so uniform random actions (a quarter of them done) still run to the limit
     for name in ("random", "video"):
         frames = [e[2] for e in buffer.pools[name].episodes]
         assert all(2 <= f <= STEPS + 1 for f in frames), (name, frames)
-    assert sum(e[2] < STEPS + 1 for e in buffer.pools["random"].episodes) >= 5
+    assert sum(e[2] == STEPS + 1 for e in buffer.pools["random"].episodes) >= 8
     random_actions = buffer.pools["random"].index[:]["action"].reshape(-1)
     assert set(random_actions.long().tolist()) <= {0, 1, 2, DONE} and (random_actions == DONE).any()
     sample = buffer.sample()

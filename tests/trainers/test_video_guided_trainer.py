@@ -66,6 +66,14 @@ def test_schedule_losses_and_evaluations(tmp_path):
     trainer.collector.shutdown()
 
 
+def test_the_evaluation_after_the_warm_start_can_be_skipped(tmp_path):
+    calls = []
+    trainer = build(tmp_path, lambda policy, it: calls.append(it) or {"success_rate": 0.0}, eval_every=3, eval_after_warm_start=False)
+    trainer.train()
+    assert calls == [3, 6]  # not iteration 0; the end's still runs
+    trainer.collector.shutdown()
+
+
 def test_resume_after_a_kill_matches_an_uninterrupted_run(tmp_path):
     full = build(tmp_path / "full")
     full.train()

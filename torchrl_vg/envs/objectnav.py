@@ -131,8 +131,10 @@ def _make_world_class():  # long: it holds the whole MiniWorld env class, define
     class ObjectNavWorld(MiniWorldEnv):
         """One scene with its three objects; the task is to find ``target``."""
 
-        def __init__(self, scene: str, target: str, *, max_episode_steps: int = 50, image_size: tuple[int, int] = (128, 128)) -> None:
+        def __init__(self, scene: str, target: str, *, max_episode_steps: int = 50, image_size: tuple[int, int] = (128, 128),
+                     done_ends_episode: bool = False) -> None:
             self.scene, self.target_name = scene, target
+            self.done_ends_episode = done_ends_episode
             params = DEFAULT_PARAMS.no_random()
             params.set("forward_step", FORWARD_STEP)
             params.set("forward_drift", 0.0)
@@ -229,10 +231,11 @@ def _make_world_class():  # long: it holds the whole MiniWorld env class, define
             action = int(np.asarray(action).reshape(()))
             if not 0 <= action < 4:
                 raise ValueError(f"action {action} is not one of 0..3 ({', '.join(ACTION_NAMES)})")
-            if action == DONE:
+            if action == DONE:  # a done away from the target ends the episode only with done_ends_episode
                 self.step_count += 1
                 success = self.target_reached()
-                return self.last_obs, float(success), True, False, {"success": success}
+                truncated = self.step_count >= self.max_episode_steps
+                return self.last_obs, float(success), success or self.done_ends_episode, truncated, {"success": success}
             native = {MOVE_AHEAD: self.actions.move_forward, TURN_LEFT: self.actions.turn_left, TURN_RIGHT: self.actions.turn_right}[action]
             obs, _, terminated, truncated, _ = super().step(native)
             self.last_obs = obs
@@ -244,8 +247,22 @@ def _make_world_class():  # long: it holds the whole MiniWorld env class, define
 _WORLD_CLASS = None
 
 
-def make_objectnav_gym_env(scene: str, target: str, *, image_size: int | Sequence[int] = 128, max_episode_steps: int = 50):
-    """The raw gymnasium (MiniWorld) env of one scene and target."""
+def make_objectnav_gym_env(scene: str, target: str, *, image_size: int | Sequence[int] = 128, max_episode_steps: int = 50,
+                           done_ends_episode: bool = False):
+    """The raw gymnasium (MiniWorld) env of one scene and target.
+
+    ``done`` at the target succeeds and ends the episode. ``done`` anywhere else does nothing but take a step
+    (``done_ends_episode=False``, the paper's: its env checks for success after every action, and AI2-THOR's ``Done`` is a
+    no-op), or ends the episode as a failure (``True``, the ObjectNav challenge's STOP). With uniform random actions the
+    latter ends random episodes after ~4 steps, so the random pool sees little beyond the start.
+
+    Examples:
+        >>> world = make_objectnav_gym_env("studio", "red box", image_size=16)
+        >>> _ = world.reset(seed=0)
+        >>> _, _, terminated, truncated, info = world.step(DONE)  # far from the box: a step, nothing more
+        >>> terminated, truncated, info["success"]
+        (False, False, False)
+    """
     global _WORLD_CLASS
     if scene not in SCENES:
         raise ValueError(f"unknown scene {scene!r}; use one of {sorted(SCENES)}")
@@ -260,7 +277,8 @@ def make_objectnav_gym_env(scene: str, target: str, *, image_size: int | Sequenc
     try:
         # MiniWorld prints "Falling back to num_samples=4" on stdout for every env (MSAA 8 -> 4)
         with contextlib.redirect_stdout(io.StringIO()):
-            return _WORLD_CLASS(scene, target, max_episode_steps=max_episode_steps, image_size=as_image_size(image_size))
+            return _WORLD_CLASS(scene, target, max_episode_steps=max_episode_steps, image_size=as_image_size(image_size),
+                                done_ends_episode=done_ends_episode)
     except Exception as err:
         if "Display" in type(err).__name__ or "EGL" in str(err) or "GL" in type(err).__name__:
             raise RuntimeError(
@@ -278,11 +296,13 @@ def make_objectnav_env(
     max_episode_steps: int = 50,
     seed: int | None = None,
     sim_state: bool = False,
+    done_ends_episode: bool = False,
     device: str | torch.device | None = None,
 ):
     """One object-navigation task as a TorchRL env: uint8 ``"pixels"``, bool ``"success"``,
     a categorical action (0 move ahead, 1 turn left, 2 turn right, 3 done), the task text;
-    ``sim_state=True`` adds the poses ``"sim_state"`` that :class:`ObjectNavOracle` plans from.
+    ``sim_state=True`` adds the poses ``"sim_state"`` that :class:`ObjectNavOracle` plans from;
+    ``done_ends_episode``: whether a ``done`` away from the target ends the episode (see :func:`make_objectnav_gym_env`).
 
     Examples:
         >>> env = make_objectnav_env("studio", "red box", image_size=32, seed=0)
@@ -291,7 +311,8 @@ def make_objectnav_env(
         (torch.Size([3, 3, 32, 32]), torch.int64, 'go to the red box', 4)
         >>> env.close()
     """
-    world = make_objectnav_gym_env(scene, target, image_size=image_size, max_episode_steps=max_episode_steps)
+    world = make_objectnav_gym_env(scene, target, image_size=image_size, max_episode_steps=max_episode_steps,
+                                   done_ends_episode=done_ends_episode)
     wrapped = PixelTaskWrapper(
         world,
         render_pixels=lambda: np.ascontiguousarray(world.last_obs.transpose(2, 0, 1)),

@@ -212,7 +212,7 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu", *, 
     experiment.trainer = VideoGuidedTrainer(
         policy.loss, collector, buffer, policy.ema, env_policy=policy.env_policy, warm_start_steps=tr["warm_start_steps"],
         iterations=tr["iterations"], lr=tr["lr"], grad_clip=tr["grad_clip"], evaluate_fn=evaluate_fn, eval_every=tr["eval_every"],
-        ckpt_every=tr["ckpt_every"], out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"],
+        eval_after_warm_start=tr["eval_after_warm_start"], ckpt_every=tr["ckpt_every"], out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"],
         time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"], precision=tr["precision"],
         refiner=make_refiner(cfg, video_model),
     )

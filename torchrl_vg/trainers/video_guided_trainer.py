@@ -131,6 +131,8 @@ class VideoGuidedTrainer:
             :func:`~torchrl_vg.evaluation.evaluate_tasks`); ``None`` disables evaluation.
         eval_every: iterations between evaluations (also one after the warm start and one at the
             end); 0 disables.
+        eval_after_warm_start: whether the evaluation at iteration 0 (right after the warm start) runs; ``False``
+            keeps a short budget's time for exploration when an evaluation is long (LIBERO's 4 tasks x 25 episodes).
         ckpt_every: updates between checkpoints (also one at the end); 0 disables.
         out_dir: where ``checkpoints/``, ``history.json`` and ``success_curve.png`` go.
         loggers: TorchRL loggers (``CSVLogger``, ``WandbLogger``) receiving the scalars.
@@ -216,6 +218,7 @@ class VideoGuidedTrainer:
         grad_clip: float | None = 1.0,
         evaluate_fn: Callable[[TensorDictModuleBase, int], dict] | None = None,
         eval_every: int = 0,
+        eval_after_warm_start: bool = True,
         ckpt_every: int = 0,
         out_dir: str | Path = "runs/train",
         loggers: Sequence = (),
@@ -239,6 +242,7 @@ class VideoGuidedTrainer:
         self.grad_clip = grad_clip
         self.warm_start_steps, self.iterations = warm_start_steps, iterations
         self.evaluate_fn, self.eval_every, self.ckpt_every = evaluate_fn, eval_every, ckpt_every
+        self.eval_after_warm_start = bool(eval_after_warm_start)
         self.out_dir = Path(out_dir)
         self._replay_missing = False  # set by load_checkpoint(replay=False): save_checkpoint then refuses
         self._stop_requested = False  # set by request_stop (or SIGINT / SIGTERM) while train() runs
@@ -416,7 +420,8 @@ class VideoGuidedTrainer:
         out_of_time = self._budget_used_up()
         last = self.step == self.total_steps or out_of_time
         evaluate_now = self.evaluate_fn is not None and self.eval_every and (
-            (self.step >= self.warm_start_steps and self.iteration % self.eval_every == 0) or last
+            (self.step >= self.warm_start_steps and self.iteration % self.eval_every == 0
+             and (self.iteration > 0 or self.eval_after_warm_start)) or last
         )
         if evaluate_now:
             self._last_rate = self.run_evaluation()["success_rate"]
