@@ -56,6 +56,11 @@ eval:                     # torchrl_vg.evaluation.evaluate_tasks (every target)
   n_videos: 2
   seed: 1000              # layouts disjoint from the training seeds
 
+log:
+  backends: [csv, wandb]  # TorchRL's CSV logger (no setup) and wandb (offline unless wandb_mode=online), into <out_dir>/logs
+  wandb_mode: offline
+  wandb_project: torchrl_vg
+
 presets:
   paper: {}               # the paper's sizes (a GPU)
   small:                  # CPU, 2 cores
@@ -89,6 +94,7 @@ presets:
     eval.n_videos: 0
     eval.steps_per_subgoal: 2
     eval.max_episode_steps: 10
+    log.backends: [csv]
 
 ablations:                # none yet (load_experiment_config needs the section)
   none: {}

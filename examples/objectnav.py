@@ -29,6 +29,7 @@ from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import HindsightReplayBuffer
 from torchrl_vg.envs.objectnav import ObjectNavOracle, make_objectnav_envs
 from torchrl_vg.evaluation import evaluate_tasks
+from torchrl_vg.experiment.components import make_loggers
 from torchrl_vg.experiment.policy import make_policy
 from torchrl_vg.exploration import DiscreteChunkedRandomPolicy
 from torchrl_vg.trainers import VideoGuidedTrainer
@@ -79,7 +80,7 @@ def main(argv: list[str]) -> dict:
     trainer = VideoGuidedTrainer(
         policy.loss, collector, buffer, policy.ema, env_policy=policy.env_policy, warm_start_steps=tr["warm_start_steps"],
         iterations=tr["iterations"], lr=tr["lr"], evaluate_fn=evaluate_fn, eval_every=tr["eval_every"], ckpt_every=tr["ckpt_every"],
-        out_dir=out, log_every=tr["log_every"], time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"],
+        out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"], time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"],
     )
 
     # 5. Algorithm 1.

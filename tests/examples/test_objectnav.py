@@ -19,3 +19,5 @@ def test_smoke_preset_runs_algorithm1_on_the_three_targets(tmp_path):
     saved = json.loads((out / "results.json").read_text())
     assert saved["buffer"]["pools"]["video"]["episodes"] == 6 and (out / "history.json").exists()
     assert all((out / "eval" / "iter_000002" / f"task_{i:02d}" / "eval.json").exists() for i in range(3))
+    logged = (out / "logs" / "train" / "scalars" / "loss.csv").read_text().splitlines()  # TorchRL's CSV logger, every update
+    assert len(logged) >= 4
