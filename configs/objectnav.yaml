@@ -1,5 +1,6 @@
 # python examples/objectnav.py [word=value ...] [section.key=value ...]
 #   words: preset=paper|small|smoke  video=oracle|<checkpoint.pt>  scene=studio|apartment|office|house  seed=<int>  out_dir=<folder>  device=cpu|cuda
+#          resume=true  eval_only=true
 # Order: this file, then the preset, then the command line. Sections mirror the torchrl_vg components they feed.
 # Object navigation (MiniWorld, standing in for the paper's iTHOR): one scene's three targets, one multi-task policy.
 
@@ -8,6 +9,8 @@ run:
   seed: 0
   preset: small
   device: cpu             # policy training device: cpu | cuda
+  resume: false           # continue the run in out_dir from its last checkpoint (its config.json, then the words given)
+  eval_only: false        # only evaluate the run's last checkpoint (into <out_dir>/eval_only), no training
 
 env:                      # torchrl_vg.envs.make_objectnav_envs
   scene: studio           # studio | apartment | office | house (3 targets each)

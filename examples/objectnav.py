@@ -3,6 +3,7 @@
     python examples/objectnav.py                                  # preset small (CPU), the studio scene, the oracle's plans
     python examples/objectnav.py preset=paper scene=house device=cuda out_dir=runs/nav_house
     python examples/objectnav.py video=runs/video_models/nav/video_model.pt   # plans of a trained video model
+    python examples/objectnav.py out_dir=runs/objectnav resume=true             # continue an interrupted run (eval_only=true: score it)
 
 Top to bottom, every part a torchrl_vg component built from a section of ``configs/objectnav.yaml``:
   1. the envs (make_objectnav_envs): task text -> env factory for each target of the scene, with the poses
@@ -29,6 +30,7 @@ from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import HindsightReplayBuffer
 from torchrl_vg.envs.objectnav import ObjectNavOracle, make_objectnav_envs
 from torchrl_vg.evaluation import evaluate_tasks
+from torchrl_vg.experiment import FIXED_ON_RESUME, RunFolder
 from torchrl_vg.experiment.components import make_loggers
 from torchrl_vg.experiment.policy import make_policy
 from torchrl_vg.exploration import DiscreteChunkedRandomPolicy
@@ -36,15 +38,24 @@ from torchrl_vg.trainers import VideoGuidedTrainer
 
 log = logging.getLogger("objectnav")
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "objectnav.yaml"
-WORDS = {w: f"{s}.{w}" for s, ws in (("run", ("preset", "seed", "out_dir", "device")), ("env", ("scene",))) for w in ws} | {"video": "video.model"}
+WORDS = {w: f"{s}.{w}" for s, ws in (("run", ("preset", "seed", "out_dir", "device", "resume", "eval_only")), ("env", ("scene",))) for w in ws} | {"video": "video.model"}
+
+
+def load_config(argv: list[str]) -> dict:
+    """This file's config with the words ``argv``; ``resume=true`` / ``eval_only=true``: the run's own ``config.json`` under them."""
+    cfg = load_experiment_config(CONFIG, argv, shorthands=WORDS)
+    saved = Path(cfg["run"]["out_dir"]) / "config.json"
+    if (cfg["run"]["resume"] or cfg["run"]["eval_only"]) and saved.is_file():
+        cfg = load_experiment_config(CONFIG, argv, shorthands=WORDS, saved=json.loads(saved.read_text()), fixed=FIXED_ON_RESUME)
+    return cfg
 
 
 def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    cfg = load_experiment_config(CONFIG, argv, shorthands=WORDS)
+    cfg = load_config(argv)
     run, env, v, p, ex, b, tr, e = (cfg[k] for k in ("run", "env", "video", "policy", "explore", "buffer", "train", "eval"))
-    out = Path(run["out_dir"])
-    out.mkdir(parents=True, exist_ok=True)
+    folder = RunFolder.open(cfg)  # one run per out_dir: a new one needs an unused folder, resume=true its checkpoint
+    out = folder.path
     log.info("preset %s, scene %s, video %s -> %s", run["preset"], env["scene"], v["model"], out.resolve())
 
     # 1. Task text -> env factory, one per target (random and video-guided episodes alike; eval with its own step limit).
@@ -83,6 +94,15 @@ def main(argv: list[str]) -> dict:
         out_dir=out, loggers=make_loggers(cfg, out), log_every=tr["log_every"], time_budget_s=None if tr["minutes"] is None else 60 * tr["minutes"],
     )
 
+    folder.resume(trainer)  # resume=true: the checkpoint's weights, buffer, schedule and RNG states (eval_only: no buffer)
+    if run["eval_only"]:
+        scores = evaluate_tasks(policy.env_policy, eval_envs, video_model, out_dir=out / "eval_only" / f"iter_{trainer.iteration:06d}",
+                                n_episodes=e["n_episodes"], max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"],
+                                seed=e["seed"], n_videos=e["n_videos"], progress=False)
+        collector.shutdown()
+        log.info("eval only at iteration %d: %s", trainer.iteration, scores)
+        return {"final": scores}
+
     # 5. Algorithm 1.
     trainer.bootstrap()                   # n_r random episodes per target
     for step in trainer.steps():
@@ -90,14 +110,15 @@ def main(argv: list[str]) -> dict:
         metrics.update(trainer.update())  # cross-entropy on relabelled (x_t, a_t, x_t+h)
         trainer.finish_step(metrics)      # logs; evaluation every eval_every iterations
 
-    # 6. Results.
-    results = {"final": trainer.history[-1] if trainer.history else evaluate_fn(policy.env_policy, trainer.iteration),
-               "exploration": collector.summary(), "buffer": buffer.stats()}
-    collector.shutdown()
-    (out / "results.json").write_text(json.dumps(results, indent=2, default=str))
+    # 6. Results: results.json (the last evaluation per target, exploration, buffer, history), eval/iter_*/task_*/.
+    results = folder.finish(trainer)
     log.info("success per target: %s", {k: v for k, v in results["final"].items() if k != "iteration"})
     return results
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    try:
+        main(sys.argv[1:])
+    except KeyboardInterrupt as stop:  # Ctrl-C or kill: once training runs, the trainer has checkpointed the step it stopped at
+        log.warning("interrupted (%s); add resume=true to the same command to continue from its last checkpoint", stop or "before training")
+        sys.exit(130)
