@@ -1,5 +1,5 @@
 # python examples/objectnav.py [word=value ...] [section.key=value ...]
-#   words: preset=paper|small|smoke  video=oracle|<checkpoint.pt>  scene=studio|apartment|office|house  seed=<int>  out_dir=<folder>  device=cpu|cuda
+#   words: preset=paper|small|smoke  video=oracle|nearest|trained|<checkpoint.pt>  scene=studio|apartment|office|house  seed=<int>  out_dir=<folder>  device=cpu|cuda
 #          resume=true  eval_only=true
 # Order: this file, then the preset, then the command line. Sections mirror the torchrl_vg components they feed.
 # Object navigation (MiniWorld, standing in for the paper's iTHOR): one scene's three targets, one multi-task policy.
@@ -19,15 +19,42 @@ env:                      # torchrl_vg.envs.make_objectnav_envs
   done_ends_episode: false  # false: a done away from the target is a wasted step (the paper's env checks success after every
                           #   action; AI2-THOR's Done is a no-op) | true: it ends the episode, failed (the ObjectNav challenge's STOP)
 
-video:                    # the video model that plans subgoals
-  model: oracle           # oracle (ObjectNavOracle: the scripted expert in a copy of the scene) | <a video model checkpoint (video_model.pt)
-                          #   trained on record_objectnav_demos frames at env.image_size>
-  num_frames: 7           # plan frames (the oracle's)
+demos:                    # torchrl_vg.envs.record_objectnav_demos (the scripted expert; frames only), per target
+  source: objectnav
+  n_episodes: 20          # the paper's (following AVDC): 20 demonstration image sequences per task
+  max_episode_steps: 50
+
+video:                    # the video model that plans subgoals (torchrl_vg.experiment.make_video_model)
+  model: oracle           # oracle (ObjectNavOracle: the scripted expert in a copy of the scene) | nearest[:<demo dir>] (retrieval
+                          #   from the expert's demos) | trained (an AVDC-style model trained on the demos' frames, cached) | <a checkpoint>
+  num_frames: 7           # the oracle's plan frames (a trained model's: its own, 7)
+  kind: video             # what `trained` trains: video (AVDCVideoModel) | susie (SubgoalImageModel)
+  subgoal_steps: [2, 4]   # kind=susie: env steps from a frame to its subgoal
+  closed_loop: false      # plan each new subgoal from the current observation (false: the paper's plan per reset)
+  preset: avdc            # AVDCVideoModel preset when training one: avdc | small | small_p2
+  model_size: null        # the video model's own image size (null: env.image_size; the paper's iTHOR model: 128)
+  text_encoder: minilm    # the task texts' encoder: minilm (offline) | <a local folder of CLIP ViT-B/32's text model>
+  residual: false
+  prediction_type: v_prediction
+  first_frame_prob: 0.0
+  reference_plan: false
+  minutes: 600            # training budget when training one
+  batch_size: 8
+  lr: 0.0001
+  num_inference_steps: 10 # DDIM steps per plan
+  precision: auto
+  compile: auto
+  cache_dir: runs/video_models   # trained video models and the demos (objectnav_<scene>_demos_<size>px) are kept here
+  edit: null
+  consensus: 1            # K > 1: the medoid of K sampled plans (ConsensusVideoModel); 1: the paper's one plan
+  edit_demos: null
 
 policy:                   # torchrl_vg.experiment.make_policy (GoalConditionedMLPActor, one action per call)
   kind: mlp
   preset: nav             # nav (the paper: ResNet18 + MLP [(1024, 256), (256, 128), (128, 4)]) | nav_small (the CPU encoder)
-  horizon: 3              # h: the hindsight goal is the frame h steps on (the plans' spacing, explore.steps_per_subgoal)
+  horizon: 1              # h: the hindsight goal is the frame h steps on. 1: the paper's (its iTHOR policy's output horizon), and
+                          #   the only h whose slices hold the done that ends a successful episode (the goal is the frame after
+                          #   it, done leaves the view as it is); h=3 scored 29 % vs 55 % at 5k iterations (docs/results.md)
 
 explore:                  # torchrl_vg.collectors.VideoGuidedCollector with DiscreteChunkedRandomPolicy; counts are per target
   n_random_init: 34       # n_r: the paper's 100 per scene, over its 3 targets
@@ -69,6 +96,12 @@ presets:
   small:                  # CPU, 2 cores
     env.image_size: 64
     policy.preset: nav_small
+    video.preset: small_p2          # the Meta-World small preset's video recipe (docs/grounding.md), at the env's 64 px
+    video.first_frame_prob: 0.5
+    video.minutes: 60
+    video.lr: 0.001
+    video.residual: true
+    video.prediction_type: sample
     explore.n_random_init: 34
     buffer.capacity: 600
     train.warm_start_steps: 2000
@@ -81,7 +114,6 @@ presets:
     env.max_episode_steps: 10
     video.model: oracle
     policy.preset: nav_small
-    policy.horizon: 1
     explore.n_random_init: 2
     explore.random_every: 2
     explore.video_every: 1
@@ -98,6 +130,8 @@ presets:
     eval.steps_per_subgoal: 2
     eval.max_episode_steps: 10
     log.backends: [csv]
+    demos.n_episodes: 1
+    demos.max_episode_steps: 10
 
 ablations:                # none yet (load_experiment_config needs the section)
   none: {}

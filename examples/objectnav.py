@@ -2,13 +2,15 @@
 
     python examples/objectnav.py                                  # preset small (CPU), the studio scene, the oracle's plans
     python examples/objectnav.py preset=paper scene=house device=cuda out_dir=runs/nav_house
-    python examples/objectnav.py video=runs/video_models/nav/video_model.pt   # plans of a trained video model
+    python examples/objectnav.py video=trained out_dir=runs/nav_trained     # a video model trained on the expert's demos (cached)
+    python examples/objectnav.py video=nearest out_dir=runs/nav_nearest     # plans retrieved from the expert's demos
     python examples/objectnav.py out_dir=runs/objectnav resume=true             # continue an interrupted run (eval_only=true: score it)
 
 Top to bottom, every part a torchrl_vg component built from a section of ``configs/objectnav.yaml``:
   1. the envs (make_objectnav_envs): task text -> env factory for each target of the scene, with the poses
      (``sim_state``) the oracle plans from;
-  2. the video model: the oracle (the scripted expert in a copy of the scene) or a trained checkpoint;
+  2. the video model (make_video_model): the oracle (the scripted expert in a copy of the scene), retrieval from the
+     expert's demos, a model trained on their frames (cached in video.cache_dir) or a checkpoint;
   3. the single-action goal-conditioned policy, the paper's navigation sizes (make_policy kind=mlp preset=nav);
   4. the replay buffer shared by the targets, and the collector: uniform random discrete actions
      (DiscreteChunkedRandomPolicy, chunks of 1 as in the paper) and video-guided episodes on the schedule;
@@ -28,11 +30,12 @@ from torchrl.data import Categorical
 from torchrl_vg.collectors import VideoGuidedCollector
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import HindsightReplayBuffer
-from torchrl_vg.envs.objectnav import ObjectNavOracle, make_objectnav_envs
+from torchrl_vg.envs.objectnav import make_objectnav_envs
 from torchrl_vg.evaluation import evaluate_tasks
 from torchrl_vg.experiment import FIXED_ON_RESUME, RunFolder
 from torchrl_vg.experiment.components import make_loggers
 from torchrl_vg.experiment.policy import make_policy
+from torchrl_vg.experiment.video_models import make_video_model
 from torchrl_vg.exploration import DiscreteChunkedRandomPolicy
 from torchrl_vg.trainers import VideoGuidedTrainer
 
@@ -63,13 +66,8 @@ def main(argv: list[str]) -> dict:
                                     done_ends_episode=env["done_ends_episode"])
     eval_envs = make_objectnav_envs(env["scene"], image_size=env["image_size"], max_episode_steps=e["max_episode_steps"], sim_state=True,
                                     done_ends_episode=env["done_ends_episode"])
-    # 2. The video model, frozen.
-    if v["model"] == "oracle":
-        video_model = ObjectNavOracle(image_size=env["image_size"], num_frames=v["num_frames"], max_steps=env["max_episode_steps"])
-    else:
-        from torchrl_vg.video.training import load_video_model
-
-        video_model = load_video_model(v["model"])
+    # 2. The video model, frozen: the oracle, retrieval from the expert's demos, a model trained on their frames (cached) or a checkpoint.
+    video_model = make_video_model(cfg, run["device"])
     # 3. The policy: actor, BC loss (cross-entropy on the first action of each relabelled slice), EMA, the acting policy.
     policy = make_policy(Categorical(4), image_size=env["image_size"], kind=p["kind"], preset=p["preset"], horizon=p["horizon"],
                          device=run["device"])

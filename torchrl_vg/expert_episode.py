@@ -103,7 +103,7 @@ class ExpertDemos:
 
 
 def save_expert_episode(episode: ExpertEpisode, path: str | Path) -> None:
-    """Saves one episode as a compressed ``.npz`` (uint8 frames, optional float32 actions).
+    """Saves one episode as a compressed ``.npz`` (uint8 frames, optional float32 actions); its folder is made when missing.
 
     Examples:
         >>> import tempfile, torch
@@ -121,6 +121,7 @@ def save_expert_episode(episode: ExpertEpisode, path: str | Path) -> None:
     }
     if episode.actions is not None:
         arrays["actions"] = episode.actions.numpy()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, **arrays)
 
 

@@ -121,3 +121,25 @@ def test_video_consensus_wraps_the_plans_and_the_refiner_and_workers_still_find_
     with caplog.at_level("WARNING"):
         make_video_model(_cfg(tmp_path, "video=oracle", "video.consensus=3"))
     assert any("OracleVideoModel has no network that samples" in r.getMessage() for r in caplog.records)
+
+
+def test_object_navigation_records_its_targets_demos_once_for_retrieval_and_plans_with_its_oracle(tmp_path):
+    pytest.importorskip("miniworld")
+    from torchrl_vg.config import load_experiment_config
+    from torchrl_vg.envs.objectnav import ObjectNavOracle
+    from torchrl_vg.experiment.demo_cache import demo_episodes
+
+    config = CONFIG.parent / "objectnav.yaml"
+    cfg = load_experiment_config(config, ["run.preset=smoke", "video.model=nearest", f"video.cache_dir={tmp_path}", "env.image_size=16"],
+                                 shorthands={})
+    model = make_video_model(cfg)
+    demo_dir = tmp_path / "objectnav_studio_demos_16px"
+    assert nearest_demo_dir(cfg) == demo_dir and len(list(demo_dir.glob("*.npz"))) == 3  # one per target (demos.n_episodes=1)
+    start = demo_episodes(cfg, demo_dir)[0]  # read back, not recorded again
+    plan = model.generate(start.frames[:1], [start.task_text])
+    assert plan.dtype == torch.uint8 and plan.shape[-3:] == (3, 16, 16)
+    (demo_dir / "studio_medkit_0000.npz").unlink()
+    with pytest.raises(ValueError, match=r"holds no demos of \['studio/medkit'\]: delete the folder"):
+        demo_episodes(cfg, demo_dir)
+    assert isinstance(make_video_model({**cfg, "video": {**cfg["video"], "model": "oracle"}}), ObjectNavOracle)
+    assert trained_video_dir({**cfg, "video": {**cfg["video"], "model": "trained"}}).name.startswith("objectnav_studio_")

@@ -3,7 +3,8 @@
 Meta-World's come from its scripted experts; LIBERO's (a config whose ``demos`` section has ``hdf5_dir``) from
 LIBERO's own demonstration files of the scene's tasks, converted once to the same ``.npz`` episodes, or from our scripted
 pick-and-place expert (``demos.source: expert``, :func:`libero_demo_source`); the kitchen's (``demos.source: kitchen``)
-from its scripted expert, for each of ``env.tasks``."""
+from its scripted expert, for each of ``env.tasks``; object navigation's (``demos.source: objectnav``) from its scripted
+expert, for each target of ``env.scene``."""
 
 from __future__ import annotations
 
@@ -63,8 +64,9 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
     demo_dir = Path(demo_dir)
     libero = "hdf5_dir" in d  # LIBERO: the scene's tasks from LIBERO's files, n_episodes of each
     kitchen = d.get("source") == "kitchen"  # the kitchen: env.tasks' subtasks from its scripted expert, n_episodes of each
+    nav = d.get("source") == "objectnav"  # object navigation: env.scene's three targets from its scripted expert, n_episodes of each
     if any(demo_dir.glob("*.npz")):
-        episodes = load_expert_episodes(demo_dir, task=None if libero or kitchen else env["task"]).episodes
+        episodes = load_expert_episodes(demo_dir, task=None if libero or kitchen or nav else env["task"]).episodes
         if libero:
             episodes = _libero_tasks_in(episodes, cfg, demo_dir)
         elif kitchen:
@@ -72,6 +74,8 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
             if missing:
                 raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to record them, or set video.cache_dir=<another folder>")
             episodes = [ep for ep in episodes if ep.task in env["tasks"]]
+        elif nav:
+            episodes = _objectnav_targets_in(episodes, env["scene"], demo_dir)
         elif len(episodes) < d["n_episodes"]:
             logger.warning("demos.n_episodes=%d but %s holds %d of %s: using those (delete the folder to record %d)",
                            d["n_episodes"], demo_dir, len(episodes), env["task"], d["n_episodes"])
@@ -85,6 +89,13 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
         episodes = [ep for task in env["tasks"] for ep in record_kitchen_demos(
             task, d["n_episodes"], image_size=env["image_size"], seed=cfg["run"]["seed"], max_episode_steps=d["max_episode_steps"],
             out_dir=partial).episodes]
+    elif nav:
+        from torchrl_vg.envs.objectnav import SCENES, record_objectnav_demos  # (imports MiniWorld's GL only when used)
+
+        logger.info("recording %d scripted-expert demos of each target of %s in %s", d["n_episodes"], env["scene"], demo_dir)
+        episodes = [ep for target in SCENES[env["scene"]] for ep in record_objectnav_demos(
+            env["scene"], target, d["n_episodes"], image_size=env["image_size"], seed=cfg["run"]["seed"],
+            max_episode_steps=d["max_episode_steps"], out_dir=partial).episodes]
     else:
         logger.info("recording %d action-free expert demos in %s (about %.0f s)", d["n_episodes"], demo_dir, 1.5 * d["n_episodes"])
         episodes = record_expert_episodes(
@@ -99,6 +110,17 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
         shutil.rmtree(demo_dir, ignore_errors=True)
         partial.rename(demo_dir)
     return episodes
+
+
+def _objectnav_targets_in(episodes: list, scene: str, demo_dir: Path) -> list:
+    """The episodes of ``scene``'s targets among a folder's; a target with none is named with the fix."""
+    from torchrl_vg.envs.objectnav import SCENES
+
+    wanted = [f"{scene}/{target}" for target in SCENES[scene]]
+    missing = [t for t in wanted if not any(ep.task == t for ep in episodes)]
+    if missing:
+        raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to record them, or set video.cache_dir=<another folder>")
+    return [ep for ep in episodes if ep.task in wanted]
 
 
 def _libero_tasks_in(episodes: list, cfg: dict[str, Any], demo_dir: Path) -> list:

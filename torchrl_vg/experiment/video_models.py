@@ -78,7 +78,9 @@ def trained_video_dir(cfg: dict[str, Any]) -> Path:
 
 def _demo_key(cfg: dict[str, Any]) -> str:
     """The task part of the cache folders' names: ``env.task``, and ``_expert`` after a LIBERO scene whose demos come from
-    the scripted expert (not LIBERO's files), so that the two never share a folder."""
+    the scripted expert (not LIBERO's files), so that the two never share a folder; ``objectnav_<scene>`` for navigation."""
+    if cfg.get("demos", {}).get("source") == "objectnav":  # a scene of object navigation (its three targets)
+        return f"objectnav_{cfg['env']['scene']}"
     return cfg["env"]["task"] + ("_expert" if libero_demo_source(cfg.get("demos", {})) == "expert" else "")
 
 
@@ -200,6 +202,10 @@ def _base_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
         return KitchenOracle(image_size=env["image_size"], camera=env["camera"])
     if choice == "oracle" and libero_demo_source(cfg.get("demos", {})) is not None:  # LIBERO's scripted expert in a copy of the task
         return LiberoOracle(image_size=env["image_size"], camera=env["camera"])
+    if choice == "oracle" and cfg.get("demos", {}).get("source") == "objectnav":  # the navigation expert in a copy of the scene
+        from torchrl_vg.envs.objectnav import ObjectNavOracle  # (MiniWorld's GL only when used)
+
+        return ObjectNavOracle(image_size=env["image_size"], num_frames=v["num_frames"], max_steps=env["max_episode_steps"])
     if choice == "oracle":
         return OracleVideoModel(image_size=env["image_size"], camera=env["camera"])
     if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
