@@ -54,7 +54,7 @@ policy:                   # torchrl_vg.experiment.make_policy (GoalConditionedML
   preset: nav             # nav (the paper: ResNet18 + MLP [(1024, 256), (256, 128), (128, 4)]) | nav_small (the CPU encoder)
   horizon: 1              # h: the hindsight goal is the frame h steps on. 1: the paper's (its iTHOR policy's output horizon), and
                           #   the only h whose slices hold the done that ends a successful episode (the goal is the frame after
-                          #   it, done leaves the view as it is); h=3 scored 29 % vs 55 % at 5k iterations (docs/results.md)
+                          #   it, done leaves the view as it is). Studio, oracle, 20k iterations: h=3 29 %, h=1 51 % (seed 0; docs/results.md)
 
 explore:                  # torchrl_vg.collectors.VideoGuidedCollector with DiscreteChunkedRandomPolicy; counts are per target
   n_random_init: 34       # n_r: the paper's 100 per scene, over its 3 targets
