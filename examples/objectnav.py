@@ -81,10 +81,12 @@ def main(argv: list[str]) -> dict:
         steps_per_subgoal=ex["steps_per_subgoal"], seed=run["seed"],
     )
 
+    def evaluate_into(acting, where: Path) -> dict:
+        return evaluate_tasks(acting, eval_envs, video_model, out_dir=where, n_episodes=e["n_episodes"], max_steps=e["max_episode_steps"],
+                              steps_per_subgoal=e["steps_per_subgoal"], seed=e["seed"], n_videos=e["n_videos"], progress=False)
+
     def evaluate_fn(acting, iteration: int) -> dict:
-        return evaluate_tasks(acting, eval_envs, video_model, out_dir=out / "eval" / f"iter_{iteration:06d}", n_episodes=e["n_episodes"],
-                              max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"], seed=e["seed"],
-                              n_videos=e["n_videos"], progress=False)
+        return evaluate_into(acting, out / "eval" / f"iter_{iteration:06d}")
 
     trainer = VideoGuidedTrainer(
         policy.loss, collector, buffer, policy.ema, env_policy=policy.env_policy, warm_start_steps=tr["warm_start_steps"],
@@ -94,9 +96,7 @@ def main(argv: list[str]) -> dict:
 
     folder.resume(trainer)  # resume=true: the checkpoint's weights, buffer, schedule and RNG states (eval_only: no buffer)
     if run["eval_only"]:
-        scores = evaluate_tasks(policy.env_policy, eval_envs, video_model, out_dir=out / "eval_only" / f"iter_{trainer.iteration:06d}",
-                                n_episodes=e["n_episodes"], max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"],
-                                seed=e["seed"], n_videos=e["n_videos"], progress=False)
+        scores = evaluate_into(policy.env_policy, out / "eval_only" / f"iter_{trainer.iteration:06d}")
         collector.shutdown()
         log.info("eval only at iteration %d: %s", trainer.iteration, scores)
         return {"final": scores}
