@@ -68,14 +68,15 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
     if any(demo_dir.glob("*.npz")):
         episodes = load_expert_episodes(demo_dir, task=None if libero or kitchen or nav else env["task"]).episodes
         if libero:
-            episodes = _libero_tasks_in(episodes, cfg, demo_dir)
+            from torchrl_vg.envs.libero import scene_tasks
+
+            episodes = _episodes_of(episodes, scene_tasks(env["task"], env["tasks"]), demo_dir, redo="convert (or record) the scene's demos again")
         elif kitchen:
-            missing = [t for t in env["tasks"] if not any(ep.task == t for ep in episodes)]
-            if missing:
-                raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to record them, or set video.cache_dir=<another folder>")
-            episodes = [ep for ep in episodes if ep.task in env["tasks"]]
+            episodes = _episodes_of(episodes, env["tasks"], demo_dir)
         elif nav:
-            episodes = _objectnav_targets_in(episodes, env["scene"], demo_dir)
+            from torchrl_vg.envs.objectnav import SCENES
+
+            episodes = _episodes_of(episodes, [f"{env['scene']}/{target}" for target in SCENES[env["scene"]]], demo_dir)
         elif len(episodes) < d["n_episodes"]:
             logger.warning("demos.n_episodes=%d but %s holds %d of %s: using those (delete the folder to record %d)",
                            d["n_episodes"], demo_dir, len(episodes), env["task"], d["n_episodes"])
@@ -112,26 +113,23 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
     return episodes
 
 
-def _objectnav_targets_in(episodes: list, scene: str, demo_dir: Path) -> list:
-    """The episodes of ``scene``'s targets among a folder's; a target with none is named with the fix."""
-    from torchrl_vg.envs.objectnav import SCENES
+def _episodes_of(episodes: list, wanted: list[str], demo_dir: Path, redo: str = "record them") -> list:
+    """The episodes of the ``wanted`` tasks among a cached folder's; tasks with none are named in a one-line error
+    with the fix (``redo``: what deleting the folder does).
 
-    wanted = [f"{scene}/{target}" for target in SCENES[scene]]
+    Examples:
+        >>> from types import SimpleNamespace as Ep
+        >>> [ep.task for ep in _episodes_of([Ep(task="a"), Ep(task="b")], ["a"], Path("demos"))]
+        ['a']
+        >>> try:
+        ...     _episodes_of([Ep(task="a")], ["a", "c"], Path("demos"))
+        ... except ValueError as err:
+        ...     print(err)
+        demos holds no demos of ['c']: delete the folder to record them, or set video.cache_dir=<another folder>
+    """
     missing = [t for t in wanted if not any(ep.task == t for ep in episodes)]
     if missing:
-        raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to record them, or set video.cache_dir=<another folder>")
-    return [ep for ep in episodes if ep.task in wanted]
-
-
-def _libero_tasks_in(episodes: list, cfg: dict[str, Any], demo_dir: Path) -> list:
-    """The episodes of the run's LIBERO tasks among a folder's; a task with none is named with the fix."""
-    from torchrl_vg.envs.libero import scene_tasks
-
-    wanted = scene_tasks(cfg["env"]["task"], cfg["env"]["tasks"])
-    missing = [t for t in wanted if not any(ep.task == t for ep in episodes)]
-    if missing:
-        raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to convert (or record) the scene's demos again, "
-                         "or set video.cache_dir=<another folder>")
+        raise ValueError(f"{demo_dir} holds no demos of {missing}: delete the folder to {redo}, or set video.cache_dir=<another folder>")
     return [ep for ep in episodes if ep.task in wanted]
 
 
