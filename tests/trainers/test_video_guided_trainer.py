@@ -138,6 +138,41 @@ def test_used_up_budget_interrupted_write_and_eval_only_load(tmp_path):
     full.collector.shutdown()
 
 
+def test_the_final_evaluation_runs_with_the_exploration_envs_closed_and_a_dead_one_runs_on_resume(tmp_path):
+    class Died(Exception):
+        pass
+
+    seen = []
+
+    def dies_at_the_end(trainer_box, policy, iteration):  # the final evaluation is killed (out of memory, SIGKILL)
+        trainer = trainer_box[0]
+        seen.append((iteration, trainer.collector.closed))
+        if trainer.step == trainer.total_steps and len(seen) == 3:
+            raise Died
+        return {"success_rate": 0.5}
+
+    box = []
+    first = build(tmp_path, evaluate_fn=lambda p, i: dies_at_the_end(box, p, i), eval_every=3, ckpt_every=4)
+    box.append(first)
+    with pytest.raises(Died):
+        first.train()
+    # the evaluations during training see open envs; the final one, closed ones (LIBERO's: a gigabyte each)
+    assert seen == [(0, False), (3, False), (6, True)]
+    with pytest.raises(RuntimeError, match="collector is shut down"):
+        first.collector.collect("random")
+    # the last step's checkpoint was written before the final evaluation: a resumed run has every update
+    again = build(tmp_path, evaluate_fn=lambda p, i: dies_at_the_end(box, p, i), eval_every=3, ckpt_every=4)
+    box[0] = again
+    again.load_checkpoint()
+    assert again.step == again.total_steps and again.history[-1]["iteration"] == 3
+    history = again.train()  # no update: the missing final evaluation, then its history in the checkpoint
+    assert again.step == again.total_steps and [h["iteration"] for h in history] == [0, 3, 6] and seen[-1] == (6, True)
+    third = build(tmp_path, eval_every=3, ckpt_every=4, evaluate_fn=lambda p, i: pytest.fail("evaluated twice"))
+    third.load_checkpoint(replay=False)
+    assert third.train() == history  # finished and evaluated: nothing to do
+    third.collector.shutdown()
+
+
 def test_bf16_updates_train_float32_weights(tmp_path):
     trainer = build(tmp_path, precision="bf16")
     assert trainer.autocast_dtype is torch.bfloat16

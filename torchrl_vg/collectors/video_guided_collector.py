@@ -281,6 +281,8 @@ class VideoGuidedCollector:
                     auto_register_policy_transforms=False,
                 )
         self.iteration = 0
+        #: set by :meth:`shutdown`: the envs are closed
+        self.closed = False
         self.policy, self.video_model = policy, video_model
         self._weights: WeightsFile | None = None  # the weights handed to the workers for video-guided episodes
         self._weights_version = 0  # the version of a WeightsFile this collector's policy holds (a worker's)
@@ -337,7 +339,13 @@ class VideoGuidedCollector:
             batch = next(self._iterators[key])
         return first_episode(batch, mode, task, self.episode_steps[mode]).clone()  # the TorchRL collector reuses its batch
 
+    def _check_open(self) -> None:
+        if self.closed:
+            raise RuntimeError("this collector is shut down (its envs are closed: a trainer closes them before its final evaluation); "
+                               "build a new one, or resume the run (resume=true) with a larger budget to collect more")
+
     def _collect(self, task: str, mode: str, n_episodes: int, progress: bool = False) -> None:
+        self._check_open()
         stats = self.stats[task][mode]
         bar = tqdm(total=n_episodes, desc=f"{mode} episodes of {task!r}", disable=not progress, leave=False)
         done = 0
@@ -357,6 +365,7 @@ class VideoGuidedCollector:
         """``n_episodes`` video-guided episodes per task: on the workers when there are several tasks (with this
         collector's policy and video model weights of now, written once), else in this process; stored task by task,
         as one process stores them."""
+        self._check_open()
         if self.workers is None or len(self.tasks) == 1:
             for task in self.tasks:
                 self._collect(task, "video", n_episodes, progress=progress)
@@ -441,7 +450,9 @@ class VideoGuidedCollector:
         return {t: g for t, p in self.random_policies.items() if isinstance(g := getattr(p, "generator", None), torch.Generator)}
 
     def shutdown(self) -> None:
-        """Stops the TorchRL collectors and the random episodes' worker processes."""
+        """Stops the TorchRL collectors (closing their envs) and the random episodes' worker processes; the
+        collector collects nothing after it (:attr:`closed`), but its :meth:`summary` and :meth:`state_dict` stay."""
+        self.closed = True
         for collector in self._collectors.values():
             collector.shutdown()
         if self.workers is not None:

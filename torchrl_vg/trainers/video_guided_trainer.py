@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import random
 import shutil
 import signal
@@ -349,9 +350,13 @@ class VideoGuidedTrainer:
         run as :meth:`collect`, :meth:`update`, :meth:`finish_step`; with a tqdm bar, the time budget (the last
         step is the one that reaches it) and SIGINT / SIGTERM (see :meth:`request_stop`). A run resumed after
         its budget was used up gets none. See the class's example of the phases."""
-        if self._budget_used_up():  # a run resumed after it used up its budget: no extra update, evaluation or checkpoint
-            logger.info("the time budget of %.0f s is used up (%.0f s trained): nothing to do; give a larger one to go on",
-                        self.time_budget_s, self.wall_time)
+        if self._budget_used_up() or self.step >= self.total_steps:  # a finished run, resumed: no extra update
+            if self._final_evaluation_missing():  # its final evaluation died (out of memory, a kill): run it now
+                logger.info("the run is finished (step %d) but its final evaluation is missing: evaluating", self.step)
+                self._finish_training(evaluate=True, save=bool(self.ckpt_every))
+            else:
+                logger.info("the run is finished (step %d, %.0f s trained): nothing to do; give a larger time budget or more "
+                            "iterations to go on", self.step, self.wall_time)
             return
         stop = self.total_steps if max_steps is None else min(max_steps, self.total_steps)
         self._start_time = self._clock_start if self._clock_start is not None else time.perf_counter() - self.wall_time
@@ -423,12 +428,33 @@ class VideoGuidedTrainer:
             (self.step >= self.warm_start_steps and self.iteration % self.eval_every == 0
              and (self.iteration > 0 or self.eval_after_warm_start)) or last
         )
-        if evaluate_now:
-            self._last_rate = self.run_evaluation()["success_rate"]
         saved = bool(self.ckpt_every and (self.step % self.ckpt_every == 0 or last))
-        if saved:
-            self.save_checkpoint()
+        if last:
+            self._finish_training(evaluate=evaluate_now, save=saved)
+        else:
+            if evaluate_now:
+                self._last_rate = self.run_evaluation()["success_rate"]
+            if saved:
+                self.save_checkpoint()
         self._step_end = {"metrics": metrics, "saved": saved, "out_of_time": out_of_time}
+
+    def _finish_training(self, *, evaluate: bool, save: bool) -> None:
+        """The last step's end: the exploration's envs closed (nothing collects after it, and LIBERO's hold over a
+        gigabyte each: with them the final evaluation's envs ran a run out of memory), the checkpoint written, then
+        the final evaluation and the checkpoint's trainer state again (its history). A final evaluation that dies
+        (out of memory, a kill) so loses no update, and a resumed run runs it (:meth:`steps`)."""
+        if self.collector is not None:
+            self.collector.shutdown()
+        if save:
+            self.save_checkpoint()
+        if evaluate:
+            self._last_rate = self.run_evaluation()["success_rate"]
+            if save:
+                self._save_trainer_state()
+
+    def _final_evaluation_missing(self) -> bool:
+        return bool(self.evaluate_fn is not None and self.eval_every and self.step >= self.warm_start_steps
+                    and (not self.history or self.history[-1]["step"] != self.step))
 
     def request_stop(self) -> None:
         """Asks a running :meth:`train` to stop at the end of the current step (after an evaluation that
@@ -498,6 +524,12 @@ class VideoGuidedTrainer:
         shutil.rmtree(old, ignore_errors=True)
         logger.info("checkpoint at step %d written to %s", self.step, final)
         return final
+
+    def _save_trainer_state(self) -> None:
+        """The trainer's state alone into the checkpoint just written (its replay buffer has not changed), atomically."""
+        tmp = self.checkpoint_dir / (CHECKPOINT_FILE + ".tmp")
+        torch.save(self.state_dict(), tmp)
+        os.replace(tmp, self.checkpoint_dir / CHECKPOINT_FILE)
 
     def load_checkpoint(self, path: str | Path | None = None, *, replay: bool = True) -> None:
         """Restores a folder written by :meth:`save_checkpoint` (default: this run's, see
