@@ -20,7 +20,6 @@ Top to bottom, every part a torchrl_vg component built from a section of ``confi
 
 from __future__ import annotations
 
-import json
 import logging
 import sys
 from pathlib import Path
@@ -28,11 +27,10 @@ from pathlib import Path
 from torchrl.data import Categorical
 
 from torchrl_vg.collectors import VideoGuidedCollector
-from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import HindsightReplayBuffer
-from torchrl_vg.envs.objectnav import make_objectnav_envs
+from torchrl_vg.envs.objectnav import make_objectnav_envs, objectnav_scene
 from torchrl_vg.evaluation import evaluate_tasks
-from torchrl_vg.experiment import FIXED_ON_RESUME, RunFolder
+from torchrl_vg.experiment import RunFolder, load_run_config
 from torchrl_vg.experiment.components import make_loggers
 from torchrl_vg.experiment.policy import make_policy
 from torchrl_vg.experiment.video_models import make_video_model
@@ -44,18 +42,9 @@ CONFIG = Path(__file__).resolve().parent.parent / "configs" / "objectnav.yaml"
 WORDS = {w: f"{s}.{w}" for s, ws in (("run", ("preset", "seed", "out_dir", "device", "resume", "eval_only")), ("env", ("scene",))) for w in ws} | {"video": "video.model"}
 
 
-def load_config(argv: list[str]) -> dict:
-    """This file's config with the words ``argv``; ``resume=true`` / ``eval_only=true``: the run's own ``config.json`` under them."""
-    cfg = load_experiment_config(CONFIG, argv, shorthands=WORDS)
-    saved = Path(cfg["run"]["out_dir"]) / "config.json"
-    if (cfg["run"]["resume"] or cfg["run"]["eval_only"]) and saved.is_file():
-        cfg = load_experiment_config(CONFIG, argv, shorthands=WORDS, saved=json.loads(saved.read_text()), fixed=FIXED_ON_RESUME)
-    return cfg
-
-
 def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    cfg = load_config(argv)
+    cfg = load_run_config(CONFIG, argv, shorthands=WORDS, resolve=objectnav_scene, task_key="scene")  # resume: its config.json under the words
     run, env, v, p, ex, b, tr, e = (cfg[k] for k in ("run", "env", "video", "policy", "explore", "buffer", "train", "eval"))
     folder = RunFolder.open(cfg)  # one run per out_dir: a new one needs an unused folder, resume=true its checkpoint
     out = folder.path

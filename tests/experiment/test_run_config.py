@@ -49,3 +49,20 @@ def test_video_choices_that_are_no_file(tmp_path):
     checkpoint.write_bytes(b"")
     for choice in ("trained", "oracle", "nearest", "nearest:some/demos", "avdc:model-24.pt", str(checkpoint)):
         assert load_run_config(CONFIG, ["preset=smoke", f"video={choice}", f"out_dir={tmp_path}"])["video"]["model"] == choice
+
+
+def test_object_navigation_checks_its_scene_and_its_mlp_presets(tmp_path):
+    from torchrl_vg.envs.objectnav import objectnav_scene
+
+    config = CONFIG.with_name("objectnav.yaml")
+    words = {"shorthands": {"scene": "env.scene", "out_dir": "run.out_dir", "resume": "run.resume", "policy": "policy.preset"},
+             "resolve": objectnav_scene, "task_key": "scene"}
+    cfg = load_run_config(config, [f"out_dir={tmp_path}"], **words)
+    assert cfg["env"]["scene"] == "studio" and cfg["policy"]["kind"] == "mlp" and cfg["policy"]["preset"] == "nav_small"
+    with pytest.raises(ValueError, match=r"scene='kitchenette' is unknown; use one of \['apartment'"):
+        load_run_config(config, ["scene=kitchenette", f"out_dir={tmp_path}"], **words)
+    with pytest.raises(ValueError, match=r"policy.preset='nav_tiny' is unknown; use one of \['nav', 'nav_small', 'paper', 'small'\]"):
+        load_run_config(config, ["policy=nav_tiny", f"out_dir={tmp_path}"], **words)
+    save_config(cfg, tmp_path / "config.json")
+    with pytest.raises(ValueError, match="scene=apartment differs from the run's own studio"):
+        load_run_config(config, ["resume=true", "scene=apartment", f"out_dir={tmp_path}"], **words)

@@ -247,6 +247,18 @@ def _make_world_class():  # long: it holds the whole MiniWorld env class, define
 _WORLD_CLASS = None
 
 
+def objectnav_scene(name: str) -> str:
+    """``env.scene`` of object navigation's config, checked: one of :data:`SCENES`.
+
+    Examples:
+        >>> objectnav_scene("studio")
+        'studio'
+    """
+    if name not in SCENES:
+        raise ValueError(f"scene={name!r} is unknown; use one of {sorted(SCENES)}")
+    return name
+
+
 def make_objectnav_gym_env(scene: str, target: str, *, image_size: int | Sequence[int] = 128, max_episode_steps: int = 50,
                            done_ends_episode: bool = False):
     """The raw gymnasium (MiniWorld) env of one scene and target.

@@ -19,6 +19,7 @@ import torch
 
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.envs import resolve_task
+from torchrl_vg.experiment.policy import MLP_PRESETS
 from torchrl_vg.modules import PRESETS
 
 #: what a checkpoint's weights were built for: a resumed or re-scored run refuses words that change them
@@ -62,12 +63,14 @@ def metaworld_task(name: str) -> str:
 
 
 def load_run_config(path: str | Path, argv: Sequence[str] = (), *, choose_preset: Callable[[], str] = default_preset,
-                    shorthands: Mapping[str, str] = SHORTHANDS, resolve: Callable[[str], str] = metaworld_task) -> dict[str, Any]:
+                    shorthands: Mapping[str, str] = SHORTHANDS, resolve: Callable[[str], str] = metaworld_task,
+                    task_key: str = "task") -> dict[str, Any]:
     """The checked config of a run: the YAML at ``path``, its preset and ablation, then the words ``argv``
     (a resumed or re-scored run: its own ``config.json`` in ``run.out_dir``, then the words). ``env.task``
     comes back resolved (``door-open`` -> ``door-open-v3``), one name for the caches and the demos' files.
     Another env's example gives its own command-line ``shorthands`` and ``resolve`` (``env.task`` -> its
-    canonical name, a one-line ValueError when it names nothing), e.g. LIBERO's scenes.
+    canonical name, a one-line ValueError when it names nothing), e.g. LIBERO's scenes; ``task_key`` is the
+    ``env`` key that names what a run learns (object navigation's: ``scene``).
 
     Raises:
         ValueError: an unknown word, key, preset, task, video model or logging mode, or a word that
@@ -94,13 +97,15 @@ def load_run_config(path: str | Path, argv: Sequence[str] = (), *, choose_preset
     if own is not None:
         # a resumed or re-scored run keeps the config it was started with; this command line's words go on top
         cfg = load_experiment_config(path, argv, shorthands=shorthands, choose_preset=choose_preset, saved=own, fixed=FIXED_ON_RESUME)
-    check_run_config(cfg, own, resolve=resolve)
+    check_run_config(cfg, own, resolve=resolve, task_key=task_key)
     return cfg
 
 
-def check_run_config(cfg: dict[str, Any], own: Mapping[str, Any] | None = None, *, resolve: Callable[[str], str] = metaworld_task) -> None:
-    """Resolves ``cfg["env"]["task"]`` in place (``resolve``: Meta-World's task names by default) and checks the values
-    that would fail late; ``own`` is a resumed run's saved config (its task must be the same).
+def check_run_config(cfg: dict[str, Any], own: Mapping[str, Any] | None = None, *, resolve: Callable[[str], str] = metaworld_task,
+                     task_key: str = "task") -> None:
+    """Resolves ``cfg["env"][task_key]`` in place (``resolve``: Meta-World's task names by default) and checks the values
+    that would fail late; ``own`` is a resumed run's saved config (its task must be the same). ``policy.preset`` is
+    checked among its ``policy.kind``'s presets (the diffusion actor's, or ``kind=mlp``'s).
 
     Examples:
         >>> cfg = {"env": {"task": "door-open"}, "video": {"model": "orcale"}, "policy": {"preset": "small"}, "log": {"wandb_mode": "offline"}}
@@ -113,9 +118,10 @@ def check_run_config(cfg: dict[str, Any], own: Mapping[str, Any] | None = None, 
         'door-open-v3'
     """
     env = cfg["env"]
-    env["task"] = resolve(env["task"])
-    if own is not None and env["task"] != resolve(own["env"]["task"]):  # compared once both names are resolved (door-open = door-open-v3)
-        raise ValueError(f"task={env['task']} differs from the run's own {own['env']['task']} (in its config.json); drop the word or use another out_dir")
+    env[task_key] = resolve(env[task_key])
+    if own is not None and env[task_key] != resolve(own["env"][task_key]):  # compared once both are resolved (door-open = door-open-v3)
+        raise ValueError(f"{task_key}={env[task_key]} differs from the run's own {own['env'][task_key]} (in its config.json); drop the word or "
+                         "use another out_dir")
     choice = str(cfg["video"]["model"])
     if choice.startswith("diffusers:") and not (Path(choice.removeprefix("diffusers:")) / "model_index.json").is_file():
         raise ValueError(f"video={choice!r}: no diffusers pipeline there (no model_index.json): save one with "
@@ -123,8 +129,9 @@ def check_run_config(cfg: dict[str, Any], own: Mapping[str, Any] | None = None, 
     if choice not in VIDEO_CHOICES and not choice.startswith(("nearest:", "avdc:", "diffusers:")) and not Path(choice).is_file():
         raise ValueError(f"video={choice!r} is neither a choice nor a file: use trained | oracle | nearest[:<demo dir>] | "
                          "avdc:<model-24.pt> | diffusers:<pipeline folder> | <a checkpoint of examples/train_video_model.py>")
-    if cfg["policy"]["preset"] not in PRESETS:
-        raise ValueError(f"policy.preset={cfg['policy']['preset']!r} is unknown; use one of {sorted(PRESETS)}")
+    presets = MLP_PRESETS if cfg["policy"].get("kind") == "mlp" else PRESETS
+    if cfg["policy"]["preset"] not in presets:
+        raise ValueError(f"policy.preset={cfg['policy']['preset']!r} is unknown; use one of {sorted(presets)}")
     if cfg["log"]["wandb_mode"] not in ("offline", "online"):
         raise ValueError(f"log.wandb_mode={cfg['log']['wandb_mode']!r} must be offline or online (drop wandb from log.backends to turn it off)")
 
