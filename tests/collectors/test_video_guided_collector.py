@@ -196,3 +196,25 @@ def test_a_multi_task_runs_video_episodes_on_the_workers_with_the_weights_of_now
     for a, b in zip(runs[1], runs[2]):
         assert torch.equal(a["action"], b["action"]) and torch.equal(a["next", "pixels"], b["next", "pixels"])
     assert not torch.equal(runs[1][0]["action"].sign(), runs[1][2]["action"].sign())  # the new weights act otherwise
+
+
+def test_shutdown_frees_the_envs_and_keeps_the_summary_and_state():
+    import gc
+    import weakref
+
+    from torchrl_vg.envs.pixel_env import find_pixel_wrapper
+
+    collector, _ = make_collector([("door-open-v3", "open the door")])
+    collector.bootstrap(progress=False)
+    collector.step(2)
+    envs = [weakref.ref(find_pixel_wrapper(c.env)) for c in collector._collectors.values()]
+    assert all(ref() is not None for ref in envs)
+    state, summary = collector.state_dict(), collector.summary()
+    collector.shutdown()
+    gc.collect()
+    # nothing holds the envs any more: their simulators and renderers are freed (LIBERO's: over a GB each)
+    assert all(ref() is None for ref in envs)
+    assert collector.summary() == summary and collector.state_dict()["stats"] == state["stats"]
+    with pytest.raises(RuntimeError, match="collector is shut down"):
+        collector.step(4)
+    collector.shutdown()  # twice is fine

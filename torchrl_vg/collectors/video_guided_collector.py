@@ -33,6 +33,7 @@ with the policy's and video model's weights of that moment written once for the 
 from __future__ import annotations
 
 import functools
+import gc
 import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -425,6 +426,8 @@ class VideoGuidedCollector:
         }
 
     def state_dict(self) -> dict:
+        if self.closed:
+            return self._final_state
         return {
             "iteration": self.iteration,
             "stats": {t: {m: [s.episodes, s.frames, s.successes, [list(h) for h in s.history]] for m, s in modes.items()} for t, modes in self.stats.items()},
@@ -452,9 +455,18 @@ class VideoGuidedCollector:
     def shutdown(self) -> None:
         """Stops the TorchRL collectors (closing their envs) and the random episodes' worker processes; the
         collector collects nothing after it (:attr:`closed`), but its :meth:`summary` and :meth:`state_dict` stay."""
+        if not self.closed:
+            self._final_state = self.state_dict()  # what a checkpoint of the shut-down collector holds (nothing changes after)
         self.closed = True
         for collector in self._collectors.values():
             collector.shutdown()
+        # every reference to the envs dropped, so that their simulators and renderers are freed (a LIBERO env holds
+        # over a gigabyte; a trainer shuts the collector down before building the final evaluation's envs)
+        self._iterators.clear()
+        self._collectors.clear()
+        self._seeders.clear()
+        self.transforms.clear()
+        gc.collect()
         if self.workers is not None:
             self.workers.shutdown()
             self.workers = None
