@@ -111,3 +111,15 @@ def test_demo_reader_on_a_file_in_libero_format(tmp_path):
     (tmp_path / "bad.hdf5").write_bytes(b"nope")
     with pytest.raises(ValueError, match="not a readable LIBERO hdf5"):
         read_libero_demos(tmp_path / "bad.hdf5")
+
+
+def test_capped_textures_draw_the_same_frames():
+    """The default 1024-pixel textures (a GL copy of ~0.1 GB instead of ~0.6 per renderer) against the files' own."""
+    capped = make_libero_env(PAPER_TASKS[0], image_size=32, max_episode_steps=6, seed=0)
+    full = make_libero_env(PAPER_TASKS[0], image_size=32, max_episode_steps=6, seed=0, max_texture_size=None)
+    assert capped._env.env.renderer.model.tex_width.max() == 4096  # the live model keeps its textures; only the GL upload is capped
+    capped.set_seed(5)
+    full.set_seed(5)
+    assert (capped.reset()["pixels"].float() - full.reset()["pixels"].float()).abs().mean() < 0.5
+    capped.close()
+    full.close()

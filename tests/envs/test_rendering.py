@@ -94,3 +94,29 @@ def test_simplified_metaworld_frames_are_close_to_the_exact_ones():
     finally:
         for env in envs:
             env.close()
+
+
+def test_downscale_textures_shrinks_each_face_by_its_block_means_and_leaves_the_model_alone():
+    from torchrl_vg.envs.rendering import downscale_textures
+
+    xml = ("<mujoco><asset><texture name='flat' type='2d' builtin='checker' width='40' height='24'/>"
+           "<texture name='sky' type='skybox' builtin='gradient' width='32' height='32'/>"
+           "<texture name='small' type='2d' builtin='flat' width='8' height='8'/></asset></mujoco>")
+    model = mujoco.MjModel.from_xml_string(xml)
+    sizes = [(int(model.tex_width[i]), int(model.tex_height[i])) for i in range(model.ntex)]
+    assert sizes == [(40, 24), (32, 192), (8, 8)]  # a skybox: six square faces stacked
+    small = downscale_textures(model, 16)
+    assert [(int(small.tex_width[i]), int(small.tex_height[i])) for i in range(small.ntex)] == [(13, 8), (16, 96), (8, 8)]
+    assert [(int(model.tex_width[i]), int(model.tex_height[i])) for i in range(model.ntex)] == sizes  # a copy
+    # each new pixel is the mean of its 3x3 (2x2) block, face by face
+    adr, c = int(model.tex_adr[0]), int(model.tex_nchannel[0])
+    full = model.tex_data[adr:adr + 40 * 24 * c].reshape(24, 40, c).astype(float)
+    got = small.tex_data[adr:adr + 13 * 8 * c].reshape(8, 13, c)
+    assert np.array_equal(got, full[:24, :39].reshape(8, 3, 13, 3, c).mean((1, 3)).round().astype(np.uint8))
+    adr = int(model.tex_adr[1])
+    faces = model.tex_data[adr:adr + 32 * 192 * c].reshape(6, 32, 32, c).astype(float)
+    got = small.tex_data[adr:adr + 16 * 96 * c].reshape(6, 16, 16, c)
+    assert np.array_equal(got, faces.reshape(6, 16, 2, 16, 2, c).mean((2, 4)).round().astype(np.uint8))
+    with pytest.raises(ValueError, match="max_texture_size=0 must be an int >= 1"):
+        downscale_textures(model, 0)
+    MujocoPixelRenderer(model, 16, max_texture_size=16).close()  # a context builds from the shrunk copy

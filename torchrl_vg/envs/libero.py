@@ -146,7 +146,8 @@ class LiberoGymEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, task: str, *, suite: str = "libero_90", image_size=128, camera: str = "agentview", max_episode_steps: int = 120,
-                 max_mesh_faces: int | None = None, wrist_depth_size: int | None = None, initial_states: str = "fixed") -> None:
+                 max_mesh_faces: int | None = None, wrist_depth_size: int | None = None, initial_states: str = "fixed",
+                 max_texture_size: int | None = 1024) -> None:
         if initial_states not in INITIAL_STATES:
             raise ValueError(f"initial_states={initial_states!r} is unknown; use one of {list(INITIAL_STATES)}")
         self.initial_states = initial_states
@@ -179,12 +180,14 @@ class LiberoGymEnv(gym.Env):
             camera=camera,
             hidden_geom_groups=(0,),
             max_mesh_faces=max_mesh_faces,
+            max_texture_size=max_texture_size,
         )
         self._data = sim.data._data
         # the wrist camera's depth (the grasp primitive's probe), drawn without the collision geoms as the frames are
         self.depth_renderer = None
         if wrist_depth_size is not None:
-            self.depth_renderer = MujocoPixelRenderer(sim.model._model, as_image_size(wrist_depth_size), camera=WRIST_CAMERA, hidden_geom_groups=(0,))
+            self.depth_renderer = MujocoPixelRenderer(sim.model._model, as_image_size(wrist_depth_size), camera=WRIST_CAMERA, hidden_geom_groups=(0,),
+                                                      max_texture_size=max_texture_size)
             self.depth_renderer.enable_depth_rendering()
         self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (1,), np.float32)  # the wrapper renders pixels
@@ -260,6 +263,7 @@ def make_libero_env(
     camera: str = "agentview",
     max_episode_steps: int = 120,
     max_mesh_faces: int | None = None,
+    max_texture_size: int | None = 1024,
     grasp_probe: bool = False,
     wrist_depth_size: int = 128,
     terminate_on_success: bool = False,
@@ -281,6 +285,10 @@ def make_libero_env(
             the frames LIBERO's demos show). The scene has ~250k, most in the Franka and the mugs,
             yet 2000 renders hardly faster: the textured room and table, never simplified,
             dominate (``bench/other_envs_throughput.py``).
+        max_texture_size: upload the scene's textures to GL at most this many pixels a side (``None``: as they are,
+            five of them 4096x4096; :func:`~torchrl_vg.envs.rendering.downscale_textures`). Each renderer keeps its
+            own copy of them: at 1024 an env with the grasp probe's second renderer holds ~0.7 GB instead of ~1.9
+            (scene 5, 64 px), its frames within 0.03 grey levels of the full textures' at 64 and 128 px, at the same speed.
         grasp_probe: also observe what the grasp primitive reads: ``"wrist_depth"`` (the wrist camera's metric
             depth, float32 ``[wrist_depth_size, wrist_depth_size]``, upright), ``"eef_pos"`` (the grip site's
             world position) and ``"grasp_descent"`` (the task's range in :data:`GRASP_DESCENT`; the mugs' for
@@ -302,7 +310,8 @@ def make_libero_env(
         >>> env.close()
     """
     base = LiberoGymEnv(task, suite=suite, image_size=image_size, camera=camera, max_episode_steps=max_episode_steps, max_mesh_faces=max_mesh_faces,
-                        wrist_depth_size=wrist_depth_size if grasp_probe else None, initial_states=initial_states)
+                        wrist_depth_size=wrist_depth_size if grasp_probe else None, initial_states=initial_states,
+                        max_texture_size=max_texture_size)
     extra = {}
     if grasp_probe:
         descent = np.array(grasp_descent(task), dtype=np.float32)

@@ -17,6 +17,7 @@ It subclasses :class:`mujoco.Renderer` (which has no hook for these settings) fo
 from __future__ import annotations
 
 import atexit
+import copy
 import os
 import weakref
 from collections.abc import Mapping, Sequence
@@ -91,6 +92,41 @@ def _resolve_camera(model: mujoco.MjModel, camera: CameraLike) -> int | mujoco.M
     )
 
 
+def downscale_textures(model: mujoco.MjModel, max_size: int, *, copy_model: bool = True) -> mujoco.MjModel:
+    """``model`` (a copy, unless ``copy_model=False``) with every texture at most ``max_size`` pixels a side: each
+    face shrunk by a whole factor, a block's mean per pixel (a cube's six stacked faces one by one). For the GL context
+    of a small camera: LIBERO's scenes carry five 4096x4096 textures, and each context keeps an RGBA copy of every
+    texture and its mipmaps (about 0.6 GB per renderer); at 64-128 px a frame samples a mipmap level far below 1024.
+
+    Written here: MuJoCo loads textures at their files' size and has no option to cap it.
+
+    Examples:
+        >>> import mujoco
+        >>> model = mujoco.MjModel.from_xml_string(
+        ...     "<mujoco><asset><texture name='c' type='2d' builtin='checker' width='64' height='64'/></asset></mujoco>")
+        >>> small = downscale_textures(model, 16)
+        >>> int(small.tex_width[0]), int(small.tex_height[0]), int(model.tex_width[0])
+        (16, 16, 64)
+    """
+    if not (isinstance(max_size, (int, np.integer)) and max_size >= 1):
+        raise ValueError(f"max_texture_size={max_size!r} must be an int >= 1 (pixels a side), or None to keep the textures' size")
+    out = copy.copy(model) if copy_model else model
+    for i in range(model.ntex):
+        width, height, channels, adr = (int(a[i]) for a in (model.tex_width, model.tex_height, model.tex_nchannel, model.tex_adr))
+        faces = 6 if model.tex_type[i] != mujoco.mjtTexture.mjTEXTURE_2D and height == 6 * width else 1
+        face_height = height // faces
+        factor = -(-max(width, face_height) // max_size)
+        if factor <= 1:
+            continue
+        new_w, new_h = width // factor, face_height // factor
+        image = model.tex_data[adr:adr + width * height * channels].reshape(faces, face_height, width, channels)
+        blocks = image[:, :new_h * factor, :new_w * factor].reshape(faces, new_h, factor, new_w, factor, channels)
+        small = blocks.mean(axis=(2, 4), dtype=np.float32).round().astype(np.uint8)
+        out.tex_data[adr:adr + small.size] = small.reshape(-1)
+        out.tex_width[i], out.tex_height[i] = new_w, new_h * faces
+    return out
+
+
 class MujocoPixelRenderer(mujoco.Renderer):
     """Renders a MuJoCo model's camera to uint8 ``[3, H, W]`` images, fast and headless.
 
@@ -112,6 +148,8 @@ class MujocoPixelRenderer(mujoco.Renderer):
             as they are. Only the uploaded copy is simplified: physics and the live model are not.
             Software GL spends much of a frame on triangles: 2000 renders the kitchen faster with
             frames within ~1 grey level on average (``bench/other_envs_throughput.py``).
+        max_texture_size: upload every texture at most this many pixels a side (see :func:`downscale_textures`);
+            ``None`` uploads them as they are. Like ``max_mesh_faces``, only the uploaded copy changes.
 
     Raises:
         RuntimeError: no GL backend works; the message names the apt packages to install.
@@ -138,6 +176,7 @@ class MujocoPixelRenderer(mujoco.Renderer):
         fast: bool = True,
         hidden_geom_groups: Sequence[int] = (),
         max_mesh_faces: int | None = None,
+        max_texture_size: int | None = None,
     ) -> None:
         height, width = as_image_size(image_size)
         setup_headless()  # MUJOCO_GL=egl unless chosen, and triton loaded before the GL context
@@ -160,6 +199,8 @@ class MujocoPixelRenderer(mujoco.Renderer):
         # the live model (``self._model`` is what ``update_scene`` reads), so simplified meshes change
         # the pixels only.
         render_model = model if max_mesh_faces is None else simplify_meshes(model, max_mesh_faces)
+        if max_texture_size is not None:  # the textures too (on the copy above when there is one: one copy, freed below)
+            render_model = downscale_textures(render_model, max_texture_size, copy_model=render_model is model)
         self._gl_context = None
         self._mjr_context = None
         try:
