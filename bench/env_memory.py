@@ -5,7 +5,7 @@ renderer, evaluation), and every renderer's GL context keeps its own copy of the
 4096x4096). For each ``--caps`` value (``none``: the files' size) and each probe setting this prints
 
   (m1) the resident memory the first env adds (it also pays for the imports and the GL driver),
-  (m)  the mean that each further env adds (``--envs`` of them, the scene's tasks in turn),
+  (m)  the mean that each further env adds (``--envs`` envs in all, the scene's tasks in turn),
   (d)  the mean absolute difference of their reset frames to the uncapped ones, in grey levels (same tasks, same seeds),
 
 each setting measured in a process of its own (so that freed memory of one does not serve the next), and
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -31,7 +32,7 @@ from _timing import pin_cores  # bench/ is on sys.path when a bench runs as a sc
 
 def _rss_gb() -> float:
     with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096 / 2**30
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**30
 
 
 def _cap(text: str) -> int | None:
@@ -116,7 +117,9 @@ def main(argv: list[str] | None = None) -> None:
                 out = str(Path(tmp) / f"{cap}_{probe}.npy")
                 words = [sys.executable, __file__, "--scene", args.scene, "--size", str(args.size), "--envs", str(args.envs),
                          "--cores", str(args.cores), "--_one", json.dumps([cap, probe, out])]
-                done = subprocess.run(words, capture_output=True, text=True, check=True)
+                done = subprocess.run(words, capture_output=True, text=True)
+                if done.returncode != 0:
+                    sys.exit(f"the measurement of max_texture_size={cap}, grasp probe {probe} failed:\n{done.stderr[-3000:]}")
                 memory = json.loads(done.stdout.strip().splitlines()[-1])
                 rows.append((probe, cap, memory, np.load(out).astype(np.float32)))
         reference = {probe: frames for probe, cap, _, frames in rows if cap == "none"}

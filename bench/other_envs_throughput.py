@@ -136,7 +136,8 @@ def exact_renderer(name: str, env, size: int):
 
     raw = env._env.env
     if name == "libero":
-        renderer = MujocoPixelRenderer(raw.env.sim.model._model, size, camera="agentview", hidden_geom_groups=(0,))
+        renderer = MujocoPixelRenderer(raw.env.sim.model._model, size, camera="agentview", hidden_geom_groups=(0,),
+                                       max_texture_size=1024)  # the env's textures (make_libero_env's default): r/r0 is the meshes' alone
         return renderer, raw._data
     return MujocoPixelRenderer(raw.unwrapped.model, size, camera=KITCHEN_CAMERA), raw.unwrapped.data
 

@@ -46,7 +46,19 @@ def setup_headless() -> str:
     if "triton" not in sys.modules and importlib.util.find_spec("triton") is not None:
         importlib.import_module("triton")
     _reselect_mujoco_context(backend)
+    _drop_pyopengl_import_frames()
     return os.environ["MUJOCO_GL"]
+
+
+def _drop_pyopengl_import_frames() -> None:
+    """PyOpenGL 4 keeps the ImportError of its optional accelerator (``OpenGL._dispatch._IMPORT_ERROR``), and its
+    traceback's frames link back to every caller's frame of the moment PyOpenGL was first imported: imported while
+    envs are built (the reload above), it kept their locals, those envs included, alive for the process's life (a
+    LIBERO env holds over a gigabyte). The error's message stays; its frames go."""
+    error = getattr(sys.modules.get("OpenGL._dispatch"), "_IMPORT_ERROR", None)
+    while isinstance(error, BaseException):  # and the errors it was raised from
+        error.__traceback__ = None
+        error = error.__cause__ or error.__context__
 
 
 def _reselect_mujoco_context(backend: str) -> None:

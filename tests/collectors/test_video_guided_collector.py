@@ -218,3 +218,27 @@ def test_shutdown_frees_the_envs_and_keeps_the_summary_and_state():
     with pytest.raises(RuntimeError, match="collector is shut down"):
         collector.step(4)
     collector.shutdown()  # twice is fine
+
+
+def test_shutdown_frees_the_envs_in_a_fresh_process_without_mujoco_gl():
+    """As the examples start: MUJOCO_GL unset, so the first env's build chooses the GL context (and imports PyOpenGL,
+    whose kept ImportError had held the frames of that moment, the collector's envs among them)."""
+    import os
+    import subprocess
+    import sys
+
+    script = """
+import gc, weakref
+from tests.collectors.test_video_guided_collector import make_collector
+from torchrl_vg.envs.pixel_env import find_pixel_wrapper
+collector, _ = make_collector([("door-open-v3", "open the door"), ("drawer-open-v3", "open the drawer")])
+envs = [weakref.ref(find_pixel_wrapper(c.env)) for c in collector._collectors.values()]
+collector.shutdown()
+gc.collect()
+print(sum(ref() is not None for ref in envs), len(envs))
+"""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=root, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split()[-2:] == ["0", "4"]  # none of the 4 envs alive

@@ -106,17 +106,21 @@ def test_downscale_textures_shrinks_each_face_by_its_block_means_and_leaves_the_
     sizes = [(int(model.tex_width[i]), int(model.tex_height[i])) for i in range(model.ntex)]
     assert sizes == [(40, 24), (32, 192), (8, 8)]  # a skybox: six square faces stacked
     small = downscale_textures(model, 16)
-    assert [(int(small.tex_width[i]), int(small.tex_height[i])) for i in range(small.ntex)] == [(13, 8), (16, 96), (8, 8)]
+    assert [(int(small.tex_width[i]), int(small.tex_height[i])) for i in range(small.ntex)] == [(13, 12), (16, 96), (8, 8)]
     assert [(int(model.tex_width[i]), int(model.tex_height[i])) for i in range(model.ntex)] == sizes  # a copy
-    # each new pixel is the mean of its 3x3 (2x2) block, face by face
+    # each new pixel is the mean of its block (a whole factor per axis: 3 across, 2 down; the skybox's 2x2), face by face
     adr, c = int(model.tex_adr[0]), int(model.tex_nchannel[0])
     full = model.tex_data[adr:adr + 40 * 24 * c].reshape(24, 40, c).astype(float)
-    got = small.tex_data[adr:adr + 13 * 8 * c].reshape(8, 13, c)
-    assert np.array_equal(got, full[:24, :39].reshape(8, 3, 13, 3, c).mean((1, 3)).round().astype(np.uint8))
+    got = small.tex_data[adr:adr + 13 * 12 * c].reshape(12, 13, c)
+    assert np.abs(got - full[:24, :39].reshape(12, 2, 13, 3, c).mean((1, 3))).max() <= 0.5
     adr = int(model.tex_adr[1])
     faces = model.tex_data[adr:adr + 32 * 192 * c].reshape(6, 32, 32, c).astype(float)
     got = small.tex_data[adr:adr + 16 * 96 * c].reshape(6, 16, 16, c)
-    assert np.array_equal(got, faces.reshape(6, 16, 2, 16, 2, c).mean((2, 4)).round().astype(np.uint8))
+    assert np.abs(got - faces.reshape(6, 16, 2, 16, 2, c).mean((2, 4))).max() <= 0.5
     with pytest.raises(ValueError, match="max_texture_size=0 must be an int >= 1"):
         downscale_textures(model, 0)
+    thin = mujoco.MjModel.from_xml_string(
+        "<mujoco><asset><texture name='t' type='2d' builtin='checker' width='8' height='48'/></asset></mujoco>")
+    thin = downscale_textures(thin, 4)  # a factor per axis: never a side of 0
+    assert (int(thin.tex_width[0]), int(thin.tex_height[0])) == (4, 4)
     MujocoPixelRenderer(model, 16, max_texture_size=16).close()  # a context builds from the shrunk copy

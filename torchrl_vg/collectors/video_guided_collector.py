@@ -320,6 +320,7 @@ class VideoGuidedCollector:
             True
             >>> collector.shutdown()
         """
+        self._check_open()
         if mode not in _MODES:
             raise ValueError(f"mode={mode!r} must be 'random' or 'video'")
         if task not in self.tasks:
@@ -346,7 +347,6 @@ class VideoGuidedCollector:
                                "build a new one, or resume the run (resume=true) with a larger budget to collect more")
 
     def _collect(self, task: str, mode: str, n_episodes: int, progress: bool = False) -> None:
-        self._check_open()
         stats = self.stats[task][mode]
         bar = tqdm(total=n_episodes, desc=f"{mode} episodes of {task!r}", disable=not progress, leave=False)
         done = 0
@@ -366,7 +366,6 @@ class VideoGuidedCollector:
         """``n_episodes`` video-guided episodes per task: on the workers when there are several tasks (with this
         collector's policy and video model weights of now, written once), else in this process; stored task by task,
         as one process stores them."""
-        self._check_open()
         if self.workers is None or len(self.tasks) == 1:
             for task in self.tasks:
                 self._collect(task, "video", n_episodes, progress=progress)
@@ -391,12 +390,14 @@ class VideoGuidedCollector:
 
     def bootstrap(self, progress: bool = True) -> None:
         """The initial random episodes (``n_random_init`` per task), with a progress bar."""
+        self._check_open()
         for task in self.tasks:
             logger.info("collecting %d random episodes of %r", self.n_random_init, task)
             self._collect(task, "random", self.n_random_init, progress=progress)
 
     def collect(self, mode: str, n_episodes: int = 1) -> None:
         """Collects ``n_episodes`` episodes of ``mode`` (``"random"`` or ``"video"``) per task, off schedule."""
+        self._check_open()
         if mode not in _MODES:
             raise ValueError(f"mode={mode!r} must be 'random' or 'video'")
         if mode == "video":
@@ -407,6 +408,7 @@ class VideoGuidedCollector:
 
     def step(self, iteration: int) -> dict[str, int]:
         """Collects what the schedule asks for at train ``iteration``; returns episodes per mode."""
+        self._check_open()
         self.iteration = iteration
         done = {"random": 0, "video": 0}
         if self.video_every and iteration % self.video_every == 0:
@@ -436,6 +438,8 @@ class VideoGuidedCollector:
         }
 
     def load_state_dict(self, state: Mapping) -> None:
+        if self.closed:
+            raise RuntimeError("this collector is shut down: load a checkpoint into a new one (its state_dict is kept as it was)")
         self.iteration = int(state["iteration"])
         for task, modes in state["stats"].items():
             for mode, (episodes, frames, successes, history) in modes.items():

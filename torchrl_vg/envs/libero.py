@@ -30,7 +30,7 @@ import torch
 
 from torchrl_vg import keys
 from torchrl_vg.envs.pixel_env import PixelTaskWrapper, to_torchrl
-from torchrl_vg.envs.rendering import MujocoPixelRenderer
+from torchrl_vg.envs.rendering import MujocoPixelRenderer, check_texture_size
 from torchrl_vg.expert_episode import ExpertDemos, ExpertEpisode
 from torchrl_vg.headless import setup_headless
 from torchrl_vg.image_size import as_image_size
@@ -151,6 +151,7 @@ class LiberoGymEnv(gym.Env):
         if initial_states not in INITIAL_STATES:
             raise ValueError(f"initial_states={initial_states!r} is unknown; use one of {list(INITIAL_STATES)}")
         self.initial_states = initial_states
+        check_texture_size(max_texture_size)  # before the 10-50 s build
         setup_headless()  # robosuite reads MUJOCO_GL when it loads
         bench = _benchmark(suite)
         names = list(bench.get_task_names())

@@ -94,7 +94,7 @@ def _resolve_camera(model: mujoco.MjModel, camera: CameraLike) -> int | mujoco.M
 
 def downscale_textures(model: mujoco.MjModel, max_size: int, *, copy_model: bool = True) -> mujoco.MjModel:
     """``model`` (a copy, unless ``copy_model=False``) with every texture at most ``max_size`` pixels a side: each
-    face shrunk by a whole factor, a block's mean per pixel (a cube's six stacked faces one by one). For the GL context
+    face shrunk by a whole factor per axis, a block's mean per pixel (a cube's six stacked faces one by one). For the GL context
     of a small camera: LIBERO's scenes carry five 4096x4096 textures, and each context keeps an RGBA copy of every
     texture and its mipmaps (about 0.6 GB per renderer); at 64-128 px a frame samples a mipmap level far below 1024.
 
@@ -108,23 +108,40 @@ def downscale_textures(model: mujoco.MjModel, max_size: int, *, copy_model: bool
         >>> int(small.tex_width[0]), int(small.tex_height[0]), int(model.tex_width[0])
         (16, 16, 64)
     """
-    if not (isinstance(max_size, (int, np.integer)) and max_size >= 1):
-        raise ValueError(f"max_texture_size={max_size!r} must be an int >= 1 (pixels a side), or None to keep the textures' size")
+    import cv2  # (opencv-python: a dependency; imported when a texture is capped)
+
+    check_texture_size(max_size)
     out = copy.copy(model) if copy_model else model
     for i in range(model.ntex):
         width, height, channels, adr = (int(a[i]) for a in (model.tex_width, model.tex_height, model.tex_nchannel, model.tex_adr))
         faces = 6 if model.tex_type[i] != mujoco.mjtTexture.mjTEXTURE_2D and height == 6 * width else 1
         face_height = height // faces
-        factor = -(-max(width, face_height) // max_size)
-        if factor <= 1:
+        fx, fy = -(-width // max_size), -(-face_height // max_size)  # a whole factor per axis (>= 1 pixel a side)
+        if fx == 1 and fy == 1:
             continue
-        new_w, new_h = width // factor, face_height // factor
+        new_w, new_h = width // fx, face_height // fy
         image = model.tex_data[adr:adr + width * height * channels].reshape(faces, face_height, width, channels)
-        blocks = image[:, :new_h * factor, :new_w * factor].reshape(faces, new_h, factor, new_w, factor, channels)
-        small = blocks.mean(axis=(2, 4), dtype=np.float32).round().astype(np.uint8)
+        # OpenCV's area resize at a whole factor is the block mean (rounded): 0.05 s for a 4096x4096 texture, against
+        # 0.4 s for torch's pooling and 0.8 s for numpy's strided sum
+        small = np.stack([cv2.resize(face[:new_h * fy, :new_w * fx], (new_w, new_h), interpolation=cv2.INTER_AREA).reshape(new_h, new_w, channels)
+                          for face in image])
         out.tex_data[adr:adr + small.size] = small.reshape(-1)
         out.tex_width[i], out.tex_height[i] = new_w, new_h * faces
     return out
+
+
+def check_texture_size(max_size) -> None:
+    """A one-line ``ValueError`` unless ``max_size`` is ``None`` or an int >= 1 (a texture cap, pixels a side).
+
+    Examples:
+        >>> check_texture_size(1024)
+        >>> check_texture_size(True)
+        Traceback (most recent call last):
+        ...
+        ValueError: max_texture_size=True must be an int >= 1 (pixels a side), or None to keep the textures' size
+    """
+    if max_size is not None and (isinstance(max_size, bool) or not isinstance(max_size, (int, np.integer)) or max_size < 1):
+        raise ValueError(f"max_texture_size={max_size!r} must be an int >= 1 (pixels a side), or None to keep the textures' size")
 
 
 class MujocoPixelRenderer(mujoco.Renderer):

@@ -67,7 +67,7 @@ def load_run_config(path: str | Path, argv: Sequence[str] = (), *, choose_preset
                     task_key: str = "task") -> dict[str, Any]:
     """The checked config of a run: the YAML at ``path``, its preset and ablation, then the words ``argv``
     (a resumed or re-scored run: its own ``config.json`` in ``run.out_dir``, then the words). ``env.task``
-    comes back resolved (``door-open`` -> ``door-open-v3``), one name for the caches and the demos' files.
+    (``env[task_key]``) comes back resolved (``door-open`` -> ``door-open-v3``), one name for the caches and the demos' files.
     Another env's example gives its own command-line ``shorthands`` and ``resolve`` (``env.task`` -> its
     canonical name, a one-line ValueError when it names nothing), e.g. LIBERO's scenes; ``task_key`` is the
     ``env`` key that names what a run learns (object navigation's: ``scene``).

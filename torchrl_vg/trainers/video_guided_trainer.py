@@ -163,8 +163,10 @@ class VideoGuidedTrainer:
         >>> ema = PolicyEMA(actor)
         >>> policy = ema.module.as_multistep()
         >>> buffer = HindsightReplayBuffer({"random": 20, "video": 20}, horizon=4, batch_size=8, random_fraction=0.3, max_episode_steps=10)
-        >>> collector = VideoGuidedCollector({"open the door": make}, OracleVideoModel(image_size=16), policy, buffer,
-        ...     episode_steps=10, n_random_init=2, random_every=3, video_every=2, steps_per_subgoal=3)
+        >>> def new_collector():  # a trainer shuts its collector down at its last step (its envs closed)
+        ...     return VideoGuidedCollector({"open the door": make}, OracleVideoModel(image_size=16), policy, buffer,
+        ...         episode_steps=10, n_random_init=2, random_every=3, video_every=2, steps_per_subgoal=3)
+        >>> collector = new_collector()
         >>> with tempfile.TemporaryDirectory() as out:
         ...     trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, env_policy=policy,
         ...         warm_start_steps=2, iterations=4, ckpt_every=3, out_dir=out, progress=False)
@@ -174,6 +176,7 @@ class VideoGuidedTrainer:
 
         The phases of :meth:`train` written out (``examples/metaworld_door_open.py`` runs them so):
 
+        >>> collector = new_collector()
         >>> with tempfile.TemporaryDirectory() as out:
         ...     trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, env_policy=policy,
         ...         warm_start_steps=2, iterations=4, out_dir=out, progress=False)
@@ -191,6 +194,7 @@ class VideoGuidedTrainer:
         ...     if iteration == 3:
         ...         trainer.request_stop()
         ...     return {"success_rate": 0.0}
+        >>> collector = new_collector()
         >>> with tempfile.TemporaryDirectory() as out:
         ...     trainer = VideoGuidedTrainer(ChunkedDiffusionLoss(actor), collector, buffer, ema, env_policy=policy,
         ...         warm_start_steps=2, iterations=8, evaluate_fn=evaluate_fn, eval_every=3, out_dir=out, progress=False)
@@ -348,12 +352,13 @@ class VideoGuidedTrainer:
     def steps(self, *, max_steps: int | None = None) -> Iterator[int]:
         """The updates left, one :attr:`step` at a time (the warm start's, then Algorithm 1's iterations), each to be
         run as :meth:`collect`, :meth:`update`, :meth:`finish_step`; with a tqdm bar, the time budget (the last
-        step is the one that reaches it) and SIGINT / SIGTERM (see :meth:`request_stop`). A run resumed after
-        its budget was used up gets none. See the class's example of the phases."""
+        step is the one that reaches it) and SIGINT / SIGTERM (see :meth:`request_stop`). A finished run, resumed (its
+        budget used up, or every step done), gets none: only its final evaluation, if that one died. See the class's
+        example of the phases."""
         if self._budget_used_up() or self.step >= self.total_steps:  # a finished run, resumed: no extra update
             if self._final_evaluation_missing():  # its final evaluation died (out of memory, a kill): run it now
                 logger.info("the run is finished (step %d) but its final evaluation is missing: evaluating", self.step)
-                self._finish_training(evaluate=True, save=bool(self.ckpt_every))
+                self._finish_training(evaluate=True, save=False, resumed=True)
             else:
                 logger.info("the run is finished (step %d, %.0f s trained): nothing to do; give a larger time budget or more "
                             "iterations to go on", self.step, self.wall_time)
@@ -441,22 +446,24 @@ class VideoGuidedTrainer:
                 self.save_checkpoint()
         self._step_end = {"metrics": metrics, "saved": saved, "out_of_time": out_of_time}
 
-    def _finish_training(self, *, evaluate: bool, save: bool) -> None:
-        """The last step's end: the exploration's envs closed (nothing collects after it, and LIBERO's hold over a
-        gigabyte each: with them the final evaluation's envs ran a run out of memory), the checkpoint written, then
-        the final evaluation and the checkpoint's trainer state again (its history). A final evaluation that dies
-        (out of memory, a kill) so loses no update, and a resumed run runs it (:meth:`steps`)."""
-        if self.collector is not None:
-            self.collector.shutdown()
+    def _finish_training(self, *, evaluate: bool, save: bool, resumed: bool = False) -> None:
+        """The last step's end: the checkpoint written (``save``), the exploration's envs closed (nothing collects after
+        it, and LIBERO's hold over a gigabyte each: with them the final evaluation's envs ran a run out of memory),
+        then the final evaluation and the checkpoint's trainer state again (its history). A final evaluation that dies
+        (out of memory, a kill) so loses no update, and a resumed run runs it (:meth:`steps`, ``resumed=True``: the
+        checkpoint it loaded is its state, so only the trainer's state is written again, not the replay buffer)."""
         if save:
             self.save_checkpoint()
+        if self.collector is not None:
+            self.collector.shutdown()
         if evaluate:
             self._last_rate = self.run_evaluation()["success_rate"]
-            if save:
+            if (save or resumed) and (self.checkpoint_dir / CHECKPOINT_FILE).exists():
                 self._save_trainer_state()
 
     def _final_evaluation_missing(self) -> bool:
-        return bool(self.evaluate_fn is not None and self.eval_every and self.step >= self.warm_start_steps
+        """Whether a finished run (resumed) lacks the evaluation of its last step (it died: out of memory, a kill)."""
+        return bool(self.evaluate_fn is not None and self.eval_every and self.step > 0
                     and (not self.history or self.history[-1]["step"] != self.step))
 
     def request_stop(self) -> None:
