@@ -276,8 +276,7 @@ def make_objectnav_gym_env(scene: str, target: str, *, image_size: int | Sequenc
         (False, False, False)
     """
     global _WORLD_CLASS
-    if scene not in SCENES:
-        raise ValueError(f"unknown scene {scene!r}; use one of {sorted(SCENES)}")
+    objectnav_scene(scene)
     if target not in SCENES[scene]:
         raise ValueError(f"scene {scene!r} has no target {target!r}; its targets: {sorted(SCENES[scene])}")
     setup_headless()  # PYGLET_HEADLESS=true before pyglet loads (EGL, no display)
@@ -343,8 +342,7 @@ def make_objectnav_envs(scene: str, **kwargs) -> dict:
         >>> sorted(make_objectnav_envs("studio", image_size=32))
         ['go to the medkit', 'go to the office chair', 'go to the red box']
     """
-    if scene not in SCENES:
-        raise ValueError(f"unknown scene {scene!r}; use one of {sorted(SCENES)}")
+    objectnav_scene(scene)
     return {f"go to the {t}": functools.partial(make_objectnav_env, scene, t, **kwargs) for t in SCENES[scene]}
 
 

@@ -422,9 +422,9 @@ class VideoGuidedTrainer:
     def finish_step(self, metrics: dict[str, float]) -> None:
         """A step's bookkeeping, inside :meth:`steps`: its wall time, its ``metrics`` logged (every ``log_every`` updates
         and at every collection), an evaluation every ``eval_every`` iterations and a checkpoint every ``ckpt_every``
-        updates (both also at the last step and at the end of the time budget). At the last step the collector is shut
-        down first (its envs closed: nothing collects after it) and the checkpoint is written before the final
-        evaluation, so a final evaluation that dies loses no update and a resumed run runs it. See the class's
+        updates (both also at the last step and at the end of the time budget). At the last step the checkpoint is
+        written, then the collector is shut down (its envs closed: nothing collects after it), then the final
+        evaluation runs, so a final evaluation that dies loses no update and a resumed run runs it. See the class's
         example of the phases."""
         self.wall_time = time.perf_counter() - self._start_time
         if self.step % self.log_every == 0 or metrics.keys() - {"loss", "grad_norm"}:
