@@ -17,3 +17,11 @@ def test_the_folder_names_the_protocol_and_the_plans(video, edit, name):
            "eval": {"steps_per_subgoal": [32, 48], "max_episode_steps": 336, "n_episodes": 10, "seed": 7}}
     folder = eval_only_folder(cfg, 12)
     assert folder.parent.as_posix() == "runs/x/eval_only" and folder.name == f"iter_000012_32-48x336_10ep_seed7_{name}"
+
+
+@pytest.mark.parametrize(("extra", "suffix"), [({}, ""), ({"closed_loop": False, "consensus": 1}, ""), ({"closed_loop": True}, "_closed"),
+                                              ({"closed_loop": True, "consensus": 4}, "_closed_consensus4")])
+def test_the_folder_names_how_the_plans_are_made(extra, suffix):
+    cfg = {"run": {"out_dir": "runs/x"}, "video": {"model": "trained", "edit": None, **extra},
+           "eval": {"steps_per_subgoal": 40, "max_episode_steps": 336, "n_episodes": 25, "seed": 1000}}
+    assert eval_only_folder(cfg, 5).name == f"iter_000005_40x336_25ep_seed1000_trained{suffix}"

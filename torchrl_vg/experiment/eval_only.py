@@ -15,13 +15,18 @@ logger = logging.getLogger(__name__)
 
 def eval_only_folder(cfg: dict[str, Any], iteration: int) -> Path:
     """``<out_dir>/eval_only/iter_<it>_<steps per frame>x<max steps>_<n>ep_seed<seed>_<plans>``: the protocol and the
-    plans' source are in the name, so that one checkpoint is scored with the oracle, then with a trained model.
+    plans' source are in the name, so that one checkpoint is scored with the oracle, then with a trained model. How the
+    plans are made is in it too (``_edit<s>``, ``_closed`` for ``video.closed_loop``, ``_consensus<K>``), so that the
+    same model's plans made two ways are two folders (a paired comparison), not one overwritten.
 
     Examples:
         >>> cfg = {"run": {"out_dir": "runs/x"}, "video": {"model": "runs/vm/video_model.pt", "edit": 0.5},
         ...        "eval": {"steps_per_subgoal": 40, "max_episode_steps": 336, "n_episodes": 25, "seed": 1000}}
         >>> eval_only_folder(cfg, 2500).as_posix()
         'runs/x/eval_only/iter_002500_40x336_25ep_seed1000_vm_edit0.5'
+        >>> cfg["video"] |= {"model": "trained", "edit": None, "closed_loop": True}
+        >>> eval_only_folder(cfg, 2500).name
+        'iter_002500_40x336_25ep_seed1000_trained_closed'
     """
     choice, e = str(cfg["video"]["model"]), cfg["eval"]
     if choice in ("oracle", "trained", "nearest"):
@@ -31,7 +36,9 @@ def eval_only_folder(cfg: dict[str, Any], iteration: int) -> Path:
     else:  # a checkpoint: its folder (and its name when not the default)
         file = Path(choice.removeprefix("avdc:"))
         source = "-".join(n for n in (file.parent.name, "" if file.stem == "video_model" else file.stem) if n) or "model"
-    source += "" if cfg["video"]["edit"] is None else f"_edit{cfg['video']['edit']:g}"
+    v = cfg["video"]
+    source += "" if v["edit"] is None else f"_edit{v['edit']:g}"
+    source += ("_closed" if v.get("closed_loop") else "") + (f"_consensus{v['consensus']}" if v.get("consensus", 1) > 1 else "")
     budget = "-".join(map(str, e["steps_per_subgoal"])) if isinstance(e["steps_per_subgoal"], list) else e["steps_per_subgoal"]
     name = f"iter_{iteration:06d}_{budget}x{e['max_episode_steps']}_{e['n_episodes']}ep_seed{e['seed']}_{source}"
     return Path(cfg["run"]["out_dir"]) / "eval_only" / name
