@@ -97,6 +97,41 @@ def test_video_episodes_follow_the_whole_plan():
     collector.shutdown()
 
 
+class CountingNegative(VideoModel):
+    """Plans the start frame's negative (unlike a reset frame copied as a placeholder) and counts its plans."""
+
+    num_frames = 2
+
+    def __init__(self):
+        self.calls = 0
+
+    def generate(self, pixels, tasks, *, num_frames=None, generator=None):
+        self.check_inputs(pixels, tasks)
+        self.calls += 1
+        return (255 - pixels).unsqueeze(1).expand(-1, num_frames or self.num_frames, -1, -1, -1).clone()
+
+
+def test_a_video_episode_samples_the_video_model_only_for_the_steps_it_keeps():
+    model = CountingNegative()
+    buffer = _Episodes()
+    make = {"open the door": functools.partial(make_metaworld_env, "door-open-v3", image_size=16, max_episode_steps=10)}
+    policy = TensorDictModule(GoalDifference(), in_keys=["pixels", "goal_pixels"], out_keys=["action"])
+    collector = VideoGuidedCollector(make, model, policy, buffer, episode_steps=10, n_random_init=0, video_every=1, n_random_extra=0,
+                                     steps_per_subgoal=3)
+    transform = collector.transforms["open the door"]
+    for i in (1, 2):
+        before = model.calls
+        collector.step(i)
+        # the reset's plan and the replan once its 2 frames x 3 steps are spent; not the collector's own reset after
+        # the last step (its steps are thrown away), which planned a third time before
+        assert model.calls - before == 2 and transform.planned_resets == 0
+        _, episode = buffer.episodes[-1]
+        assert episode.batch_size == torch.Size([10])
+        assert torch.equal(episode["goal_pixels"][0], 255 - episode["pixels"][0])  # a real plan, not a placeholder
+        assert torch.equal(episode["goal_pixels"][6], 255 - episode["pixels"][6])  # the replan's, from step 6's frame
+    collector.shutdown()
+
+
 class _Episodes:
     """A stand-in buffer that keeps the episodes it is given, in order."""
 

@@ -335,6 +335,8 @@ class VideoGuidedCollector:
         if self._seeders[key] is not None:
             self._seeders[key].seed_next_reset(seed)
         (self.random_policies[task] if mode == "random" else self.transforms[task]).seed_envs({0: seed})
+        if mode == "video":  # this episode's reset plans; the collector's own reset after its last step does not
+            self.transforms[task].planned_resets = 1
         cuda = list(range(torch.cuda.device_count())) if torch.cuda.is_initialized() else []
         with torch.random.fork_rng(devices=cuda):  # the acting policy's noise: this episode's; the learner's streams left as they were
             torch.manual_seed(seed)

@@ -19,6 +19,7 @@ from torchrl_vg.envs.objectnav import (
     ObjectNavOracle,
     make_objectnav_env,
     make_objectnav_envs,
+    objectnav_task,
     objectnav_tasks,
     record_objectnav_demos,
 )
@@ -41,6 +42,7 @@ __all__ = [
     "make_kitchen_envs",
     "make_objectnav_env",
     "make_objectnav_envs",
+    "objectnav_task",
     "objectnav_tasks",
     "PAPER_TASKS",
     "TASK_TEXTS",

@@ -67,6 +67,17 @@ def objectnav_tasks() -> list[tuple[str, str]]:
     return [(scene, target) for scene, targets in SCENES.items() for target in targets]
 
 
+def objectnav_task(scene: str, target: str) -> tuple[str, str]:
+    """The ``(name, text)`` of one object-navigation task: the name its demos and env carry (``scene/target``) and
+    the instruction its video model and policy read. (One place, so that a demo and its env always agree.)
+
+    Examples:
+        >>> objectnav_task("studio", "red box")
+        ('studio/red box', 'go to the red box')
+    """
+    return f"{scene}/{target}", f"go to the {target}"
+
+
 def _segments_cross(p, q, a, b) -> np.ndarray:
     """Whether segment p-q crosses each segment a[i]-b[i] (2-D points, vectorised over i)."""
 
@@ -324,11 +335,12 @@ def make_objectnav_env(
     """
     world = make_objectnav_gym_env(scene, target, image_size=image_size, max_episode_steps=max_episode_steps,
                                    done_ends_episode=done_ends_episode)
+    name, text = objectnav_task(scene, target)
     wrapped = PixelTaskWrapper(
         world,
         render_pixels=lambda: np.ascontiguousarray(world.last_obs.transpose(2, 0, 1)),
-        task_name=f"{scene}/{target}",
-        task_text=f"go to the {target}",
+        task_name=name,
+        task_text=text,
         success_fn=lambda info: info["success"],
         extra_observations={"sim_state": world.get_state} if sim_state else None,
     )
@@ -343,7 +355,7 @@ def make_objectnav_envs(scene: str, **kwargs) -> dict:
         ['go to the medkit', 'go to the office chair', 'go to the red box']
     """
     objectnav_scene(scene)
-    return {f"go to the {t}": functools.partial(make_objectnav_env, scene, t, **kwargs) for t in SCENES[scene]}
+    return {objectnav_task(scene, t)[1]: functools.partial(make_objectnav_env, scene, t, **kwargs) for t in SCENES[scene]}
 
 
 class ObjectNavExpert:
@@ -467,7 +479,7 @@ class ObjectNavExpert:
 
 def _task_of_text(text: str) -> tuple[str, str]:
     for scene, target in objectnav_tasks():
-        if text in (f"go to the {target}", f"{scene}/{target}"):
+        if text in objectnav_task(scene, target):  # its text or its name
             return scene, target
     raise ValueError(f"{text!r} is not an object-navigation task; e.g. 'go to the red box' (targets: {[t for _, t in objectnav_tasks()]})")
 
@@ -515,7 +527,7 @@ def record_objectnav_demos(
             demos.n_failed += 1
             continue
         episode = ExpertEpisode(
-            torch.from_numpy(np.stack(frames).transpose(0, 3, 1, 2).copy()), f"{scene}/{target}", f"go to the {target}",
+            torch.from_numpy(np.stack(frames).transpose(0, 3, 1, 2).copy()), *objectnav_task(scene, target),
             torch.tensor(actions, dtype=torch.float32).reshape(-1, 1) if keep_actions else None,
         )
         demos.episodes.append(episode)

@@ -74,9 +74,9 @@ def demo_episodes(cfg: dict[str, Any], demo_dir: str | Path) -> list:
         elif kitchen:
             episodes = _episodes_of(episodes, env["tasks"], demo_dir)
         elif nav:
-            from torchrl_vg.envs.objectnav import SCENES
+            from torchrl_vg.envs.objectnav import SCENES, objectnav_task
 
-            episodes = _episodes_of(episodes, [f"{env['scene']}/{target}" for target in SCENES[env["scene"]]], demo_dir)
+            episodes = _episodes_of(episodes, [objectnav_task(env["scene"], target)[0] for target in SCENES[env["scene"]]], demo_dir)
         elif len(episodes) < d["n_episodes"]:
             logger.warning("demos.n_episodes=%d but %s holds %d of %s: using those (delete the folder to record %d)",
                            d["n_episodes"], demo_dir, len(episodes), env["task"], d["n_episodes"])

@@ -119,6 +119,14 @@ class VideoSubgoalTransform(Transform):
         self._env_generators: dict[int, torch.Generator] = {}  # rows seeded by seed_envs, else self.generator
         #: how many plans were generated (resets and replans)
         self.n_plans = 0
+        #: how many of the next resets plan (``None``: every one). A reset past them writes its own frame as a
+        #: placeholder plan and its env's replans are skipped until a planned reset: for a collector whose own
+        #: reset after an episode's last step (or after an early ``done``) starts steps it throws away, so that
+        #: the video model is not sampled for them (:class:`~torchrl_vg.collectors.VideoGuidedCollector` sets 1
+        #: before each episode). Written by hand: TorchRL's collector always resets a done env (``reset_when_done``
+        #: is deprecated) and a transform cannot tell that reset from the next episode's.
+        self.planned_resets: int | None = None
+        self._unplanned: torch.Tensor | None = None  # [n_envs] bool: rows reset past planned_resets
         self._plans: torch.Tensor | None = None  # [n_envs, T, 3, H, W] uint8, one row per env of the batch
         self._batch: torch.Size = torch.Size()
 
@@ -231,6 +239,7 @@ class VideoSubgoalTransform(Transform):
         pixels = flat_new.get(self.in_keys[0])
         if self._plans is None or self._plans.shape[0] != n or self._plans.shape[2:] != pixels.shape[1:]:
             self._plans = torch.zeros(n, self.num_frames, *pixels.shape[1:], dtype=torch.uint8, device=pixels.device)
+            self._unplanned = torch.zeros(n, dtype=torch.bool)
         self._batch = tensordict_reset.batch_size
         # On a partial reset TorchRL keeps the other envs' entries from before and only takes the reset
         # envs' rows of what this returns; the other rows' counters are placeholders.
@@ -238,7 +247,14 @@ class VideoSubgoalTransform(Transform):
         steps = torch.zeros(n, 1, dtype=torch.int64)
         budget = torch.ones(n, 1, dtype=torch.int64)
         if which.any():
-            self._plans[which] = self._plan(flat_new, which, self._task_list(n))
+            if self.planned_resets is not None and self.planned_resets <= 0:  # steps nobody keeps: no plan for them
+                self._plans[which] = pixels[which].unsqueeze(1)
+                self._unplanned |= which
+            else:
+                self._plans[which] = self._plan(flat_new, which, self._task_list(n))
+                self._unplanned &= ~which
+                if self.planned_resets is not None:
+                    self.planned_resets -= 1
             budget[which] = self._budgets(which)
         self._write(tensordict_reset, index, steps, budget)
         return tensordict_reset
@@ -256,16 +272,18 @@ class VideoSubgoalTransform(Transform):
         stepped = torch.ones(n, dtype=torch.bool) if stepped is None else stepped.reshape(n, -1).any(-1).cpu()
         steps = flat_now.get(keys.SUBGOAL_STEPS) + stepped.reshape(n, 1).to(index.device)
         advance = (steps >= budget).reshape(n) & stepped
+        planned = ~self._unplanned.to(index.device)
         if advance.any():
             index[advance] += 1
             steps[advance] = 0
             budget[advance] = self._budgets(advance)
-            if self.replan_each_subgoal:
-                self._replan_rest(flat_next, advance & (index < self.num_frames).reshape(n), index, self._task_list(n))
+            if self.replan_each_subgoal and (advance & planned).any():
+                self._replan_rest(flat_next, advance & planned & (index < self.num_frames).reshape(n), index, self._task_list(n))
         exhausted = (index >= self.num_frames).reshape(n) & stepped
         if exhausted.any():
             if self.replan:
-                self._plans[exhausted] = self._plan(flat_next, exhausted, self._task_list(n))
+                if (exhausted & planned).any():
+                    self._plans[exhausted & planned] = self._plan(flat_next, exhausted & planned, self._task_list(n))
                 index[exhausted] = 0
             else:
                 index = index.clamp(max=self.num_frames - 1)
