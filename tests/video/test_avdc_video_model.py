@@ -116,6 +116,10 @@ def test_generate_interface_and_seeding():
     b = model.generate(start, ["open the door", "close it"], generator=torch.Generator().manual_seed(0))
     assert a.shape == (2, 3, 3, 16, 16) and a.dtype == torch.uint8 and torch.equal(a, b)
     assert model.generate(start, ["a", "b"], num_frames=5).shape == (2, 5, 3, 16, 16)
+    # fewer frames (a closed-loop replan of the frames left): keyframes of a whole plan, still ending at its last frame
+    full = model.generate(start, ["a", "b"], generator=torch.Generator().manual_seed(1))
+    for n, frames in ((1, [2]), (2, [1, 2])):
+        assert torch.equal(model.generate(start, ["a", "b"], num_frames=n, generator=torch.Generator().manual_seed(1)), full[:, frames])
     with pytest.raises(ValueError, match=r"pixels must be uint8 \[..., 3, 16, 16\]"):
         model.generate(torch.zeros(1, 3, 32, 32, dtype=torch.uint8), ["a"])
     with pytest.raises(ValueError, match="tasks must be a list of 2 strings"):

@@ -85,6 +85,18 @@ def preset_config(preset: str, text_encoder: TextEncoder | None = None) -> AVDCU
 _EMA_PREFIX = "ema_model.model."  # AVDC checkpoint: ckpt["ema"] (ema_pytorch) -> GoalGaussianDiffusion.model
 
 
+def spread_frames(total: int, n: int) -> list[int]:
+    """Indices of ``n`` of a plan's ``total`` frames, evenly spread and ending at its last (its completion).
+
+    Examples:
+        >>> spread_frames(7, 7), spread_frames(7, 3), spread_frames(7, 1)
+        ([0, 1, 2, 3, 4, 5, 6], [1, 4, 6], [6])
+    """
+    if not 1 <= n <= total:
+        raise ValueError(f"n={n!r} frames of a {total}-frame plan: give 1 <= n <= {total}")
+    return [round((k + 1) * total / n) - 1 for k in range(n)]
+
+
 class AVDCVideoModel(nn.Module, VideoModel):
     """Imagines ``num_frames`` future frames from a start frame and a task text.
 
@@ -370,6 +382,9 @@ class AVDCVideoModel(nn.Module, VideoModel):
         """Samples a plan by DDIM; with ``init``, edits a given plan instead (SDEdit).
 
         Keyword Args:
+            num_frames: frames of the plan, spread from the start frame to the task's completion (default: the
+                model's ``num_frames``, the clip length it trained on). Fewer: keyframes of a plan of its own length
+                (their spacing kept, the last frame still completion); more: sampled as a longer clip (not trained).
             num_inference_steps: DDIM steps of the whole schedule (default: the model's).
             init: uint8 ``[B, T, 3, H, W]`` frames to start from (e.g. the plan of a
                 :class:`~torchrl_vg.video.NearestDemoVideoModel`): they are noised to the step
@@ -384,6 +399,13 @@ class AVDCVideoModel(nn.Module, VideoModel):
         self.check_inputs(pixels, tasks)
         self._check_frames(pixels, "pixels")
         n = num_frames or self.num_frames
+        if n < self.num_frames and init is None and reference is None:
+            # A plan of n frames still ends at the task's completion (the VideoModel contract; a closed-loop replan asks
+            # for the frames left). The model was trained on clips of num_frames keyframes up to the demo's end: it
+            # samples such a plan and n of its frames are kept, spread up to its last. Sampled as an n-frame clip, its
+            # temporal layers saw a clip length they never trained on and the plan did not reach completion.
+            plan = self.generate(pixels, tasks, generator=generator, num_inference_steps=num_inference_steps)
+            return plan[:, spread_frames(self.num_frames, n)]
         steps = self.num_inference_steps if num_inference_steps is None else self._check_steps(num_inference_steps)
         if not 0.0 < float(strength) <= 1.0:
             raise ValueError(f"strength={strength!r} must be in (0, 1]: the fraction of the DDIM steps run from init")
