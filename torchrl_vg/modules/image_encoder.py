@@ -106,5 +106,7 @@ class ImageEncoder(nn.Module):
         self.feature_dim, self.in_channels = feature_dim, in_channels
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
-        x = pixels.float().div(127.5).sub(1.0)
+        # channels-last: oneDNN's (and cuDNN's) faster layout for these convolutions; the same values, the update of the
+        # small preset's 64x64 encoder ~0.85x the time (fp32 and bf16, one CPU thread; bench/policy_speed.py --against)
+        x = pixels.float().div(127.5).sub(1.0).contiguous(memory_format=torch.channels_last)
         return self.project(self.pool(self.trunk(x)))
