@@ -143,6 +143,18 @@ def test_dead_workers_are_replaced_and_their_episodes_requested_again(on_ray, cr
     assert {v for v, _ in ray.get([w.policy_state.remote() for w in collector.workers])} == {collector._weights_version}
 
 
+def test_a_shut_down_collector_refuses_to_collect_and_keeps_its_counts(local_ray, crash_flag):
+    make, policy, buffer, _ = make_parts(crash_flag)
+    # worker_cpus=0: the module's collector still holds the local instance's 2 CPUs (a 1-CPU actor would wait for one forever)
+    collector = RayVideoGuidedCollector(make, OracleVideoModel(image_size=16), policy, buffer, num_workers=1, worker_cpus=0, **SCHEDULE)
+    collector.collect("random")
+    collector.shutdown()
+    assert collector.closed and collector.workers == []
+    with pytest.raises(RuntimeError, match="shut down"):
+        collector.collect("random")  # no worker left: it raised nothing and waited on an empty set before
+    assert collector.summary()[TASK]["random_episodes"] == 1 and collector.state_dict()["stats"][TASK]["random"][0] == 1
+
+
 def test_the_config_keeps_ray_off_by_default():
     import torchrl_vg
     from pathlib import Path

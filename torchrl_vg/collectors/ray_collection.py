@@ -186,6 +186,8 @@ class RayVideoGuidedCollector:
         self.iteration = 0
         self.restarts = 0  #: workers replaced so far
         self._weights_version, self._weights = 0, None
+        #: set by :meth:`shutdown`: the workers are stopped, nothing collects after it (:meth:`summary` and :meth:`state_dict` stay)
+        self.closed = False
         self.workers = [self._start_worker() for _ in range(num_workers)]
         try:
             pids = ray.get([w.ready.remote() for w in self.workers])
@@ -211,6 +213,9 @@ class RayVideoGuidedCollector:
 
     def _run(self, requests: list[tuple[str, str]], progress: bool = False) -> None:
         """Collects one episode per ``(task, mode)`` request over the workers; stores them in request order."""
+        if self.closed:  # no worker is left to take the requests
+            raise RuntimeError("this Ray collector is shut down (its workers are stopped: a trainer stops them before its final evaluation); "
+                               "build a new one, or resume the run (resume=true) with a larger budget to collect more")
         ray = self._ray
         jobs = deque()
         for task, mode in requests:
@@ -289,8 +294,9 @@ class RayVideoGuidedCollector:
                 self.stats[task][mode] = ModeStats(episodes, frames, successes, [(int(i), bool(s)) for i, s in history])
 
     def shutdown(self) -> None:
-        """Stops the workers (and the local Ray instance this collector started)."""
+        """Stops the workers (and the local Ray instance this collector started); collecting after it raises."""
         ray = self._ray
+        self.closed = True
         for worker in getattr(self, "workers", []):
             try:
                 ray.get(worker.shutdown.remote(), timeout=30)
