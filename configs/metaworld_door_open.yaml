@@ -33,7 +33,7 @@ video:                    # the video model that plans subgoals
                           #   the end of a 64-86-step door-open demo; SuSIE: 11-14 on Bridge)
   closed_loop: false      # plan each new subgoal from the current observation when a subgoal's steps are spent (SuSIE's loop;
                           #   VideoSubgoalTransform replan_each_subgoal), for any video model; false: the paper's plan per reset
-                          #   (the small preset's model: the same policy 32 % open loop, 0 % closed loop; docs/grounding.md)
+                          #   (the small preset's model, seed 4: one policy 32 % open loop, 0 % closed; seed 5: 0 / 0; docs/grounding.md)
   preset: avdc            # AVDCVideoModel preset when training one: avdc | small | small_p2
   model_size: null        # the video model's own image size (null: env.image_size); smaller trains faster, and its plans
                           #   are resized to the env's (ResizedVideoModel); a checkpoint of that size is wrapped the same way

@@ -150,8 +150,9 @@ def test_a_shut_down_collector_refuses_to_collect_and_keeps_its_counts(local_ray
     collector.collect("random")
     collector.shutdown()
     assert collector.closed and collector.workers == []
-    with pytest.raises(RuntimeError, match="shut down"):
-        collector.collect("random")  # no worker left: it raised nothing and waited on an empty set before
+    for mode in ("random", "video"):  # no worker left: it waited on an empty set before (video: after a ray.put)
+        with pytest.raises(RuntimeError, match="shut down"):
+            collector.collect(mode)
     assert collector.summary()[TASK]["random_episodes"] == 1 and collector.state_dict()["stats"][TASK]["random"][0] == 1
 
 

@@ -119,6 +119,7 @@ def test_a_video_episode_samples_the_video_model_only_for_the_steps_it_keeps():
     collector = VideoGuidedCollector(make, model, policy, buffer, episode_steps=10, n_random_init=0, video_every=1, n_random_extra=0,
                                      steps_per_subgoal=3)
     transform = collector.transforms["open the door"]
+    assert model.calls == 0  # nor for the reset TorchRL's collector makes when it is built
     for i in (1, 2):
         before = model.calls
         collector.step(i)

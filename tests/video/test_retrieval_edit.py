@@ -89,6 +89,9 @@ def test_edits_the_nearest_real_demo_plan_from_a_real_door_open_reset_frame():
     assert plan.shape == (1, 3, 3, 32, 32) and plan.dtype == torch.uint8
     assert (plan.int() - retrieved.int()).abs().max() <= 1
     assert planner.last_match == retrieval.last_match and planner.last_match[0][0] in (0, 1)
+    # a closed-loop replan of the last frame: the whole plan edited, its last (completion) frame kept
+    last = planner.generate(start, [env.task_text], num_frames=1)
+    assert last.shape == (1, 1, 3, 32, 32) and (last[:, 0].int() - retrieved[:, -1].int()).abs().max() <= 1
 
 
 def _square_episode(column: int, length: int = 10) -> ExpertEpisode:

@@ -203,8 +203,14 @@ class RayVideoGuidedCollector:
             worker.set_weights.remote(self._weights, self._weights_version)
         return worker
 
+    def _check_open(self) -> None:
+        if self.closed:  # no worker is left (and ray.put would start a new local Ray instance)
+            raise RuntimeError("this Ray collector is shut down (its workers are stopped: a trainer stops them before its final evaluation); "
+                               "build a new one, or resume the run (resume=true) with a larger budget to collect more")
+
     def push_weights(self) -> None:
         """Sends the acting policy's weights (the EMA average) to every worker; their next episodes act with them."""
+        self._check_open()
         self._weights_version += 1
         state = {k: v.detach().cpu() for k, v in self.policy.state_dict().items()}
         self._weights = self._ray.put(state)
@@ -213,9 +219,7 @@ class RayVideoGuidedCollector:
 
     def _run(self, requests: list[tuple[str, str]], progress: bool = False) -> None:
         """Collects one episode per ``(task, mode)`` request over the workers; stores them in request order."""
-        if self.closed:  # no worker is left to take the requests
-            raise RuntimeError("this Ray collector is shut down (its workers are stopped: a trainer stops them before its final evaluation); "
-                               "build a new one, or resume the run (resume=true) with a larger budget to collect more")
+        self._check_open()
         ray = self._ray
         jobs = deque()
         for task, mode in requests:

@@ -270,6 +270,7 @@ class VideoGuidedCollector:
                 )
             self.random_policies[task] = policy_r
             transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task], seed=seed + 1000 * i + 1)
+            transform.planned_resets = 0  # TorchRL's Collector resets its env once when built: no episode starts there
             self.transforms[task] = transform
             video_env = TransformedEnv(make_video_envs[task](), Compose(InitTracker(), transform))
             video_env.set_seed(seed + 1000 * i + 500)

@@ -38,7 +38,7 @@ def eval_only_folder(cfg: dict[str, Any], iteration: int) -> Path:
         source = "-".join(n for n in (file.parent.name, "" if file.stem == "video_model" else file.stem) if n) or "model"
     v = cfg["video"]
     source += "" if v["edit"] is None else f"_edit{v['edit']:g}"
-    source += ("_closed" if v.get("closed_loop") else "") + (f"_consensus{v['consensus']}" if v.get("consensus", 1) > 1 else "")
+    source += ("_closed" if v.get("closed_loop") else "") + (f"_consensus{v['consensus']}" if (v.get("consensus") or 1) > 1 else "")
     budget = "-".join(map(str, e["steps_per_subgoal"])) if isinstance(e["steps_per_subgoal"], list) else e["steps_per_subgoal"]
     name = f"iter_{iteration:06d}_{budget}x{e['max_episode_steps']}_{e['n_episodes']}ep_seed{e['seed']}_{source}"
     return Path(cfg["run"]["out_dir"]) / "eval_only" / name

@@ -106,7 +106,7 @@ class ImageEncoder(nn.Module):
         self.feature_dim, self.in_channels = feature_dim, in_channels
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
-        # channels-last: oneDNN's (and cuDNN's) faster layout for these convolutions; the same values, the update of the
-        # small preset's 64x64 encoder ~0.85x the time (fp32 and bf16, one CPU thread; bench/policy_speed.py --against)
+        # channels-last: oneDNN's faster layout for these convolutions (the same values to ~1e-7, not bitwise): the small
+        # preset's update x0.91 fp32 / x0.87 bf16 on one CPU thread (bench/against_commit.py ... bench/policy_speed.py)
         x = pixels.float().div(127.5).sub(1.0).contiguous(memory_format=torch.channels_last)
         return self.project(self.pool(self.trunk(x)))

@@ -383,8 +383,10 @@ class AVDCVideoModel(nn.Module, VideoModel):
 
         Keyword Args:
             num_frames: frames of the plan, spread from the start frame to the task's completion (default: the
-                model's ``num_frames``, the clip length it trained on). Fewer: keyframes of a plan of its own length
-                (their spacing kept, the last frame still completion); more: sampled as a longer clip (not trained).
+                model's ``num_frames``, the clip length it trained on). Fewer: keyframes of a plan of its own length,
+                spread up to its last frame (:func:`spread_frames`; with ``init`` or ``reference``, whose frames are
+                given, an n-frame clip: :class:`~torchrl_vg.video.RetrievalEditVideoModel` edits whole plans
+                instead); more: sampled as a longer clip (not trained).
             num_inference_steps: DDIM steps of the whole schedule (default: the model's).
             init: uint8 ``[B, T, 3, H, W]`` frames to start from (e.g. the plan of a
                 :class:`~torchrl_vg.video.NearestDemoVideoModel`): they are noised to the step
@@ -399,6 +401,10 @@ class AVDCVideoModel(nn.Module, VideoModel):
         self.check_inputs(pixels, tasks)
         self._check_frames(pixels, "pixels")
         n = num_frames or self.num_frames
+        if not 0.0 < float(strength) <= 1.0:
+            raise ValueError(f"strength={strength!r} must be in (0, 1]: the fraction of the DDIM steps run from init")
+        if strength != 1.0 and init is None:
+            raise ValueError(f"strength={strength!r} needs init= (the frames to edit); without init, sampling starts from noise")
         if n < self.num_frames and init is None and reference is None:
             # A plan of n frames still ends at the task's completion (the VideoModel contract; a closed-loop replan asks
             # for the frames left). The model was trained on clips of num_frames keyframes up to the demo's end: it
@@ -407,10 +413,6 @@ class AVDCVideoModel(nn.Module, VideoModel):
             plan = self.generate(pixels, tasks, generator=generator, num_inference_steps=num_inference_steps)
             return plan[:, spread_frames(self.num_frames, n)]
         steps = self.num_inference_steps if num_inference_steps is None else self._check_steps(num_inference_steps)
-        if not 0.0 < float(strength) <= 1.0:
-            raise ValueError(f"strength={strength!r} must be in (0, 1]: the fraction of the DDIM steps run from init")
-        if strength != 1.0 and init is None:
-            raise ValueError(f"strength={strength!r} needs init= (the frames to edit); without init, sampling starts from noise")
         b, device = pixels.shape[0], self.loss_weight.device
         cond = pixels.to(device).float().div(255)
         ref = self._reference(reference, b, n, device)

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 import torch
 
-from torchrl_vg.video.avdc_video_model import AVDCVideoModel
+from torchrl_vg.video.avdc_video_model import AVDCVideoModel, spread_frames
 from torchrl_vg.video.nearest_demo import NearestDemoVideoModel
 from torchrl_vg.video_model import VideoModel
 
@@ -86,10 +86,14 @@ class RetrievalEditVideoModel(VideoModel):
         num_frames: int | None = None,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """The retrieved plan of each start frame, edited toward its layout by the diffusion model."""
+        """The retrieved plan of each start frame, edited toward its layout by the diffusion model. Fewer frames than
+        the model's (a closed-loop replan): a whole plan is retrieved and edited, and keyframes of it up to the task's
+        completion are kept (as :meth:`AVDCVideoModel.generate` does)."""
         n = num_frames or self.num_frames
-        plan = self.retrieval.generate(pixels, tasks, num_frames=n)
-        return self.model.generate(
-            pixels, tasks, num_frames=n, generator=generator, num_inference_steps=self.num_inference_steps,
+        whole = max(n, self.model.num_frames)
+        plan = self.retrieval.generate(pixels, tasks, num_frames=whole)
+        edited = self.model.generate(
+            pixels, tasks, num_frames=whole, generator=generator, num_inference_steps=self.num_inference_steps,
             init=None if self.strength == 1.0 else plan, strength=self.strength, reference=plan if self.model.reference_plan else None,
         )
+        return edited if whole == n else edited[:, spread_frames(whole, n)]

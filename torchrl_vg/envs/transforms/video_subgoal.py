@@ -119,7 +119,8 @@ class VideoSubgoalTransform(Transform):
         self._env_generators: dict[int, torch.Generator] = {}  # rows seeded by seed_envs, else self.generator
         #: how many plans were generated (resets and replans)
         self.n_plans = 0
-        #: how many of the next resets plan (``None``: every one). A reset past them writes its own frame as a
+        #: how many of the next reset calls plan (``None``: every one; a call plans all the rows it resets). A reset
+        #: call past them writes each reset row's own frame as a
         #: placeholder plan and its env's replans are skipped until a planned reset: for a collector whose own
         #: reset after an episode's last step (or after an early ``done``) starts steps it throws away, so that
         #: the video model is not sampled for them (:class:`~torchrl_vg.collectors.VideoGuidedCollector` sets 1
