@@ -120,10 +120,9 @@ class VideoSubgoalTransform(Transform):
         #: how many plans were generated (resets and replans)
         self.n_plans = 0
         #: how many of the next reset calls plan (``None``: every one; a call plans all the rows it resets). A reset
-        #: call past them writes each reset row's own frame as a
-        #: placeholder plan and its env's replans are skipped until a planned reset: for a collector whose own
-        #: reset after an episode's last step (or after an early ``done``) starts steps it throws away, so that
-        #: the video model is not sampled for them (:class:`~torchrl_vg.collectors.VideoGuidedCollector` sets 1
+        #: call past them writes each reset row's own frame as a placeholder plan and its env's replans are skipped
+        #: until a planned reset: for a collector whose own reset after an episode's last step (or after an early
+        #: ``done``) starts steps it throws away, so that the video model is not sampled for them (:class:`~torchrl_vg.collectors.VideoGuidedCollector` sets 1
         #: before each episode). Written by hand: TorchRL's collector always resets a done env (``reset_when_done``
         #: is deprecated) and a transform cannot tell that reset from the next episode's.
         self.planned_resets: int | None = None
@@ -278,13 +277,14 @@ class VideoSubgoalTransform(Transform):
             index[advance] += 1
             steps[advance] = 0
             budget[advance] = self._budgets(advance)
-            if self.replan_each_subgoal and (advance & planned).any():
+            if self.replan_each_subgoal:  # (no row to replan: no call)
                 self._replan_rest(flat_next, advance & planned & (index < self.num_frames).reshape(n), index, self._task_list(n))
         exhausted = (index >= self.num_frames).reshape(n) & stepped
         if exhausted.any():
             if self.replan:
-                if (exhausted & planned).any():
-                    self._plans[exhausted & planned] = self._plan(flat_next, exhausted & planned, self._task_list(n))
+                replanned = exhausted & planned
+                if replanned.any():
+                    self._plans[replanned] = self._plan(flat_next, replanned, self._task_list(n))
                 index[exhausted] = 0
             else:
                 index = index.clamp(max=self.num_frames - 1)
