@@ -103,6 +103,21 @@ def test_ddim100_matches_ddpm100_statistics(trained):
     assert (ddim.mean(0) - other).abs().mean() > 0.8 and (ddpm.mean(0) - other).abs().mean() > 0.8
 
 
+def test_trailing_spacing_starts_from_pure_noise_and_reproduces_the_mapping(trained):
+    actor, _, _, chunk_a, chunk_b = trained
+    trailing = ChunkedDiffusionActor(SPEC, **TINY, num_inference_steps=8, timestep_spacing="trailing")
+    trailing.load_state_dict(actor.state_dict())
+    steps = {}
+    for name, a in (("leading", actor), ("trailing", trailing)):
+        a._sampler.set_timesteps(8)
+        steps[name] = a._sampler.timesteps.tolist()
+    assert steps["leading"][0] == 84 and steps["trailing"][0] == 99 and len(steps["trailing"]) == 8, steps
+    pix, goals = images(2, value=128), torch.cat([square_at("tl"), square_at("br")])
+    out = trailing.normalize(trailing.sample_chunk(pix, goals, generator=torch.Generator().manual_seed(0)))
+    assert (out[0] - trailing.normalize(chunk_a)).abs().mean() < 0.2 and (out[1] - trailing.normalize(chunk_b)).abs().mean() < 0.2
+    assert "timestep_spacing=trailing" in trailing.extra_repr()
+
+
 def test_ema_differs_from_raw_weights_and_round_trips(trained):
     actor, ema, *_ = trained
     raw = torch.cat([p.flatten() for p in actor.parameters()])
@@ -152,6 +167,7 @@ def test_padded_steps_do_not_count():
         (dict(preset="huge"), ValueError, "preset='huge' is unknown"),
         (dict(scheduler="euler"), ValueError, "scheduler='euler'"),
         (dict(num_inference_steps=0), ValueError, "num_inference_steps=0"),
+        (dict(timestep_spacing="middle"), ValueError, "timestep_spacing='middle' must be one of"),
     ],
 )
 def test_constructor_validates(kwargs, error, match):

@@ -69,6 +69,9 @@ PRESETS: dict[str, PolicyPreset] = {
     "small": PolicyPreset("small", 64, 16, (96, 192), 5, 64, 8, (16, 32, 64, 64)),
 }
 
+#: diffusers' ``timestep_spacing`` choices for the actor's sampler (``ChunkedDiffusionActor(timestep_spacing=...)``)
+TIMESTEP_SPACINGS = ("leading", "trailing", "linspace")
+
 
 class ChunkExecutor(MultiStepActorWrapper):
     """TorchRL's ``MultiStepActorWrapper`` that also takes unbatched tensordicts (a single env).
@@ -102,6 +105,11 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         num_inference_steps: denoising steps when sampling (8 with DDIM in the release); also a
             :meth:`sample_chunk` option.
         scheduler: ``"ddim"`` or ``"ddpm"`` for sampling.
+        timestep_spacing: where the sampler's steps fall among the training steps (diffusers'
+            ``timestep_spacing``): ``"leading"`` (diffusers' default and the release's: DDIM-8 of 100
+            starts at t=84, not at pure noise) or ``"trailing"`` (starts at t=99, the last training
+            step; Lin et al. 2024, "Common Diffusion Noise Schedules and Sample Steps are Flawed").
+            Sampling only: a trained actor can be scored either way.
         goal_conditioned: ``False`` drops the goal encoder: the policy sees the observation only
             (the DP BC baseline; ``"goal_pixels"`` is then neither read nor needed).
         goal_size: ``None`` (the paper) or a side ``S``: the goal encoder sees the goal averaged down to
@@ -134,6 +142,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         num_train_timesteps: int = 100,
         num_inference_steps: int = 8,
         scheduler: str = "ddim",
+        timestep_spacing: str = "leading",
         goal_conditioned: bool = True,
         goal_size: int | None = None,
         seed: int | None = None,
@@ -163,6 +172,8 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
             raise ValueError(f"n_action_steps={n_action_steps!r} must be in [1, horizon={horizon}]")
         if scheduler not in ("ddim", "ddpm"):
             raise ValueError(f"scheduler={scheduler!r} must be 'ddim' or 'ddpm'")
+        if timestep_spacing not in TIMESTEP_SPACINGS:
+            raise ValueError(f"timestep_spacing={timestep_spacing!r} must be one of {TIMESTEP_SPACINGS}")
         self.horizon, self.n_action_steps, self.action_dim = horizon, n_action_steps, low.numel()
         self.action_norm = ActionNormalizer(low, high)
 
@@ -196,7 +207,9 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         )
         self.scheduler_kind = scheduler
         self.num_inference_steps = self._check_steps(num_inference_steps)
-        self._sampler = (DDIMScheduler if scheduler == "ddim" else DDPMScheduler).from_config(self.noise_scheduler.config)
+        self.timestep_spacing = timestep_spacing
+        self._sampler = (DDIMScheduler if scheduler == "ddim" else DDPMScheduler).from_config(
+            self.noise_scheduler.config, timestep_spacing=timestep_spacing)
         self.generator = None
         if seed is not None:
             self.generator = torch.Generator().manual_seed(seed)
@@ -292,5 +305,6 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         params = sum(p.numel() for p in self.parameters())
         return (
             f"image_size={self.image_size}, horizon={self.horizon}, n_action_steps={self.n_action_steps}, "
-            f"scheduler={self.scheduler_kind}, num_inference_steps={self.num_inference_steps}, goal_size={self.goal_size}, params={params / 1e6:.1f}M"
+            f"scheduler={self.scheduler_kind}, num_inference_steps={self.num_inference_steps}, "
+            f"timestep_spacing={self.timestep_spacing}, goal_size={self.goal_size}, params={params / 1e6:.1f}M"
         )
