@@ -66,7 +66,7 @@ policy:                   # torchrl_vg.modules.ChunkedDiffusionActor: the paper'
   horizon: 16             # h
   n_action_steps: 8       # executed per call
   num_inference_steps: 8  # DDIM steps
-  timestep_spacing: leading # leading (the release) | trailing (from pure noise)
+  timestep_spacing: trailing # trailing (from pure noise, t=99) | leading (diffusers' default, t=84)
   goal_size: null
   goal_augment: none
   goal_augment_p: 0.5

@@ -65,7 +65,8 @@ policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalCon
   horizon: 16             # h: actions predicted per call
   n_action_steps: 8       # executed per call
   num_inference_steps: 8  # DDIM steps
-  timestep_spacing: leading # leading (the release: DDIM-8 starts at t=84) | trailing (starts at pure noise, t=99); sampling only
+  timestep_spacing: trailing # trailing (DDIM-8 starts at t=99, pure noise) | leading (diffusers' default: t=84). Sampling only;
+                          #   the same final policies, 2 seeds: trailing 46 % (trained plans) / 48 % (oracle), leading 36 / 20 %
   goal_size: null         # null (the paper) | S: the goal encoder sees the goal averaged down to S x S (blind to a plan's grain)
   goal_augment: none      # none (the paper) | shift, blur, noise joined by '+': training goals corrupted like generated plans
   goal_augment_p: 0.5     # share of training goals corrupted when goal_augment is set

@@ -21,16 +21,16 @@ def test_the_baselines_are_the_policy_factory_s_networks(baseline, kind):
 
 def test_config_section_keywords_and_refusals():
     section = {"kind": "diffusion", "preset": "small", "horizon": 8, "n_action_steps": 4, "num_inference_steps": 3, "goal_size": 8,
-               "goal_augment": "blur+noise", "goal_augment_p": 0.25, "timestep_spacing": "trailing"}
+               "goal_augment": "blur+noise", "goal_augment_p": 0.25, "timestep_spacing": "leading"}
     policy = make_policy(SPEC, image_size=16, **section)  # the configs' policy section, as it is
-    assert (policy.actor.horizon, policy.actor.n_action_steps, policy.actor.goal_size, policy.ema.module.timestep_spacing) == (8, 4, 8, "trailing")
+    assert (policy.actor.horizon, policy.actor.n_action_steps, policy.actor.goal_size, policy.ema.module.timestep_spacing) == (8, 4, 8, "leading")
     assert policy.loss.goal_augment.kinds == ("blur", "noise") and policy.loss.goal_augment.p == 0.25
     assert make_policy(SPEC, image_size=16, goal_augment="none").loss.goal_augment is None
     assert policy.ema.module is not policy.actor  # the EMA's copy acts
     with pytest.raises(ValueError, match="policy.goal_size=8 is an option of the diffusion actor"):
         make_policy(SPEC, image_size=16, kind="mlp", goal_size=8)
-    with pytest.raises(ValueError, match="policy.timestep_spacing='trailing' is an option of the diffusion actor"):
-        make_policy(SPEC, image_size=16, kind="mlp", timestep_spacing="trailing")
+    with pytest.raises(ValueError, match="policy.timestep_spacing='leading' is an option of the diffusion actor"):
+        make_policy(SPEC, image_size=16, kind="mlp", timestep_spacing="leading")
     with pytest.raises(ValueError, match="policy.kind='transformer' must be 'diffusion' or 'mlp'"):
         make_policy(SPEC, image_size=16, kind="transformer")
     with pytest.raises(ValueError, match="policy.preset='huge' is unknown"):

@@ -103,19 +103,19 @@ def test_ddim100_matches_ddpm100_statistics(trained):
     assert (ddim.mean(0) - other).abs().mean() > 0.8 and (ddpm.mean(0) - other).abs().mean() > 0.8
 
 
-def test_trailing_spacing_starts_from_pure_noise_and_reproduces_the_mapping(trained):
-    actor, _, _, chunk_a, chunk_b = trained
-    trailing = ChunkedDiffusionActor(SPEC, **TINY, num_inference_steps=8, timestep_spacing="trailing")
-    trailing.load_state_dict(actor.state_dict())
+def test_trailing_spacing_starts_from_pure_noise_and_leading_reproduces_the_mapping_too(trained):
+    actor, _, _, chunk_a, chunk_b = trained  # trailing, the default
+    leading = ChunkedDiffusionActor(SPEC, **TINY, num_inference_steps=8, timestep_spacing="leading")
+    leading.load_state_dict(actor.state_dict())
     steps = {}
-    for name, a in (("leading", actor), ("trailing", trailing)):
+    for name, a in (("trailing", actor), ("leading", leading)):
         a._sampler.set_timesteps(8)
         steps[name] = a._sampler.timesteps.tolist()
-    assert steps["leading"][0] == 84 and steps["trailing"][0] == 99 and len(steps["trailing"]) == 8, steps
+    assert steps["trailing"][0] == 99 and steps["leading"][0] == 84 and len(steps["leading"]) == 8, steps
     pix, goals = images(2, value=128), torch.cat([square_at("tl"), square_at("br")])
-    out = trailing.normalize(trailing.sample_chunk(pix, goals, generator=torch.Generator().manual_seed(0)))
-    assert (out[0] - trailing.normalize(chunk_a)).abs().mean() < 0.2 and (out[1] - trailing.normalize(chunk_b)).abs().mean() < 0.2
-    assert "timestep_spacing=trailing" in trailing.extra_repr()
+    out = leading.normalize(leading.sample_chunk(pix, goals, generator=torch.Generator().manual_seed(0)))
+    assert (out[0] - leading.normalize(chunk_a)).abs().mean() < 0.2 and (out[1] - leading.normalize(chunk_b)).abs().mean() < 0.2
+    assert "timestep_spacing=leading" in leading.extra_repr() and "timestep_spacing=trailing" in actor.extra_repr()
 
 
 def test_ema_differs_from_raw_weights_and_round_trips(trained):

@@ -71,7 +71,7 @@ def make_policy(
     horizon: int = 16,
     n_action_steps: int = 8,
     num_inference_steps: int = 8,
-    timestep_spacing: str = "leading",
+    timestep_spacing: str = "trailing",
     goal_size: int | None = None,
     goal_augment: str | None = "none",
     goal_augment_p: float = 0.5,
@@ -92,8 +92,8 @@ def make_policy(
         preset: ``"paper"`` (ResNet18 encoders, the paper's sizes) or ``"small"`` (a CPU); ``kind="mlp"`` also takes
             ``"nav"`` (the paper's navigation policy: ResNet18 + MLP 1024-256-128-n) and ``"nav_small"`` (see :data:`MLP_PRESETS`).
         horizon, n_action_steps, num_inference_steps: the diffusion actor's chunk (predicted, executed) and DDIM steps.
-        timestep_spacing: where the diffusion actor's DDIM steps fall (``"leading"``: the release; ``"trailing"``
-            starts from pure noise); see :class:`~torchrl_vg.modules.ChunkedDiffusionActor`.
+        timestep_spacing: where the diffusion actor's DDIM steps fall (``"trailing"``: from pure noise, t=99;
+            ``"leading"``: diffusers' default, t=84); see :class:`~torchrl_vg.modules.ChunkedDiffusionActor`.
         goal_size: the diffusion actor's goal encoder sees the goal averaged down to this size (``None``: the paper).
         goal_augment, goal_augment_p: training goals corrupted by :class:`~torchrl_vg.modules.GoalAugmentation`
             (``"shift+blur+noise"``, ...; ``"none"``: the paper) with this probability.
@@ -117,9 +117,9 @@ def make_policy(
         raise ValueError(f"policy.preset={preset!r} is unknown for policy.kind={kind}; use one of {sorted(presets)}")
     if kind == "mlp" and goal_size is not None:
         raise ValueError(f"policy.goal_size={goal_size} is an option of the diffusion actor: use policy.kind=diffusion or goal_size=null")
-    if kind == "mlp" and timestep_spacing != "leading":
+    if kind == "mlp" and timestep_spacing != "trailing":
         raise ValueError(f"policy.timestep_spacing={timestep_spacing!r} is an option of the diffusion actor: use policy.kind=diffusion "
-                         "or timestep_spacing=leading")
+                         "or drop the word")
     augment = GoalAugmentation(goal_augment, p=goal_augment_p) if parse_goal_augment(goal_augment) else None
     if kind == "diffusion":
         actor = ChunkedDiffusionActor(action_spec, image_size=image_size, horizon=horizon, n_action_steps=n_action_steps, preset=preset,

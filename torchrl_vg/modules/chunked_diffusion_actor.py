@@ -106,9 +106,13 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
             :meth:`sample_chunk` option.
         scheduler: ``"ddim"`` or ``"ddpm"`` for sampling.
         timestep_spacing: where the sampler's steps fall among the training steps (diffusers'
-            ``timestep_spacing``): ``"leading"`` (diffusers' default and the release's: DDIM-8 of 100
-            starts at t=84, not at pure noise) or ``"trailing"`` (starts at t=99, the last training
-            step; Lin et al. 2024, "Common Diffusion Noise Schedules and Sample Steps are Flawed").
+            ``timestep_spacing``): ``"trailing"`` (default: DDIM-8 of 100 starts at t=99, the last
+            training step, where a sample is pure noise; Lin et al. 2024, "Common Diffusion Noise
+            Schedules and Sample Steps are Flawed") or ``"leading"`` (diffusers' default, which
+            Diffusion Policy's DDIM config gets: it starts at t=84 from pure noise all the same).
+            On door-open (small preset, two seeds, the same final policies) trailing scored 46 % with
+            the trained model's plans and 48 % with the oracle's, leading 36 % and 20 %
+            (docs/grounding.md).
             Sampling only: a trained actor can be scored either way.
         goal_conditioned: ``False`` drops the goal encoder: the policy sees the observation only
             (the DP BC baseline; ``"goal_pixels"`` is then neither read nor needed).
@@ -142,7 +146,7 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         num_train_timesteps: int = 100,
         num_inference_steps: int = 8,
         scheduler: str = "ddim",
-        timestep_spacing: str = "leading",
+        timestep_spacing: str = "trailing",
         goal_conditioned: bool = True,
         goal_size: int | None = None,
         seed: int | None = None,
