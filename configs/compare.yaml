@@ -32,6 +32,8 @@ policy:
   preset: small            # small | paper (network sizes of every method)
   horizon: 16
   n_action_steps: 8
+  timestep_spacing: trailing # the diffusion baselines' DDIM spacing, as ours (leading: diffusers' default; in settings.json,
+                           #   so results of before the key, sampled with leading, are not reused)
 
 train:                     # the baselines (ours: the main example's config at the same preset)
   steps: 1000000           # the budget in minutes (or a flat curve) ends training first

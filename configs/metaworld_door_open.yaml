@@ -65,8 +65,8 @@ policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalCon
   horizon: 16             # h: actions predicted per call
   n_action_steps: 8       # executed per call
   num_inference_steps: 8  # DDIM steps
-  timestep_spacing: trailing # trailing (DDIM-8 starts at t=99, pure noise) | leading (diffusers' default: t=84). Sampling only;
-                          #   the same final policies, 2 seeds: trailing 46 % (trained plans) / 48 % (oracle), leading 36 / 20 %
+  timestep_spacing: leading # leading (diffusers' default: DDIM-8 starts at t=84; what runs before the key did) |
+                          #   trailing (starts at t=99, pure noise; every preset's). Sampling only (docs/grounding.md)
   goal_size: null         # null (the paper) | S: the goal encoder sees the goal averaged down to S x S (blind to a plan's grain)
   goal_augment: none      # none (the paper) | shift, blur, noise joined by '+': training goals corrupted like generated plans
   goal_augment_p: 0.5     # share of training goals corrupted when goal_augment is set
@@ -129,12 +129,14 @@ log:
 presets:
   paper:                  # the paper's hyperparameters (a GPU: ~1 day)
     train.compile: auto             # compiled updates where it can (not measured on a GPU yet)
+    policy.timestep_spacing: trailing   # as small's (measured there only)
   small:                  # CPU, 2 cores: about 1 h for the video model + 2 h for the policy
     env.image_size: 64
     demos.n_episodes: 200           # the video model's figures were measured on 200 demos (~5 min to record)
     policy.preset: small
     policy.goal_size: 32            # with goal_augment below: door-open with the trained model's plans 12 % at iteration 2,000
     policy.goal_augment: shift+blur+noise   #   and exploration 18 % vs 0 % / 0 % for the paper's goal pathway (docs/grounding.md)
+    policy.timestep_spacing: trailing   # the same 2 final policies: oracle plans 48 % vs leading's 20 %, trained plans 46 vs 36 %
     video.preset: small_p2          # small on 2x2 pixel patches: x0 error at t = 99 0.016 vs 0.023 after a CPU hour
     video.model_size: 32            # trained and sampled at 32x32: ~5x the steps of 64x64 in an fp32 CPU hour (plans: docs/grounding.md)
     video.first_frame_prob: 0.5     # plans start at the reset frame: its t = 99 error 0.0127 vs 0.0161 after 2 CPU hours
@@ -165,6 +167,7 @@ presets:
     video.minutes: 0.05
     video.compile: false            # a first torch.compile takes minutes on a fresh machine
     policy.preset: small
+    policy.timestep_spacing: trailing
     explore.n_random_init: 2
     explore.n_random_extra: 1
     explore.random_every: 4

@@ -60,7 +60,7 @@ def run_ours(cfg: dict, bench: Benchmark, task: str, seed: int, out: Path) -> tu
     r = cfg["run"]
     words = [f"preset={r['preset']}", *bench.ours_words(task), f"video={r['video']}", f"seed={seed}", f"out_dir={out}", f"train.minutes={r['minutes']}"]
     # the sections every method shares, so that ours is built and scored as the baselines are
-    shared = {"env": ("image_size", "camera", "max_episode_steps"), "policy": ("preset", "horizon", "n_action_steps"),
+    shared = {"env": ("image_size", "camera", "max_episode_steps"), "policy": ("preset", "horizon", "n_action_steps", "timestep_spacing"),
               "eval": ("n_episodes", "seed", "steps_per_subgoal", "max_episode_steps", "n_videos")}
     words += [f"{section}.{key}={json.dumps(cfg[section][key])}" for section, keys in shared.items() for key in keys]
     words += cfg["ours"]["words"]
@@ -179,7 +179,8 @@ def main(argv: list[str]) -> dict:
                     (run_dir / "settings.json").write_text(json.dumps(settings, indent=2))
                     torch.manual_seed(seed)
                     baseline = make_baseline(method, action_spec, image_size=env_cfg["image_size"], preset=p["preset"],
-                                             horizon=p["horizon"], n_action_steps=p["n_action_steps"])
+                                             horizon=p["horizon"], n_action_steps=p["n_action_steps"],
+                                             timestep_spacing=p["timestep_spacing"])
                     scored = functools.partial(evaluate, make_env=make_env, video_model=video_model, task_text=task_text, n_episodes=e["n_episodes"],
                                                max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"], seed=e["seed"],
                                                n_videos=e["n_videos"], progress=False)

@@ -27,7 +27,7 @@ def test_grounding_gap_scores_one_checkpoint_with_each_planner(tmp_path, capsys)
     assert json.loads((out / "grounding_gap.json").read_text()) == json.loads(json.dumps(result))
     printed = capsys.readouterr().out
     assert "gap (points)" in printed and "video-guided episodes" in printed
-    assert len(list((out / "eval_only").glob("*_oracle"))) == 1 and len(list((out / "eval_only").glob("*_nearest"))) == 1
+    assert len(list((out / "eval_only").glob("*_oracle_trailing"))) == 1 and len(list((out / "eval_only").glob("*_nearest_trailing"))) == 1
     # no words: the run's own last evaluation (same checkpoint, same layouts) is a row, not evaluated again
     again = bench.grounding_gap(out, ["oracle"], [])
     final = json.loads((out / "results.json").read_text())["final"]

@@ -25,3 +25,12 @@ def test_the_folder_names_how_the_plans_are_made(extra, suffix):
     cfg = {"run": {"out_dir": "runs/x"}, "video": {"model": "trained", "edit": None, **extra},
            "eval": {"steps_per_subgoal": 40, "max_episode_steps": 336, "n_episodes": 25, "seed": 1000}}
     assert eval_only_folder(cfg, 5).name == f"iter_000005_40x336_25ep_seed1000_trained{suffix}"
+
+
+@pytest.mark.parametrize(("policy", "suffix"), [({"kind": "diffusion", "timestep_spacing": "trailing"}, "_trailing"),
+                                              ({"kind": "diffusion", "timestep_spacing": "leading"}, "_leading"),
+                                              ({"kind": "mlp", "timestep_spacing": "leading"}, ""), ({}, "")])
+def test_the_folder_names_how_the_diffusion_policy_samples(policy, suffix):
+    cfg = {"run": {"out_dir": "runs/x"}, "video": {"model": "oracle", "edit": None}, "policy": policy,
+           "eval": {"steps_per_subgoal": 40, "max_episode_steps": 336, "n_episodes": 25, "seed": 1000}}
+    assert eval_only_folder(cfg, 5).name == f"iter_000005_40x336_25ep_seed1000_oracle{suffix}"

@@ -29,8 +29,7 @@ def test_config_section_keywords_and_refusals():
     assert policy.ema.module is not policy.actor  # the EMA's copy acts
     with pytest.raises(ValueError, match="policy.goal_size=8 is an option of the diffusion actor"):
         make_policy(SPEC, image_size=16, kind="mlp", goal_size=8)
-    with pytest.raises(ValueError, match="policy.timestep_spacing='leading' is an option of the diffusion actor"):
-        make_policy(SPEC, image_size=16, kind="mlp", timestep_spacing="leading")
+    assert make_policy(SPEC, image_size=16, kind="mlp", timestep_spacing="leading").actor is not None  # no sampler: not read
     with pytest.raises(ValueError, match="policy.kind='transformer' must be 'diffusion' or 'mlp'"):
         make_policy(SPEC, image_size=16, kind="transformer")
     with pytest.raises(ValueError, match="policy.preset='huge' is unknown"):

@@ -167,7 +167,7 @@ def test_padded_steps_do_not_count():
         (dict(preset="huge"), ValueError, "preset='huge' is unknown"),
         (dict(scheduler="euler"), ValueError, "scheduler='euler'"),
         (dict(num_inference_steps=0), ValueError, "num_inference_steps=0"),
-        (dict(timestep_spacing="middle"), ValueError, "timestep_spacing='middle' must be one of"),
+        (dict(timestep_spacing="middle"), ValueError, "timestep_spacing='middle' is not a DDIM spacing: use one of"),
     ],
 )
 def test_constructor_validates(kwargs, error, match):

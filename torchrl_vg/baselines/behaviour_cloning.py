@@ -67,6 +67,7 @@ def make_baseline(
     preset: str = "small",
     horizon: int = 16,
     n_action_steps: int = 8,
+    timestep_spacing: str = "trailing",
 ) -> Baseline:
     """Builds one baseline's network, loss, EMA and env policy with :func:`~torchrl_vg.experiment.make_policy`, the
     factory of our policy: the same networks, without goals for ``bc`` and ``dp_bc``.
@@ -79,6 +80,7 @@ def make_baseline(
         image_size: the env's image size.
         preset: ``"paper"`` (ResNet18 encoders, the paper's sizes) or ``"small"`` (CPU).
         horizon, n_action_steps: the diffusion baselines' chunk (16 predicted, 8 executed).
+        timestep_spacing: the diffusion baselines' DDIM spacing, as ours (``policy.timestep_spacing``).
 
     Examples:
         >>> from torchrl.data import Bounded
@@ -89,7 +91,8 @@ def make_baseline(
     if name not in BASELINES:
         raise ValueError(f"baseline {name!r} is unknown; use one of {BASELINES}")
     policy = make_policy(action_spec, kind="diffusion" if name.startswith("dp_") else "mlp", image_size=image_size, preset=preset,
-                         horizon=horizon, n_action_steps=n_action_steps, goal_conditioned=name.endswith("gcbc"))
+                         horizon=horizon, n_action_steps=n_action_steps, timestep_spacing=timestep_spacing,
+                         goal_conditioned=name.endswith("gcbc"))
     return Baseline(name, policy.actor, policy.loss, policy.ema, policy.env_policy)
 
 

@@ -17,7 +17,7 @@ def eval_only_folder(cfg: dict[str, Any], iteration: int) -> Path:
     """``<out_dir>/eval_only/iter_<it>_<steps per frame>x<max steps>_<n>ep_seed<seed>_<plans>``: the protocol and the
     plans' source are in the name, so that one checkpoint is scored with the oracle, then with a trained model. How the
     plans are made is in it too (``_edit<s>``, ``_closed`` for ``video.closed_loop``, ``_consensus<K>``), and how the
-    policy samples (``_leading`` for ``policy.timestep_spacing=leading``), so that one checkpoint scored two ways is two
+    diffusion policy samples (``_trailing`` / ``_leading``: ``policy.timestep_spacing``), so that one checkpoint scored two ways is two
     folders (a paired comparison), not one overwritten.
 
     Examples:
@@ -28,8 +28,8 @@ def eval_only_folder(cfg: dict[str, Any], iteration: int) -> Path:
         >>> cfg["video"] |= {"model": "trained", "edit": None, "closed_loop": True}
         >>> eval_only_folder(cfg, 2500).name
         'iter_002500_40x336_25ep_seed1000_trained_closed'
-        >>> eval_only_folder(cfg | {"policy": {"timestep_spacing": "leading"}}, 2500).name
-        'iter_002500_40x336_25ep_seed1000_trained_closed_leading'
+        >>> eval_only_folder(cfg | {"policy": {"kind": "diffusion", "timestep_spacing": "trailing"}}, 2500).name
+        'iter_002500_40x336_25ep_seed1000_trained_closed_trailing'
     """
     choice, e = str(cfg["video"]["model"]), cfg["eval"]
     if choice in ("oracle", "trained", "nearest"):
@@ -42,8 +42,9 @@ def eval_only_folder(cfg: dict[str, Any], iteration: int) -> Path:
     v = cfg["video"]
     source += "" if v["edit"] is None else f"_edit{v['edit']:g}"
     source += ("_closed" if v.get("closed_loop") else "") + (f"_consensus{v['consensus']}" if (v.get("consensus") or 1) > 1 else "")
-    spacing = cfg.get("policy", {}).get("timestep_spacing", "trailing")  # the policy's sampler, when not the default
-    source += "" if spacing == "trailing" else f"_{spacing}"
+    policy = cfg.get("policy", {})  # the diffusion policy's sampler (folders of runs before the key have no suffix: leading)
+    spacing = policy.get("timestep_spacing") if policy.get("kind", "diffusion") == "diffusion" else None
+    source += f"_{spacing}" if spacing else ""
     budget = "-".join(map(str, e["steps_per_subgoal"])) if isinstance(e["steps_per_subgoal"], list) else e["steps_per_subgoal"]
     name = f"iter_{iteration:06d}_{budget}x{e['max_episode_steps']}_{e['n_episodes']}ep_seed{e['seed']}_{source}"
     return Path(cfg["run"]["out_dir"]) / "eval_only" / name

@@ -93,7 +93,8 @@ def make_policy(
             ``"nav"`` (the paper's navigation policy: ResNet18 + MLP 1024-256-128-n) and ``"nav_small"`` (see :data:`MLP_PRESETS`).
         horizon, n_action_steps, num_inference_steps: the diffusion actor's chunk (predicted, executed) and DDIM steps.
         timestep_spacing: where the diffusion actor's DDIM steps fall (``"trailing"``: from pure noise, t=99;
-            ``"leading"``: diffusers' default, t=84); see :class:`~torchrl_vg.modules.ChunkedDiffusionActor`.
+            ``"leading"``: diffusers' default, t=84; ``"linspace"``); see :class:`~torchrl_vg.modules.ChunkedDiffusionActor`.
+            The single-action ``kind="mlp"`` actor has no sampler and does not read it.
         goal_size: the diffusion actor's goal encoder sees the goal averaged down to this size (``None``: the paper).
         goal_augment, goal_augment_p: training goals corrupted by :class:`~torchrl_vg.modules.GoalAugmentation`
             (``"shift+blur+noise"``, ...; ``"none"``: the paper) with this probability.
@@ -103,8 +104,8 @@ def make_policy(
     Examples:
         >>> from torchrl.data import Bounded
         >>> p = make_policy(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, goal_size=16, goal_augment="shift+noise")
-        >>> type(p.actor).__name__, type(p.env_policy).__name__, p.actor.n_action_steps
-        ('ChunkedDiffusionActor', 'ChunkExecutor', 8)
+        >>> type(p.actor).__name__, type(p.env_policy).__name__, p.actor.n_action_steps, p.actor.timestep_spacing
+        ('ChunkedDiffusionActor', 'ChunkExecutor', 8, 'trailing')
         >>> from torchrl.data import Categorical
         >>> nav = make_policy(Categorical(4), kind="mlp", preset="nav_small", image_size=32)
         >>> nav.actor.discrete, nav.actor.hidden_dims, nav.actor.encoder.feature_dim
@@ -117,9 +118,6 @@ def make_policy(
         raise ValueError(f"policy.preset={preset!r} is unknown for policy.kind={kind}; use one of {sorted(presets)}")
     if kind == "mlp" and goal_size is not None:
         raise ValueError(f"policy.goal_size={goal_size} is an option of the diffusion actor: use policy.kind=diffusion or goal_size=null")
-    if kind == "mlp" and timestep_spacing != "trailing":
-        raise ValueError(f"policy.timestep_spacing={timestep_spacing!r} is an option of the diffusion actor: use policy.kind=diffusion "
-                         "or drop the word")
     augment = GoalAugmentation(goal_augment, p=goal_augment_p) if parse_goal_augment(goal_augment) else None
     if kind == "diffusion":
         actor = ChunkedDiffusionActor(action_spec, image_size=image_size, horizon=horizon, n_action_steps=n_action_steps, preset=preset,

@@ -106,14 +106,17 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
             :meth:`sample_chunk` option.
         scheduler: ``"ddim"`` or ``"ddpm"`` for sampling.
         timestep_spacing: where the sampler's steps fall among the training steps (diffusers'
-            ``timestep_spacing``): ``"trailing"`` (default: DDIM-8 of 100 starts at t=99, the last
-            training step, where a sample is pure noise; Lin et al. 2024, "Common Diffusion Noise
-            Schedules and Sample Steps are Flawed") or ``"leading"`` (diffusers' default, which
-            Diffusion Policy's DDIM config gets: it starts at t=84 from pure noise all the same).
-            On door-open (small preset, two seeds, the same final policies) trailing scored 46 % with
-            the trained model's plans and 48 % with the oracle's, leading 36 % and 20 %
-            (docs/grounding.md).
-            Sampling only: a trained actor can be scored either way.
+            ``timestep_spacing``): ``"trailing"`` (default: DDIM-8 of 100 evaluates t = 99, 87, 74,
+            61, 49, 37, 24, 11, from the last training step, where a sample is pure noise; Lin et al.
+            2024, "Common Diffusion Noise Schedules and Sample Steps are Flawed"), ``"leading"``
+            (diffusers' default, which Diffusion Policy's DDIM config gets: t = 84, 72, ..., 0, started
+            from pure noise all the same) or ``"linspace"``. diffusers' DDIM steps each t to
+            t - 100 // 8 = t - 12, so with trailing some steps land one training step off the next
+            evaluated t (87 -> 75, not 74): a small mismatch; a step count dividing 100 has none.
+            On door-open (small preset, the same two final policies, 25 layouts each) trailing scored
+            48 % with the oracle's plans against leading's 20 %, and 46 % against 36 % with the
+            trained model's plans (docs/grounding.md). Sampling only: a trained actor can be scored
+            either way.
         goal_conditioned: ``False`` drops the goal encoder: the policy sees the observation only
             (the DP BC baseline; ``"goal_pixels"`` is then neither read nor needed).
         goal_size: ``None`` (the paper) or a side ``S``: the goal encoder sees the goal averaged down to
@@ -133,6 +136,11 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         ...                  "goal_pixels": torch.zeros(2, 3, 32, 32, dtype=torch.uint8)}, [2])
         >>> actor(td)["action_chunk"].shape
         torch.Size([2, 16, 4])
+        >>> actor._sampler.set_timesteps(8); actor._sampler.timesteps.tolist()[:2]  # trailing: from t = 99
+        [99, 87]
+        >>> leading = ChunkedDiffusionActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, preset="small", timestep_spacing="leading")
+        >>> leading._sampler.set_timesteps(8); leading._sampler.timesteps.tolist()[:2]
+        [84, 72]
     """
 
     def __init__(
@@ -177,7 +185,8 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         if scheduler not in ("ddim", "ddpm"):
             raise ValueError(f"scheduler={scheduler!r} must be 'ddim' or 'ddpm'")
         if timestep_spacing not in TIMESTEP_SPACINGS:
-            raise ValueError(f"timestep_spacing={timestep_spacing!r} must be one of {TIMESTEP_SPACINGS}")
+            raise ValueError(f"timestep_spacing={timestep_spacing!r} is not a DDIM spacing: use one of {TIMESTEP_SPACINGS} "
+                             "(policy.timestep_spacing=trailing in a config)")
         self.horizon, self.n_action_steps, self.action_dim = horizon, n_action_steps, low.numel()
         self.action_norm = ActionNormalizer(low, high)
 
