@@ -61,7 +61,8 @@ policy:                   # torchrl_vg.modules.ChunkedDiffusionActor: the paper'
   horizon: 16             # h
   n_action_steps: 8       # executed per call
   num_inference_steps: 8  # DDIM steps
-  timestep_spacing: leading # leading (diffusers' default, t=84; runs before the key) | trailing (from pure noise, t=99; the presets')
+  timestep_spacing: leading # leading (diffusers' default, t=84) | trailing (from pure noise, t=99: Meta-World's presets; the kitchen's
+                          #   oracle policy scored 8 % with it vs 24 % with leading, one policy: not switched here; docs/grounding.md)
   goal_size: null
   goal_augment: none
   goal_augment_p: 0.5
@@ -119,10 +120,8 @@ log:
 
 presets:
   paper:                  # the paper's hyperparameters (a GPU)
-    policy.timestep_spacing: trailing
     train.compile: auto
   small:                  # CPU, 2 cores
-    policy.timestep_spacing: trailing
     env.image_size: 64
     policy.preset: small
     video.preset: small_p2
@@ -146,7 +145,6 @@ presets:
     eval.num_workers: 1
     explore.num_workers: 1
   smoke:                  # the test suite: one subtask, every phase once
-    policy.timestep_spacing: trailing
     env.tasks: [slide cabinet]
     env.image_size: 16
     env.max_episode_steps: 8

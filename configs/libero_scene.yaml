@@ -66,7 +66,8 @@ policy:                   # torchrl_vg.modules.ChunkedDiffusionActor: the paper'
   horizon: 16             # h
   n_action_steps: 8       # executed per call
   num_inference_steps: 8  # DDIM steps
-  timestep_spacing: leading # leading (diffusers' default, t=84; runs before the key) | trailing (from pure noise, t=99; the presets')
+  timestep_spacing: leading # leading (diffusers' default, t=84) | trailing (from pure noise, t=99: Meta-World's presets; the kitchen's
+                          #   oracle policy scored 8 % with it vs 24 % with leading, one policy: not switched here; docs/grounding.md)
   goal_size: null
   goal_augment: none
   goal_augment_p: 0.5
@@ -128,11 +129,9 @@ log:
 
 presets:
   paper:                  # the paper's hyperparameters (a GPU; the paper: ~36 h for 200k steps)
-    policy.timestep_spacing: trailing
     train.compile: auto
     explore.grasp_probe: calibrated
   small:                  # CPU, 2 cores; LIBERO steps+renders at ~20 frames/s on an idle core
-    policy.timestep_spacing: trailing
     env.image_size: 64
     policy.preset: small
     video.preset: small_p2          # the Meta-World small preset's video recipe (docs/grounding.md)
@@ -158,7 +157,6 @@ presets:
     eval.num_workers: 1
     explore.num_workers: 1
   smoke:                  # the test suite: one task, every phase once (its tests give video=oracle)
-    policy.timestep_spacing: trailing
     env.tasks: [0]
     env.image_size: 32
     env.max_episode_steps: 8

@@ -66,7 +66,7 @@ policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalCon
   n_action_steps: 8       # executed per call
   num_inference_steps: 8  # DDIM steps
   timestep_spacing: leading # leading (diffusers' default: DDIM-8 starts at t=84; what runs before the key did) |
-                          #   trailing (starts at t=99, pure noise; every preset's). Sampling only (docs/grounding.md)
+                          #   trailing (starts at t=99, pure noise; every preset's here). Sampling only (docs/grounding.md)
   goal_size: null         # null (the paper) | S: the goal encoder sees the goal averaged down to S x S (blind to a plan's grain)
   goal_augment: none      # none (the paper) | shift, blur, noise joined by '+': training goals corrupted like generated plans
   goal_augment_p: 0.5     # share of training goals corrupted when goal_augment is set
