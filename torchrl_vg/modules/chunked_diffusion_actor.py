@@ -220,7 +220,6 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
         )
         self.scheduler_kind = scheduler
         self.num_inference_steps = self._check_steps(num_inference_steps)
-        self.timestep_spacing = timestep_spacing
         self._sampler = (DDIMScheduler if scheduler == "ddim" else DDPMScheduler).from_config(
             self.noise_scheduler.config, timestep_spacing=timestep_spacing)
         self.generator = None
@@ -231,6 +230,17 @@ class ChunkedDiffusionActor(TensorDictModuleBase):
     @property
     def num_train_timesteps(self) -> int:
         return self.noise_scheduler.config.num_train_timesteps
+
+    @property
+    def timestep_spacing(self) -> str:
+        """The sampler's DDIM spacing (read-only: the sampler's own config holds it).
+
+        Example:
+            >>> from torchrl.data import Bounded
+            >>> ChunkedDiffusionActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, preset="small").timestep_spacing
+            'trailing'
+        """
+        return self._sampler.config.timestep_spacing
 
     def _check_steps(self, steps: int) -> int:
         if not (isinstance(steps, int) and 1 <= steps <= self.num_train_timesteps):

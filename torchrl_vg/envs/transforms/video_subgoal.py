@@ -122,9 +122,10 @@ class VideoSubgoalTransform(Transform):
         #: how many of the next reset calls plan (``None``: every one; a call plans all the rows it resets). A reset
         #: call past them writes each reset row's own frame as a placeholder plan and its env's replans are skipped
         #: until a planned reset: for a collector whose own reset after an episode's last step (or after an early
-        #: ``done``) starts steps it throws away, so that the video model is not sampled for them (:class:`~torchrl_vg.collectors.VideoGuidedCollector` sets 1
-        #: before each episode). Written by hand: TorchRL's collector always resets a done env (``reset_when_done``
-        #: is deprecated) and a transform cannot tell that reset from the next episode's.
+        #: ``done``) starts steps it throws away, so that the video model is not sampled for them
+        #: (:class:`~torchrl_vg.collectors.VideoGuidedCollector` sets 1 before each episode). Written by hand:
+        #: TorchRL's collector always resets a done env (``reset_when_done`` is deprecated) and a transform cannot
+        #: tell that reset from the next episode's.
         self.planned_resets: int | None = None
         self._unplanned: torch.Tensor | None = None  # [n_envs] bool: rows reset past planned_resets
         self._plans: torch.Tensor | None = None  # [n_envs, T, 3, H, W] uint8, one row per env of the batch
