@@ -17,7 +17,8 @@ run:
   methods: [bc, gcbc, dp_bc, dp_gcbc, avdc, ours]
   seeds: [0]               # one training run per seed; mean ± std over them
   minutes: 20              # wall-time budget per method, task and seed
-  video: oracle            # the goals at evaluation (and ours' exploration): oracle | path to a video model
+  video: oracle            # the goals at evaluation (and ours' exploration): oracle | path to a video model | path to a
+                           #   SuSIE-style subgoal image model (rows SuSIE* = goal-conditioned BC on its subgoals, Ours w/ SuSIE)
 
 env:
   image_size: 64

@@ -4,6 +4,7 @@
     python examples/compare.py tasks=[door-open-v3] minutes=30 seeds=[0,1] out_dir=runs/cmp
     python examples/compare.py ours.results={door-open-v3: runs/learning/door_open_oracle/results.json}
     python examples/compare.py methods=[avdc]                    # AVDC's action baseline alone (nothing to train)
+    python examples/compare.py video=<subgoal_image_model.pt> methods=[dp_gcbc,ours]   # SuSIE* and Ours w/ SuSIE
     python examples/compare.py env=kitchen tasks=["slide cabinet"] methods=[bc,dp_gcbc,ours] out_dir=runs/cmp_kitchen
     python examples/compare.py env=libero tasks=["put the red mug on the plate"] methods=[bc,ours] out_dir=runs/cmp_libero
 
@@ -37,9 +38,11 @@ from torchrl_vg.data import load_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.modules import PRESETS
 from torchrl_vg.evaluation import evaluate, write_comparison_table
-from torchrl_vg.evaluation.comparison_table import METHOD_NAMES
+from torchrl_vg.evaluation.comparison_table import method_names
 from torchrl_vg.experiment import check_reusable, run_or_reuse
 from torchrl_vg.experiment.benchmarks import Benchmark, benchmark
+from torchrl_vg.video import SubgoalImageModel
+from torchrl_vg.video.subgoal_image_model import is_subgoal_image_checkpoint, load_subgoal_image_model
 from torchrl_vg.video.training import check_video_model, load_video_model
 
 log = logging.getLogger("compare")
@@ -87,8 +90,8 @@ def run_avdc(cfg: dict, task: str, seed: int, video_model, out: Path) -> float:
     return result["success_rate"]
 
 
-def plot_curves(curves: dict[str, dict[str, list[list[dict]]]], path: Path) -> Path:
-    """Every method's success rate against its updates, one panel per task (each seed's curve, thin)."""
+def plot_curves(curves: dict[str, dict[str, list[list[dict]]]], path: Path, names: dict[str, str]) -> Path:
+    """Every method's success rate against its updates, one panel per task (each seed's curve, thin), labelled by ``names``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -101,7 +104,7 @@ def plot_curves(curves: dict[str, dict[str, list[list[dict]]]], path: Path) -> P
             for k, curve in enumerate(per_task.get(task, [])):
                 if curve:
                     ax.plot([h["step"] for h in curve], [100 * h["success_rate"] for h in curve], marker=".", color=f"C{i}",
-                            label=METHOD_NAMES.get(method, method) if k == 0 else None, linewidth=1)
+                            label=names.get(method, method) if k == 0 else None, linewidth=1)
         ax.set_title(task)
         ax.set_xlabel("updates")
         ax.grid(alpha=0.3)
@@ -133,8 +136,12 @@ def main(argv: list[str]) -> dict:
         raise ValueError(f"methods {unknown} are unknown; use any of {list(METHODS)}")
     oracle = r["video"] == "oracle"
     if not oracle and not Path(str(r["video"])).is_file():
-        raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle or <a checkpoint of examples/train_video_model.py>")
-    video_model = bench.oracle(image_size=env_cfg["image_size"], camera=env_cfg["camera"]) if oracle else load_video_model(r["video"])
+        raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle, <a checkpoint of examples/train_video_model.py> or <a subgoal image model's (video.kind=susie)>")
+    if oracle:
+        video_model = bench.oracle(image_size=env_cfg["image_size"], camera=env_cfg["camera"])
+    else:  # a video model's checkpoint, or a SuSIE-style subgoal image model's (its rows: SuSIE*, Ours w/ SuSIE)
+        video_model = (load_subgoal_image_model if is_subgoal_image_checkpoint(r["video"]) else load_video_model)(r["video"])
+    names = method_names(subgoal_images=isinstance(video_model, SubgoalImageModel))
     # checked now, not in the first evaluation after a baseline's whole budget
     check_video_model(video_model, env_cfg["image_size"], name=f"video={r['video']}",
                       text_fix="compare.py plans with MiniLM text; give a checkpoint trained with it")
@@ -209,10 +216,10 @@ def main(argv: list[str]) -> dict:
         note += f" Ours reused finished runs at their own budget ({reused})."
     spent = {m: [c[-1] for per_seed in per_task.values() for c in per_seed if c] for m, per_task in curves.items()}
     note += " Updates and training minutes at the reported point (mean over tasks and seeds): " + ", ".join(
-        f"{METHOD_NAMES.get(m, m)} {sum(h['step'] for h in ends) / len(ends):,.0f} / {sum(h['wall_time'] for h in ends) / len(ends) / 60:.0f} min"
+        f"{names.get(m, m)} {sum(h['step'] for h in ends) / len(ends):,.0f} / {sum(h['wall_time'] for h in ends) / len(ends) / 60:.0f} min"
         for m, ends in spent.items() if ends) + f". Baselines stop when their last {t['flat_window']} evaluations lie within {t['flat_points']} points."
-    paths = write_comparison_table(results, out, note=note)
-    plot_curves(curves, out / "comparison_curves.png")
+    paths = write_comparison_table(results, out, note=note, names=names)
+    plot_curves(curves, out / "comparison_curves.png", names)
     log.info("table: %s (csv %s, plot %s, curves %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve(),
              (out / "comparison_curves.png").resolve())
     print(paths["md"].read_text())

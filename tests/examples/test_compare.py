@@ -31,3 +31,19 @@ def test_compare_runs_a_baseline_and_ours_on_a_kitchen_subtask(tmp_path):
         compare.main(["preset=smoke", "env=libero", 'tasks=["open the door"]', "methods=[bc]", f"out_dir={tmp_path / 'libero'}"])
     with pytest.raises(ValueError, match=r"task='slide cabinets' is not a kitchen subtask"):
         compare.main(["preset=smoke", "env=kitchen", 'tasks=["slide cabinets"]', "methods=[bc]", f"out_dir={tmp_path / 'bad'}"])
+
+
+def test_compare_names_the_rows_of_a_subgoal_image_model_s_goals_susie(tmp_path):
+    """video=<a SuSIE-style checkpoint>: it is loaded as a SubgoalImageModel, the goal-conditioned baseline's row is SuSIE*."""
+    from torchrl_vg.data import record_expert_episodes
+    from torchrl_vg.video import SubgoalImageModel
+    from torchrl_vg.video.subgoal_image_model import train_subgoal_image_model
+
+    demos = record_expert_episodes("handle-press-v3", 1, image_size=32, seed=0, progress=False)  # real frames
+    susie = SubgoalImageModel("tiny", image_size=32, num_frames=3, subgoal_steps=(2, 3), num_inference_steps=2)
+    train_subgoal_image_model(susie, demos.episodes, steps=2, out_dir=tmp_path / "susie", batch_size=2, progress=False)
+    compare = load_script("examples/compare.py")
+    results = compare.main(["preset=smoke", "tasks=[handle-press-v3]", "methods=[gcbc]", f"video={tmp_path / 'susie' / 'subgoal_image_model.pt'}",
+                            f"out_dir={tmp_path / 'cmp'}", "demos.n_episodes=1", "eval.n_episodes=1", "eval.max_episode_steps=12"])
+    assert len(results["gcbc"]["handle-press-v3"]) == 1
+    assert (tmp_path / "cmp" / "comparison.md").read_text().splitlines()[2].startswith("| SuSIE* (GCBC) |")

@@ -14,6 +14,22 @@ from torchrl_vg.evaluation.evaluate import mean_std
 #: display names of the methods (the baselines with a * used action labels; AVDC and ours did not)
 METHOD_NAMES = {"bc": "BC*", "gcbc": "GCBC*", "dp_bc": "DP BC*", "dp_gcbc": "DP GCBC*", "avdc": "AVDC", "ours": "Ours"}
 
+#: the rows' names when the goals are a SuSIE-style subgoal image model's (the paper's LIBERO table: SuSIE* is
+#: goal-conditioned BC on its subgoals, "Ours w/ SuSIE" our method on them); BC and DP BC see no goal and keep theirs
+SUSIE_METHOD_NAMES = METHOD_NAMES | {"gcbc": "SuSIE* (GCBC)", "dp_gcbc": "SuSIE* (DP GCBC)", "avdc": "AVDC w/ SuSIE",
+                                     "ours": "Ours w/ SuSIE"}
+
+
+def method_names(subgoal_images: bool = False) -> dict[str, str]:
+    """The table's row names: :data:`METHOD_NAMES`, or :data:`SUSIE_METHOD_NAMES` when the goals come from a
+    subgoal image model (:class:`~torchrl_vg.video.SubgoalImageModel`) instead of a video model.
+
+    Examples:
+        >>> method_names()["dp_gcbc"], method_names(subgoal_images=True)["dp_gcbc"], method_names(True)["ours"]
+        ('DP GCBC*', 'SuSIE* (DP GCBC)', 'Ours w/ SuSIE')
+    """
+    return dict(SUSIE_METHOD_NAMES if subgoal_images else METHOD_NAMES)
+
 
 def _cell(rates: Sequence[float]) -> str:
     mean, std = mean_std(rates)
