@@ -59,7 +59,7 @@ avdc:                      # AVDC's action baseline (torchrl_vg.baselines.AVDCPo
   max_replans: 5           # (AVDC's)
 
 ours:
-  results: {}              # task -> a finished run's results.json to reuse instead of training
+  results: {}              # task -> finished runs' results.json to reuse instead of training, one per seed (a list)
   words: []                # more words for the main example, e.g. [train.eval_every=1000]
 
 presets:

@@ -3,6 +3,7 @@
     python examples/compare.py                                   # small preset, door-open + handle-press
     python examples/compare.py tasks=[door-open-v3] minutes=30 seeds=[0,1] out_dir=runs/cmp
     python examples/compare.py ours.results={door-open-v3: runs/learning/door_open_oracle/results.json}
+    python examples/compare.py tasks=[door-open-v3] seeds=[0,1] 'ours.results={door-open-v3: [runs/s0/results.json, runs/s1/results.json]}'
     python examples/compare.py methods=[avdc]                    # AVDC's action baseline alone (nothing to train)
     python examples/compare.py video=<subgoal_image_model.pt> methods=[dp_gcbc,ours]   # SuSIE* and Ours w/ SuSIE
     python examples/compare.py env=kitchen tasks=["slide cabinet"] methods=[bc,dp_gcbc,ours] out_dir=runs/cmp_kitchen
@@ -52,10 +53,34 @@ SHORTHANDS = {k: f"run.{k}" for k in ("env", "preset", "tasks", "methods", "seed
 METHODS = (*BASELINES, "avdc", "ours")
 
 
+def reused_ours(results: dict, seeds: list[int], resolve=lambda task: task) -> dict[tuple[str, int], str]:
+    """``ours.results`` as ``{(task, seed): results.json}``: a task names one finished run per seed, a list in ``seeds``'
+    order (one path alone when there is one seed), so that two seeds are two runs, never one run counted twice.
+
+    Examples:
+        >>> reused_ours({"door-open-v3": ["a.json", "b.json"]}, [0, 1])[("door-open-v3", 1)]
+        'b.json'
+        >>> reused_ours({"handle-press-v3": "c.json"}, [0])
+        {('handle-press-v3', 0): 'c.json'}
+        >>> reused_ours({"door-open-v3": "a.json"}, [0, 1])
+        Traceback (most recent call last):
+        ...
+        ValueError: ours.results['door-open-v3'] gives 1 run(s) for the 2 seeds [0, 1]: give one results.json per seed, [run_s0, run_s1, ...]
+    """
+    out = {}
+    for task, paths in results.items():
+        paths = list(paths) if isinstance(paths, (list, tuple)) else [paths]
+        if len(paths) != len(seeds):
+            raise ValueError(f"ours.results[{task!r}] gives {len(paths)} run(s) for the {len(seeds)} seeds {seeds}: give one "
+                             "results.json per seed, [run_s0, run_s1, ...]")
+        out.update({(resolve(task), seed): str(path) for seed, path in zip(seeds, paths)})
+    return out
+
+
 def run_ours(cfg: dict, bench: Benchmark, task: str, seed: int, out: Path) -> tuple[float, list[dict]]:
     """Our method as its example runs it (the env family's config file and words), at the same budget; returns its final
     success rate and its evaluation history."""
-    reuse = {bench.resolve_task(t): path for t, path in cfg["ours"]["results"].items()}.get(task)  # door-open names door-open-v3
+    reuse = reused_ours(cfg["ours"]["results"], cfg["run"]["seeds"], bench.resolve_task).get((task, seed))  # door-open names door-open-v3
     if reuse:
         results = json.loads(Path(reuse).read_text())
         log.info("ours on %s: reusing %s (iteration %s)", task, reuse, results["final"].get("iteration"))
@@ -129,6 +154,7 @@ def main(argv: list[str]) -> dict:
     for key in ("tasks", "methods", "seeds"):
         if not isinstance(r[key], list):
             raise ValueError(f"{key}={r[key]!r} must be a list: write {key}=[{r[key]}]")
+    reused_ours(cfg["ours"]["results"], r["seeds"])  # a per-seed list of the wrong length fails now, not after the baselines
     if p["preset"] not in PRESETS:
         raise ValueError(f"policy.preset={p['preset']!r} is unknown; use one of {sorted(PRESETS)}")
     unknown = [m for m in r["methods"] if m not in METHODS]

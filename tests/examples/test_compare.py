@@ -47,3 +47,12 @@ def test_compare_names_the_rows_of_a_subgoal_image_model_s_goals_susie(tmp_path)
                             f"out_dir={tmp_path / 'cmp'}", "demos.n_episodes=1", "eval.n_episodes=1", "eval.max_episode_steps=12"])
     assert len(results["gcbc"]["handle-press-v3"]) == 1
     assert (tmp_path / "cmp" / "comparison.md").read_text().splitlines()[2].startswith("| SuSIE* (GCBC) |")
+
+
+def test_reused_runs_of_ours_are_one_per_seed():
+    """ours.results: one finished run per seed; a run named for two seeds would be counted twice in the mean, so it is refused."""
+    compare = load_script("examples/compare.py")
+    assert compare.reused_ours({"door-open": ["a/results.json", "b/results.json"]}, [4, 5], lambda t: t + "-v3") == {
+        ("door-open-v3", 4): "a/results.json", ("door-open-v3", 5): "b/results.json"}
+    with pytest.raises(ValueError, match=r"ours.results\['door-open-v3'\] gives 1 run\(s\) for the 2 seeds \[0, 1\]"):
+        compare.main(["preset=smoke", "tasks=[door-open-v3]", "seeds=[0,1]", "methods=[ours]", "ours.results={door-open-v3: a.json}"])
