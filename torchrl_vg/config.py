@@ -196,6 +196,8 @@ def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str]) -> dict
     Examples:
         >>> apply_overrides({"env": {"image_size": 128}}, ["env.image_size=[64, 96]"])
         {'env': {'image_size': [64, 96]}}
+        >>> apply_overrides({"train": {"lr": 0.0001}}, ["train.lr=1e-3"])  # YAML 1.1 reads 1e-3 as a string
+        {'train': {'lr': 0.001}}
     """
     out = copy.deepcopy(dict(config))
     for word in overrides:
@@ -214,6 +216,12 @@ def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str]) -> dict
         if not raw.strip():
             raise ValueError(f"override {word!r} has no value: write {dotted}=<value> ({dotted}=null to unset it)")
         value = yaml.safe_load(raw)
+        old = out[section][key]
+        if isinstance(value, str) and isinstance(old, (int, float)) and not isinstance(old, bool):
+            try:  # a number's key given 1e-3 (YAML 1.1's floats need a dot and a signed exponent)
+                value = float(value)
+            except ValueError:
+                pass
         if isinstance(out[section][key], list) and isinstance(value, str):  # tasks=door-open-v3 would be iterated by letter
             raise ValueError(f"override {word!r}: {dotted} takes a list; write {dotted}=[{raw}]")
         out[section][key] = value

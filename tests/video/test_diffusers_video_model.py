@@ -140,3 +140,22 @@ def test_main_example_runs_with_a_pipeline_from_a_folder(svd_folder, tmp_path):
     summary = json.loads((tmp_path / "run" / "results.json").read_text())
     assert summary["exploration"]["open the door"]["video_episodes"] == 1  # iteration 3: planned by the pipeline at 16x16
     assert [h["iteration"] for h in summary["history"]] == [0, 4]
+
+
+@pytest.mark.metaworld
+def test_the_finetuning_example_tunes_a_saved_pipeline_on_recorded_demos(svd_folder, tmp_path):
+    """examples/finetune_video_pipeline.py: real door-open demo frames in, a saved pipeline out that loads and plans."""
+    spec = importlib.util.spec_from_file_location("finetune_video_pipeline", ROOT / "examples" / "finetune_video_pipeline.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    with pytest.raises(ValueError, match="run.pipeline is not set"):
+        example.main([f"run.out_dir={tmp_path / 'none'}"])
+    out = tmp_path / "tuned"
+    stats = example.main([f"run.pipeline={svd_folder}", f"run.out_dir={out}", "demos.n_episodes=1", "demos.image_size=32",
+                          "model.pipeline_size=16", "train.steps=2", "train.batch_size=1", "train.lr=1e-3"])
+    assert stats["steps"] == 2 and stats["loss"] > 0 and json.loads((out / "finetune.json").read_text())["steps"] == 2
+    base, tuned = (DiffusersVideoModel.from_pretrained(f, num_frames=3, pipeline_size=16, num_inference_steps=2) for f in (svd_folder, out))
+    assert any(not torch.equal(a, b) for a, b in zip(base.denoiser.state_dict().values(), tuned.denoiser.state_dict().values()))
+    assert tuned.generate(torch.zeros(1, 3, 32, 32, dtype=torch.uint8), ["open the door"]).shape == (1, 3, 3, 32, 32)
+    with pytest.raises(FileExistsError, match="already holds a pipeline"):
+        example.main([f"run.pipeline={svd_folder}", f"run.out_dir={out}"])
