@@ -24,5 +24,5 @@ train:                      # torchrl_vg.video.diffusers_video_model.finetune_di
   minutes: 60               # time budget; training stops at whichever comes first
   batch_size: 2
   lr: 1.0e-5
-  shift: 4                  # clips' frames jitter by up to this many steps (sample_clips)
+  shift: 4                  # each clip is shifted by up to this many pixels (sample_clips' augmentation)
   first_frame_prob: 0.0     # share of clips that start at a demo's first frame

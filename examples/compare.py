@@ -67,8 +67,12 @@ def reused_ours(results: dict, seeds: list[int], resolve=lambda task: task) -> d
         ...
         ValueError: ours.results['door-open-v3'] gives 1 run(s) for the 2 seeds [0, 1]: give one results.json per seed, [run_s0, run_s1, ...]
     """
+    if not isinstance(results, dict):
+        raise ValueError(f"ours.results={results!r} must map a task to its runs' results.json: ours.results={{door-open-v3: [run_s0, ...]}}")
     out = {}
     for task, paths in results.items():
+        if paths is None:  # that task's ours is trained here
+            continue
         paths = list(paths) if isinstance(paths, (list, tuple)) else [paths]
         if len(paths) != len(seeds):
             raise ValueError(f"ours.results[{task!r}] gives {len(paths)} run(s) for the {len(seeds)} seeds {seeds}: give one "
@@ -87,6 +91,8 @@ def run_ours(cfg: dict, bench: Benchmark, task: str, seed: int, out: Path) -> tu
         return float(results["final"]["success_rate"]), results.get("history", [])
     r = cfg["run"]
     words = [f"preset={r['preset']}", *bench.ours_words(task), f"video={r['video']}", f"seed={seed}", f"out_dir={out}", f"train.minutes={r['minutes']}"]
+    if r["video"] != "oracle":  # the checkpoint plans at the env's size (checked at start-up), not at the preset's model_size
+        words.append("video.model_size=null")
     # the sections every method shares, so that ours is built and scored as the baselines are
     shared = {"env": ("image_size", "camera", "max_episode_steps"), "policy": ("preset", "horizon", "n_action_steps", "timestep_spacing"),
               "eval": ("n_episodes", "seed", "steps_per_subgoal", "max_episode_steps", "n_videos")}
@@ -154,7 +160,10 @@ def main(argv: list[str]) -> dict:
     for key in ("tasks", "methods", "seeds"):
         if not isinstance(r[key], list):
             raise ValueError(f"{key}={r[key]!r} must be a list: write {key}=[{r[key]}]")
-    reused_ours(cfg["ours"]["results"], r["seeds"])  # a per-seed list of the wrong length fails now, not after the baselines
+    # a per-seed list of the wrong length or a missing file fails now, not after the baselines have trained
+    missing = sorted({p for p in reused_ours(cfg["ours"]["results"], r["seeds"]).values() if not Path(p).is_file()})
+    if missing:
+        raise FileNotFoundError(f"ours.results names runs with no results.json: {missing}; give finished runs' results.json files")
     if p["preset"] not in PRESETS:
         raise ValueError(f"policy.preset={p['preset']!r} is unknown; use one of {sorted(PRESETS)}")
     unknown = [m for m in r["methods"] if m not in METHODS]
@@ -167,7 +176,11 @@ def main(argv: list[str]) -> dict:
         video_model = bench.oracle(image_size=env_cfg["image_size"], camera=env_cfg["camera"])
     else:  # a video model's checkpoint, or a SuSIE-style subgoal image model's (its rows: SuSIE*, Ours w/ SuSIE)
         video_model = (load_subgoal_image_model if is_subgoal_image_checkpoint(r["video"]) else load_video_model)(r["video"])
-    names = method_names(subgoal_images=isinstance(video_model, SubgoalImageModel))
+    subgoal_images = isinstance(video_model, SubgoalImageModel)
+    if subgoal_images and "avdc" in r["methods"]:
+        raise ValueError(f"methods=[...avdc...] with video={r['video']}: AVDC tracks flow through a video model's frames, not a SuSIE-style "
+                         "model's subgoals; drop avdc, or give video=oracle or a video model's checkpoint")
+    names = method_names(subgoal_images=subgoal_images)
     # checked now, not in the first evaluation after a baseline's whole budget
     check_video_model(video_model, env_cfg["image_size"], name=f"video={r['video']}",
                       text_fix="compare.py plans with MiniLM text; give a checkpoint trained with it")
@@ -238,7 +251,8 @@ def main(argv: list[str]) -> dict:
     if "avdc" in r["methods"]:
         note += f" AVDC trains nothing (flow {cfg['avdc']['flow']}, depth and object masks from the simulator)."
     if cfg["ours"]["results"]:
-        reused = ", ".join(f"{t}: {p}" for t, p in cfg["ours"]["results"].items())
+        reused = "; ".join(f"{t}: {', '.join(map(str, p if isinstance(p, (list, tuple)) else [p]))}"
+                           for t, p in cfg["ours"]["results"].items() if p is not None)
         note += f" Ours reused finished runs at their own budget ({reused})."
     spent = {m: [c[-1] for per_seed in per_task.values() for c in per_seed if c] for m, per_task in curves.items()}
     note += " Updates and training minutes at the reported point (mean over tasks and seeds): " + ", ".join(

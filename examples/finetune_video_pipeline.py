@@ -41,14 +41,14 @@ def main(argv: list[str]) -> dict:
         raise ValueError("run.pipeline is not set: give run.pipeline=<a folder a diffusers pipeline's save_pretrained wrote>")
     out = Path(r["out_dir"])
     if (out / "model_index.json").exists():  # before any work over a tuned pipeline
-        raise FileExistsError(f"{out} already holds a pipeline: give another run.out_dir, or run.pipeline={out} to tune it further")
+        raise FileExistsError(f"{out} already holds a pipeline: give another run.out_dir (run.pipeline={out} tunes it further)")
     torch.manual_seed(r["seed"])
     device = resolve_device(r["device"])
     # float32 weights: bf16 ones barely move at fine-tuning learning rates
     model = DiffusersVideoModel.from_pretrained(r["pipeline"], device=device, dtype=torch.float32, pipeline_size=m["pipeline_size"],
                                                 pipeline_frames=m["pipeline_frames"])
-    if d["dir"]:
-        demos = load_expert_episodes(d["dir"], task=d["task"])
+    if d["dir"] or any((out / "demos").glob("*.npz")):  # given, or recorded by an earlier call that stopped
+        demos = load_expert_episodes(d["dir"] or out / "demos", task=d["task"])
     else:
         demos = record_expert_episodes(d["task"], d["n_episodes"], image_size=d["image_size"], camera=d["camera"], seed=r["seed"],
                                        out_dir=out / "demos")

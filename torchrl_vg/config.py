@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import re
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -190,14 +191,18 @@ def _closest(name: str, valid) -> str:
     return f" (did you mean {match[0]!r}?)" if match else ""
 
 
+#: a number in exponent form, which YAML 1.1 (PyYAML) reads as a string unless it has a dot and a signed exponent
+_EXPONENT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
 def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """Returns a copy of ``config`` with ``section.key=value`` words applied.
 
     Examples:
         >>> apply_overrides({"env": {"image_size": 128}}, ["env.image_size=[64, 96]"])
         {'env': {'image_size': [64, 96]}}
-        >>> apply_overrides({"train": {"lr": 0.0001}}, ["train.lr=1e-3"])  # YAML 1.1 reads 1e-3 as a string
-        {'train': {'lr': 0.001}}
+        >>> apply_overrides({"train": {"lr": 0.0001, "steps": 10}}, ["train.lr=1e-3", "train.steps=1e5"])  # YAML 1.1: strings
+        {'train': {'lr': 0.001, 'steps': 100000}}
     """
     out = copy.deepcopy(dict(config))
     for word in overrides:
@@ -217,11 +222,9 @@ def apply_overrides(config: Mapping[str, Any], overrides: Sequence[str]) -> dict
             raise ValueError(f"override {word!r} has no value: write {dotted}=<value> ({dotted}=null to unset it)")
         value = yaml.safe_load(raw)
         old = out[section][key]
-        if isinstance(value, str) and isinstance(old, (int, float)) and not isinstance(old, bool):
-            try:  # a number's key given 1e-3 (YAML 1.1's floats need a dot and a signed exponent)
-                value = float(value)
-            except ValueError:
-                pass
+        if isinstance(value, str) and isinstance(old, (int, float)) and not isinstance(old, bool) and _EXPONENT.fullmatch(value):
+            number = float(value)  # a number's key given 1e-3 or 1e5 (YAML 1.1's floats need a dot and a signed exponent)
+            value = int(number) if isinstance(old, int) and number.is_integer() else number
         if isinstance(out[section][key], list) and isinstance(value, str):  # tasks=door-open-v3 would be iterated by letter
             raise ValueError(f"override {word!r}: {dotted} takes a list; write {dotted}=[{raw}]")
         out[section][key] = value

@@ -43,10 +43,16 @@ def test_compare_names_the_rows_of_a_subgoal_image_model_s_goals_susie(tmp_path)
     susie = SubgoalImageModel("tiny", image_size=32, num_frames=3, subgoal_steps=(2, 3), num_inference_steps=2)
     train_subgoal_image_model(susie, demos.episodes, steps=2, out_dir=tmp_path / "susie", batch_size=2, progress=False)
     compare = load_script("examples/compare.py")
-    results = compare.main(["preset=smoke", "tasks=[handle-press-v3]", "methods=[gcbc]", f"video={tmp_path / 'susie' / 'subgoal_image_model.pt'}",
-                            f"out_dir={tmp_path / 'cmp'}", "demos.n_episodes=1", "eval.n_episodes=1", "eval.max_episode_steps=12"])
-    assert len(results["gcbc"]["handle-press-v3"]) == 1
-    assert (tmp_path / "cmp" / "comparison.md").read_text().splitlines()[2].startswith("| SuSIE* (GCBC) |")
+    words = ["preset=smoke", "tasks=[handle-press-v3]", f"video={tmp_path / 'susie' / 'subgoal_image_model.pt'}", "demos.n_episodes=1",
+             "eval.n_episodes=1", "eval.max_episode_steps=12"]
+    results = compare.main([*words, "methods=[gcbc,ours]", f"out_dir={tmp_path / 'cmp'}"])
+    assert len(results["gcbc"]["handle-press-v3"]) == 1 and len(results["ours"]["handle-press-v3"]) == 1
+    table = (tmp_path / "cmp" / "comparison.md").read_text().splitlines()
+    assert table[2].startswith("| SuSIE* (GCBC) |") and table[3].startswith("| Ours w/ SuSIE |")
+    ours = json.loads((tmp_path / "cmp" / "handle-press-v3" / "ours" / "seed_0" / "config.json").read_text())
+    assert ours["video"]["model"].endswith("subgoal_image_model.pt") and ours["video"]["model_size"] is None
+    with pytest.raises(ValueError, match=r"AVDC tracks flow through a video model's frames, not a SuSIE-style model's subgoals"):
+        compare.main([*words, "methods=[avdc]", f"out_dir={tmp_path / 'avdc'}"])
 
 
 def test_reused_runs_of_ours_are_one_per_seed():
@@ -54,5 +60,10 @@ def test_reused_runs_of_ours_are_one_per_seed():
     compare = load_script("examples/compare.py")
     assert compare.reused_ours({"door-open": ["a/results.json", "b/results.json"]}, [4, 5], lambda t: t + "-v3") == {
         ("door-open-v3", 4): "a/results.json", ("door-open-v3", 5): "b/results.json"}
+    assert compare.reused_ours({"door-open-v3": None}, [0]) == {}  # null: trained here
     with pytest.raises(ValueError, match=r"ours.results\['door-open-v3'\] gives 1 run\(s\) for the 2 seeds \[0, 1\]"):
         compare.main(["preset=smoke", "tasks=[door-open-v3]", "seeds=[0,1]", "methods=[ours]", "ours.results={door-open-v3: a.json}"])
+    with pytest.raises(FileNotFoundError, match=r"ours.results names runs with no results.json: \['no/such/results.json'\]"):
+        compare.main(["preset=smoke", "tasks=[door-open-v3]", "methods=[ours]", "ours.results={door-open-v3: no/such/results.json}"])
+    with pytest.raises(ValueError, match=r"must map a task to its runs' results.json"):
+        compare.reused_ours(["a.json"], [0])

@@ -159,3 +159,13 @@ def test_the_finetuning_example_tunes_a_saved_pipeline_on_recorded_demos(svd_fol
     assert tuned.generate(torch.zeros(1, 3, 32, 32, dtype=torch.uint8), ["open the door"]).shape == (1, 3, 3, 32, 32)
     with pytest.raises(FileExistsError, match="already holds a pipeline"):
         example.main([f"run.pipeline={svd_folder}", f"run.out_dir={out}"])
+
+
+def test_a_saved_pipeline_plans_at_video_model_size_even_when_it_is_the_env_s(svd_folder):
+    """video=diffusers:<folder> video.model_size=S plans at S, also when S is env.image_size (not at the pipeline's default)."""
+    from torchrl_vg.experiment.video_models import make_video_model
+
+    video = {"model": f"diffusers:{svd_folder}", "model_size": 32, "edit": None, "reference_plan": False, "num_inference_steps": 2,
+             "precision": "fp32", "consensus": 1, "closed_loop": False}
+    model = make_video_model({"video": video, "env": {"image_size": 32, "camera": "corner"}})
+    assert model.pipeline_size == (32, 32)

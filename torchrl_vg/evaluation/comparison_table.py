@@ -16,8 +16,7 @@ METHOD_NAMES = {"bc": "BC*", "gcbc": "GCBC*", "dp_bc": "DP BC*", "dp_gcbc": "DP 
 
 #: the rows' names when the goals are a SuSIE-style subgoal image model's (the paper's LIBERO table: SuSIE* is
 #: goal-conditioned BC on its subgoals, "Ours w/ SuSIE" our method on them); BC and DP BC see no goal and keep theirs
-SUSIE_METHOD_NAMES = METHOD_NAMES | {"gcbc": "SuSIE* (GCBC)", "dp_gcbc": "SuSIE* (DP GCBC)", "avdc": "AVDC w/ SuSIE",
-                                     "ours": "Ours w/ SuSIE"}
+SUSIE_METHOD_NAMES = METHOD_NAMES | {"gcbc": "SuSIE* (GCBC)", "dp_gcbc": "SuSIE* (DP GCBC)", "ours": "Ours w/ SuSIE"}
 
 
 def method_names(subgoal_images: bool = False) -> dict[str, str]:

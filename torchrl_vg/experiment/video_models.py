@@ -232,7 +232,7 @@ def _diffusers_video_model(cfg: dict[str, Any], folder: str, device: torch.devic
     cuda = torch.device(device).type == "cuda"
     bf16 = v["precision"] == "bf16" or (v["precision"] == "auto" and cuda and resolve_autocast_dtype("auto", device) is not None)
     return DiffusersVideoModel.from_pretrained(folder, device=device, dtype=torch.bfloat16 if bf16 else None,
-                                               num_inference_steps=v["num_inference_steps"], pipeline_size=own_size(cfg))
+                                               num_inference_steps=v["num_inference_steps"], pipeline_size=v["model_size"])
 
 
 def _trained_video_model(cfg: dict[str, Any], text, steps: dict, device: torch.device | str):

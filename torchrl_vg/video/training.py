@@ -437,5 +437,6 @@ def check_video_model(video_model, image_size, *, name: str, text_fix: str) -> N
     if size is not None and as_image_size(size) != as_image_size(image_size):
         raise ValueError(f"the video model plans {as_image_size(size)} frames but env.image_size={image_size}: give "
                          f"env.image_size={as_image_size(size)[0]} (or preset=...) or a video model of that size")
+    inner = getattr(inner, "editor", inner)  # a SuSIE-style subgoal image model's diffusion model
     if isinstance(inner, AVDCVideoModel) and inner.text_encoder is None and inner.net.config.text_dim != 384:
         raise ValueError(f"{name} reads {inner.net.config.text_dim}-d text embeddings, not MiniLM's 384: {text_fix}")
