@@ -1,6 +1,4 @@
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 import torch
@@ -8,8 +6,8 @@ import torch
 from torchrl_vg.expert_episode import ExpertEpisode
 from torchrl_vg.video import DiffusersVideoModel
 from torchrl_vg.video.diffusers_video_model import finetune_diffusers_video_model, tiny_pipeline
+from tests._scripts import load_script
 
-ROOT = Path(__file__).resolve().parents[2]
 TASKS = ["open the door", "press the button"]
 SVD = dict(pipeline_size=16)  # the tiny SVD's size (SVD's default is 576x1024)
 # the tiny LTX pipeline's own sizes: LTX makes 8k + 1 frames, at multiples of 32 pixels
@@ -129,9 +127,7 @@ def test_finetuning_stops_at_its_time_budget():
 
 @pytest.mark.metaworld
 def test_main_example_runs_with_a_pipeline_from_a_folder(svd_folder, tmp_path):
-    spec = importlib.util.spec_from_file_location("metaworld_door_open", ROOT / "examples" / "metaworld_door_open.py")
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
+    example = load_script("examples/metaworld_door_open.py")
     with pytest.raises(ValueError, match="no diffusers pipeline there"):
         example.main(["preset=smoke", f"video=diffusers:{tmp_path / 'missing'}", f"out_dir={tmp_path / 'a'}"])
     words = ["preset=smoke", f"video=diffusers:{svd_folder}", "video.model_size=16", "video.num_inference_steps=2", "train.iterations=4", "eval.n_episodes=1",
@@ -145,9 +141,7 @@ def test_main_example_runs_with_a_pipeline_from_a_folder(svd_folder, tmp_path):
 @pytest.mark.metaworld
 def test_the_finetuning_example_tunes_a_saved_pipeline_on_recorded_demos(svd_folder, tmp_path):
     """examples/finetune_video_pipeline.py: real door-open demo frames in, a saved pipeline out that loads and plans."""
-    spec = importlib.util.spec_from_file_location("finetune_video_pipeline", ROOT / "examples" / "finetune_video_pipeline.py")
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
+    example = load_script("examples/finetune_video_pipeline.py")
     with pytest.raises(ValueError, match="run.pipeline is not set"):
         example.main([f"run.out_dir={tmp_path / 'none'}"])
     out = tmp_path / "tuned"
