@@ -58,6 +58,8 @@ video:                    # the video model that plans subgoals (torchrl_vg.expe
   refine_every: 0
   refine_steps: 100
   refine_max_episodes: 50
+  refine_min_episodes: 5
+  refine_lr: 0.0003
   edit_demos: null
 
 policy:                   # torchrl_vg.modules.ChunkedDiffusionActor: the paper's policy table (same as Meta-World's)

@@ -57,6 +57,8 @@ video:                    # the video model that plans subgoals
                           #   run's successful ones (the env's success flag), mixed with its demos; 0: off (the paper: frozen)
   refine_steps: 100       # gradient steps per fine-tuning round
   refine_max_episodes: 50 # successful episodes kept (oldest dropped first)
+  refine_min_episodes: 5  # no round until this many are kept (one or two would fit the model to their layouts)
+  refine_lr: 0.0003       # the fine-tuning's Adam learning rate (the planning weights: an EMA of decay 0.99)
   edit_demos: null        # the demos retrieved from for edit and video=nearest (null: the video model's own training demos when beside it, else <cache_dir>/<task>_demos_<image_size>px, recorded there once)
 
 policy:                   # torchrl_vg.modules.ChunkedDiffusionActor (or GoalConditionedMLPActor)

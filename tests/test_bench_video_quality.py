@@ -56,7 +56,7 @@ def test_a_refining_runs_last_weights_are_scored_as_a_checkpoint_beside_the_mode
     run = tmp_path / "run"
     (run / "checkpoints").mkdir(parents=True)
     (run / "config.json").write_text(json.dumps({"video": {"model": str(base)}}))
-    refiner = VideoModelRefiner(model, every=1, steps=2, batch_size=2)
+    refiner = VideoModelRefiner(model, every=1, steps=2, batch_size=2, min_episodes=1)
     refiner.observe(torch.randint(0, 255, (5, 3, 8, 8), dtype=torch.uint8), True, "open the door")
     torch.save({"refiner": refiner.state_dict()}, run / "checkpoints" / "trainer.pt")
     found, refined = bench.refined_checkpoint(run)

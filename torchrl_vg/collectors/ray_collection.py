@@ -183,6 +183,7 @@ class RayVideoGuidedCollector:
         self.buffer, self.policy, self.max_restarts = buffer, policy, max_restarts
         self.tasks = list(make_envs)
         self.stats = {task: {"random": ModeStats(), "video": ModeStats()} for task in self.tasks}
+        self.success_steps = {task: deque(maxlen=1024) for task in self.tasks}  # as VideoGuidedCollector's (its store)
         self.iteration = 0
         self.restarts = 0  #: workers replaced so far
         self._weights_version, self._weights = 0, None

@@ -32,6 +32,7 @@ with the policy's and video model's weights of that moment written once for the 
 
 from __future__ import annotations
 
+import collections
 import functools
 import gc
 import logging
@@ -255,6 +256,8 @@ class VideoGuidedCollector:
         self.seed = seed
         self._seeders: dict[tuple[str, str], PixelTaskWrapper | None] = {}
         self.stats = {task: {"random": ModeStats(), "video": ModeStats()} for task in self.tasks}
+        #: per task, the step of each recent video-guided episode's first success (-1: none), newest last
+        self.success_steps = {task: collections.deque(maxlen=1024) for task in self.tasks}
         self._collectors: dict[tuple[str, str], Collector] = {}
         self._iterators: dict[tuple[str, str], object] = {}
         self.random_policies: dict[str, TensorDictModuleBase] = {}
@@ -384,7 +387,10 @@ class VideoGuidedCollector:
         """Writes one whole episode of ``task`` (from :meth:`collect_episode`, here or on a worker) to the buffer's
         ``mode`` pool and counts it (episodes, frames, successes at this iteration)."""
         self.buffer.extend(episode, source=mode, task=task)
-        success = bool(episode.get(("next", keys.SUCCESS)).any())
+        flags = episode.get(("next", keys.SUCCESS)).reshape(-1)
+        success = bool(flags.any())
+        if mode == "video":  # where it first succeeded, for a refiner that keeps the episode up to there
+            self.success_steps[task].append(int(flags.nonzero()[0, 0]) if success else -1)
         stats = self.stats[task][mode]
         stats.episodes += 1
         stats.frames += episode.numel()

@@ -221,16 +221,18 @@ def make_experiment(cfg: dict[str, Any], device: torch.device | str = "cpu", *, 
 
 def make_refiner(cfg: dict[str, Any], video_model) -> VideoModelRefiner | None:
     """The ``video.refine_*`` keys' :class:`~torchrl_vg.video.refine.VideoModelRefiner` (``None`` when
-    ``video.refine_every=0``): every ``refine_every`` video-guided episodes, ``refine_steps`` steps on the last
-    ``refine_max_episodes`` successes, mixed half and half with the model's own demos when ``video.model=trained``
-    (``video.batch_size``, ``video.first_frame_prob``, ``lr`` 1e-4, ``run.seed``).
+    ``video.refine_every=0``): every ``refine_every`` video-guided episodes (once ``refine_min_episodes`` successes are
+    kept), ``refine_steps`` steps at ``refine_lr`` on the last ``refine_max_episodes`` successes, mixed half and half
+    with the model's own demos (``video=trained``: the demos it trained on; a checkpoint: the ``demos/`` beside it,
+    when there) (``video.batch_size``, ``video.first_frame_prob``, ``run.seed``).
 
     Raises:
         ValueError: refinement asked of a video model that is not a diffusion model trained here or loaded from
-            a checkpoint (the oracle, retrieval, a diffusers pipeline, a reference_plan model).
+            a checkpoint (the oracle, retrieval, a diffusers pipeline, a reference_plan model), or with Ray's
+            collector (``explore.ray``: its actors keep the video model they started with).
 
     Examples:
-        >>> v = {"model": "oracle", "refine_every": 0, "refine_steps": 100, "refine_max_episodes": 50}
+        >>> v = {"model": "oracle", "refine_every": 0, "refine_steps": 100, "refine_max_episodes": 50, "refine_min_episodes": 5, "refine_lr": 3e-4}
         >>> make_refiner({"video": v}, None) is None
         True
         >>> from torchrl_vg.video import OracleVideoModel
@@ -243,10 +245,18 @@ def make_refiner(cfg: dict[str, Any], video_model) -> VideoModelRefiner | None:
     v = cfg["video"]
     if not v["refine_every"]:
         return None
-    trainable_video_model(video_model)  # the one-line refusal before any demo is read
-    demos = demo_episodes(cfg, trained_video_dir(cfg) / "demos") if str(v["model"]) == "trained" else None
+    trainable_video_model(video_model)  # the one-line refusals before any demo is read
+    if cfg.get("explore", {}).get("ray"):
+        raise ValueError(f"video.refine_every={v['refine_every']} with explore.ray=true: Ray's actors plan with the video model they "
+                         "started with, so the refined weights would not reach them; use explore.num_workers or video.refine_every=0")
+    if str(v["model"]) == "trained":
+        demos = demo_episodes(cfg, trained_video_dir(cfg) / "demos")
+    else:  # a checkpoint: the demos recorded beside it (examples/train_video_model.py's run folder), if any
+        beside = Path(str(v["model"])).parent / "demos"
+        demos = demo_episodes(cfg, beside) if any(beside.glob("*.npz")) else None
     return VideoModelRefiner(video_model, every=v["refine_every"], steps=v["refine_steps"], max_episodes=v["refine_max_episodes"],
-                             demos=demos, batch_size=v["batch_size"], first_frame_prob=v["first_frame_prob"], seed=cfg["run"]["seed"])
+                             min_episodes=v["refine_min_episodes"], lr=v["refine_lr"], demos=demos, batch_size=v["batch_size"],
+                             first_frame_prob=v["first_frame_prob"], seed=cfg["run"]["seed"])
 
 
 def make_loggers(cfg: dict[str, Any], out: str | Path) -> list:

@@ -60,11 +60,14 @@ def trainable_video_model(video_model) -> AVDCVideoModel:
 
 
 class _NetEMA:
-    """The EMA of the network's weights, stepped by ``_train_step`` (its ``ema.step()``)."""
+    """The EMA of the network's weights, stepped by ``_train_step`` (its ``ema.step()``), at a constant ``decay`` from
+    the first step: it starts at the model's planning weights (the base model's EMA), which a warm-up (diffusers'
+    default: decay 0 at the first step) would throw away for the first few fine-tuning steps' weights."""
 
-    def __init__(self, net: torch.nn.Module, max_decay: float) -> None:
+    def __init__(self, net: torch.nn.Module, decay: float) -> None:
         self.net = net
-        self.average = EMAModel(net.parameters(), decay=max_decay, min_decay=0.0, use_ema_warmup=True, power=0.75)
+        self.average = EMAModel(net.parameters(), decay=decay, min_decay=decay, use_ema_warmup=False)
+        self.average.optimization_step = 10**9  # past any warm-up: EMAModel.get_decay returns ``decay`` itself
 
     def step(self) -> None:
         self.average.step(self.net.parameters())
@@ -83,18 +86,20 @@ class VideoModelRefiner:
         steps: gradient steps per round.
         seconds: also stop a round after this many seconds (``None``: the steps alone).
         max_episodes: successful episodes kept (the oldest dropped first).
+        min_episodes: no round until this many successes are kept (a round on one or two would fit their layouts).
         demos: the model's original training episodes, mixed into the clips so that it keeps what it knew;
             ``None``: the kept episodes alone.
         kept_share: share of each batch drawn from the kept episodes when ``demos`` are given.
         batch_size, lr, first_frame_prob: as :func:`~torchrl_vg.video.training.train_video_model`'s.
-        ema_decay: the EMA's largest decay (warmed up from 0 as in training).
+        ema_decay: the planning weights' EMA decay, constant from the base model's weights (0.99: a window of
+            ~100 steps, about one round of the default's).
         seed: seeds the clip draws.
 
     Examples:
         >>> import torch
         >>> text = lambda texts: torch.ones(len(texts), 1, 384)
         >>> model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=text, num_inference_steps=2)
-        >>> refiner = VideoModelRefiner(model, every=2, steps=3, batch_size=2)
+        >>> refiner = VideoModelRefiner(model, every=2, steps=3, batch_size=2, min_episodes=1)
         >>> frames = torch.randint(0, 255, (6, 3, 8, 8), dtype=torch.uint8)
         >>> refiner.observe(frames, True, "open the door") is None  # 1 episode seen: not yet
         True
@@ -111,23 +116,29 @@ class VideoModelRefiner:
         steps: int = 100,
         seconds: float | None = None,
         max_episodes: int = 50,
+        min_episodes: int = 5,
         demos: Sequence[ExpertEpisode] | None = None,
         kept_share: float = 0.5,
         batch_size: int = 8,
-        lr: float = 1e-4,
+        lr: float = 3e-4,
         first_frame_prob: float = 0.0,
-        ema_decay: float = 0.999,
+        ema_decay: float = 0.99,
         seed: int = 0,
     ) -> None:
-        for name, value in (("every", every), ("steps", steps), ("max_episodes", max_episodes), ("batch_size", batch_size)):
+        for name, value in (("every", every), ("steps", steps), ("max_episodes", max_episodes), ("min_episodes", min_episodes),
+                            ("batch_size", batch_size)):
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name}={value!r} must be an int >= 1")
         if seconds is not None and not seconds > 0:
             raise ValueError(f"seconds={seconds!r} must be > 0 or None")
         if not 0.0 < kept_share <= 1.0:
             raise ValueError(f"kept_share={kept_share!r} must be in (0, 1]")
+        if min_episodes > max_episodes:
+            raise ValueError(f"min_episodes={min_episodes} is above max_episodes={max_episodes}: no round could ever run; lower it")
+        if not 0.0 <= ema_decay < 1.0:
+            raise ValueError(f"ema_decay={ema_decay!r} must be in [0, 1)")
         self.model = trainable_video_model(video_model)
-        self.every, self.steps, self.seconds, self.max_episodes = every, steps, seconds, max_episodes
+        self.every, self.steps, self.seconds, self.max_episodes, self.min_episodes = every, steps, seconds, max_episodes, min_episodes
         self.batch_size, self.kept_share, self.first_frame_prob = batch_size, kept_share, first_frame_prob
         self.demos = [self._as_episode(ep.frames, ep.task, ep.task_text) for ep in demos or ()]
         #: the successful episodes kept (uint8 frames at the model's size), oldest first
@@ -149,17 +160,22 @@ class VideoModelRefiner:
         # a copy: frames read from a memmap buffer would change when its slots are reused
         return ExpertEpisode(resize_frames(frames.cpu(), self.model.image_size).clone(), task, task_text)
 
-    def observe(self, frames: torch.Tensor, success: bool, task_text: str) -> dict[str, float] | None:
-        """One finished video-guided episode: its uint8 ``[T, 3, H, W]`` frames are kept when ``success``; every
-        ``every`` episodes a round of fine-tuning runs (when something is kept). Returns the round's stats, or ``None``."""
+    def observe(self, frames: torch.Tensor, success: bool, task_text: str, success_step: int | None = None) -> dict[str, float] | None:
+        """One finished video-guided episode: its uint8 ``[T, 3, H, W]`` frames are kept when ``success``, up to the
+        frame where it first succeeded (``success_step``: the step whose next observation succeeded; kept as the last
+        frame, as a demo ends there); every ``every`` episodes a round of fine-tuning runs (once ``min_episodes`` are
+        kept). Returns the round's stats, or ``None``."""
         self.seen += 1
         if success:
+            if success_step is not None and success_step >= 0:
+                frames = frames[: success_step + 2]  # frames[k + 1] is the observation after step k: the success frame
             self.episodes.append(self._as_episode(frames, task_text, task_text))
             self.kept += 1
         if self.seen % self.every:
             return None
-        if not self.episodes:
-            logger.info("video refinement: no successful video-guided episode kept yet after %d: no round", self.seen)
+        if len(self.episodes) < self.min_episodes:
+            logger.info("video refinement: %d successful video-guided episodes kept after %d (a round needs %d): no round",
+                        len(self.episodes), self.seen, self.min_episodes)
             return None
         return self.refine()
 
@@ -213,16 +229,19 @@ class VideoModelRefiner:
         new = {task: modes["video"].episodes - before.get(task, 0) for task, modes in collector.stats.items()}
         if not sum(new.values()):
             return {}
-        writer = buffer.pools["video" if "video" in buffer.pools else "all"]
+        writer = buffer.pools["video"]
         stored = list(writer.episodes)[-sum(new.values()):]  # [uid, start, length, task id], oldest first
         successes = {task: [s for _, s in collector.stats[task]["video"].history[-n:]] if n else [] for task, n in new.items()}
+        # the step of each episode's first success (-1: none), recorded as it was stored (not kept in checkpoints)
+        steps = {task: list(collector.success_steps[task])[-n:] if n else [] for task, n in new.items()}
         stats: dict[str, float] = {}
         for _, start, length, task_id in stored:
             task = buffer.tasks[task_id]
             if not successes.get(task):
                 continue  # evicted or not of this collection
             frames = writer.frames[torch.arange(start, start + length)].get("pixels")
-            stats.update(self.observe(frames, successes[task].pop(0), task) or {})
+            step = steps[task].pop(0) if len(steps[task]) == len(successes[task]) else None
+            stats.update(self.observe(frames, successes[task].pop(0), task, step) or {})
         return stats
 
     # -- checkpoints ----------------------------------------------------------------------------
@@ -274,7 +293,7 @@ def save_refined_video_model(refiner_state: Mapping, base_checkpoint: str | Path
         >>> model = AVDCVideoModel("tiny", image_size=8, num_frames=2, text_encoder=text)
         >>> folder = Path(tempfile.mkdtemp())
         >>> save_video_model(model, PolicyEMA(model), torch.optim.Adam(model.parameters()), 0, folder / "base.pt")
-        >>> refiner = VideoModelRefiner(model, every=1, steps=2, batch_size=2)
+        >>> refiner = VideoModelRefiner(model, every=1, steps=2, batch_size=2, min_episodes=1)
         >>> _ = refiner.observe(torch.randint(0, 255, (5, 3, 8, 8), dtype=torch.uint8), True, "open the door")
         >>> refined = load_video_model(save_refined_video_model(refiner.state_dict(), folder / "base.pt", folder / "refined.pt"), text_encoder=text)
         >>> all(torch.equal(a, b) for a, b in zip(refined.net.state_dict().values(), model.net.state_dict().values()))
