@@ -81,10 +81,9 @@ def reused_ours(results: dict, seeds: list[int], resolve=lambda task: task) -> d
     return out
 
 
-def run_ours(cfg: dict, bench: Benchmark, task: str, seed: int, out: Path) -> tuple[float, list[dict]]:
-    """Our method as its example runs it (the env family's config file and words), at the same budget; returns its final
-    success rate and its evaluation history."""
-    reuse = reused_ours(cfg["ours"]["results"], cfg["run"]["seeds"], bench.resolve_task).get((task, seed))  # door-open names door-open-v3
+def run_ours(cfg: dict, bench: Benchmark, task: str, seed: int, out: Path, reuse: str | None = None) -> tuple[float, list[dict]]:
+    """Our method as its example runs it (the env family's config file and words), at the same budget, or the finished
+    run ``reuse`` names (its results.json); returns its final success rate and its evaluation history."""
     if reuse:
         results = json.loads(Path(reuse).read_text())
         log.info("ours on %s: reusing %s (iteration %s)", task, reuse, results["final"].get("iteration"))
@@ -161,7 +160,8 @@ def main(argv: list[str]) -> dict:
         if not isinstance(r[key], list):
             raise ValueError(f"{key}={r[key]!r} must be a list: write {key}=[{r[key]}]")
     # a per-seed list of the wrong length or a missing file fails now, not after the baselines have trained
-    missing = sorted({p for p in reused_ours(cfg["ours"]["results"], r["seeds"]).values() if not Path(p).is_file()})
+    reused = reused_ours(cfg["ours"]["results"], r["seeds"], bench.resolve_task)  # door-open names door-open-v3
+    missing = sorted({path for path in reused.values() if not Path(path).is_file()})
     if missing:
         raise FileNotFoundError(f"ours.results names runs with no results.json: {missing}; give finished runs' results.json files")
     if p["preset"] not in PRESETS:
@@ -210,7 +210,7 @@ def main(argv: list[str]) -> dict:
                 log.info("%s on %s (seed %d): %s", method, task, seed, "nothing to train" if method == "avdc" else f"{r['minutes']} min")
                 history = []
                 if method == "ours":
-                    rate, history = run_ours(cfg, bench, task, seed, run_dir)
+                    rate, history = run_ours(cfg, bench, task, seed, run_dir, reused.get((task, seed)))
                 elif (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
                     check_reusable(run_dir / "settings.json", avdc_settings if method == "avdc" else settings)
                     rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]
@@ -250,10 +250,8 @@ def main(argv: list[str]) -> dict:
     note = f"Budget: {r['minutes']} min of training per method, task and seed on this machine; video goals: {r['video']}; preset {r['preset']}."
     if "avdc" in r["methods"]:
         note += f" AVDC trains nothing (flow {cfg['avdc']['flow']}, depth and object masks from the simulator)."
-    if cfg["ours"]["results"]:
-        reused = "; ".join(f"{t}: {', '.join(map(str, p if isinstance(p, (list, tuple)) else [p]))}"
-                           for t, p in cfg["ours"]["results"].items() if p is not None)
-        note += f" Ours reused finished runs at their own budget ({reused})."
+    if reused:
+        note += " Ours reused finished runs at their own budget (" + "; ".join(f"{task}, seed {seed}: {path}" for (task, seed), path in reused.items()) + ")."
     spent = {m: [c[-1] for per_seed in per_task.values() for c in per_seed if c] for m, per_task in curves.items()}
     note += " Updates and training minutes at the reported point (mean over tasks and seeds): " + ", ".join(
         f"{names.get(m, m)} {sum(h['step'] for h in ends) / len(ends):,.0f} / {sum(h['wall_time'] for h in ends) / len(ends) / 60:.0f} min"

@@ -231,18 +231,27 @@ class VideoModelRefiner:
             return {}
         writer = buffer.pools["video"]
         stored = list(writer.episodes)[-sum(new.values()):]  # [uid, start, length, task id], oldest first
-        successes = {task: [s for _, s in collector.stats[task]["video"].history[-n:]] if n else [] for task, n in new.items()}
-        # the step of each episode's first success (-1: none), recorded as it was stored (not kept in checkpoints)
-        steps = {task: list(collector.success_steps[task])[-n:] if n else [] for task, n in new.items()}
+        # per task, oldest first: (success, the step of its first success: -1 none, None not recorded) of each new episode
+        episodes = {task: self._recent(collector, task, n) for task, n in new.items()}
         stats: dict[str, float] = {}
         for _, start, length, task_id in stored:
             task = buffer.tasks[task_id]
-            if not successes.get(task):
+            if not episodes.get(task):
                 continue  # evicted or not of this collection
             frames = writer.frames[torch.arange(start, start + length)].get("pixels")
-            step = steps[task].pop(0) if len(steps[task]) == len(successes[task]) else None
-            stats.update(self.observe(frames, successes[task].pop(0), task, step) or {})
+            success, step = episodes[task].pop(0)
+            stats.update(self.observe(frames, success, task, step) or {})
         return stats
+
+    @staticmethod
+    def _recent(collector, task: str, n: int) -> list[tuple[bool, int | None]]:
+        """The last ``n`` video-guided episodes of ``task``: success from the collector's stats, first-success step from
+        its ``success_steps`` (recorded as each was stored, not kept in checkpoints: ``None`` where it has none)."""
+        if not n:
+            return []
+        flags = [s for _, s in collector.stats[task]["video"].history[-n:]]
+        steps = list(collector.success_steps[task])[-n:]
+        return list(zip(flags, [None] * (len(flags) - len(steps)) + steps))
 
     # -- checkpoints ----------------------------------------------------------------------------
     def state_dict(self) -> dict:
