@@ -1,16 +1,18 @@
 # python examples/compare.py [word=value ...] [section.key=value ...]
-#   words: env=metaworld|kitchen|libero  preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3]
+#   words: env=metaworld|kitchen|libero|objectnav  preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3]
 #          (kitchen: ["slide cabinet"]; libero: a paper task's name or text, ["put the red mug on the plate"])
+#          (objectnav: scene/target names or texts, ["studio/red box"]; default the studio's three targets)
 #          methods=[bc,gcbc,dp_bc,dp_gcbc,avdc,ours]  seeds=[0,1]  minutes=<budget per method and task>  out_dir=<folder>
-# Ours runs as its example does (configs/metaworld_door_open.yaml, configs/kitchen.yaml or configs/libero_scene.yaml, through
+# Ours runs as its example does (configs/metaworld_door_open.yaml, kitchen.yaml, libero_scene.yaml or objectnav.yaml, through
 # torchrl_vg.experiment) with the same preset, video model, wall-time budget and the env, policy and eval keys below
 # (or reuses finished runs: ours.results); the baselines train on expert demos with actions; avdc trains nothing
 # (the avdc section; Meta-World only).
 
 run:
   out_dir: runs/compare
-  env: metaworld           # metaworld | kitchen | libero (torchrl_vg.experiment.benchmarks; ours: examples/kitchen.py's or
-                           #   examples/libero_scene.py's config)
+  env: metaworld           # metaworld | kitchen | libero | objectnav (torchrl_vg.experiment.benchmarks; ours: examples/kitchen.py's,
+                           #   examples/libero_scene.py's or examples/objectnav.py's config; objectnav: discrete actions, so bc,
+                           #   gcbc and ours only, and its own episode length, plan spacing and policy preset: Benchmark.compare_words)
   preset: small
   ablation: none           # (unused here; keeps the config format of the main example)
   tasks: [door-open-v3, handle-press-v3]

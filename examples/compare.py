@@ -8,6 +8,7 @@
     python examples/compare.py video=<subgoal_image_model.pt> methods=[dp_gcbc,ours]   # SuSIE* and Ours w/ SuSIE
     python examples/compare.py env=kitchen tasks=["slide cabinet"] methods=[bc,dp_gcbc,ours] out_dir=runs/cmp_kitchen
     python examples/compare.py env=libero tasks=["put the red mug on the plate"] methods=[bc,ours] out_dir=runs/cmp_libero
+    python examples/compare.py env=objectnav methods=[bc,gcbc,ours] out_dir=runs/cmp_nav   # the studio's three targets
 
 For every task: expert demos with actions (the same the video model sees, 20 per task) feed BC,
 GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; ours explores without any
@@ -15,7 +16,9 @@ action label (the main example's run, examples/metaworld_door_open.py, from torc
 trains nothing: it reads actions off the video model's plans through dense flow and the simulator's
 depth (torchrl_vg.baselines.AVDCPolicy, the avdc section; Meta-World only). ``env=kitchen`` and ``env=libero`` run the
 same on the kitchen's subtasks and the paper's LIBERO tasks (torchrl_vg.experiment.benchmarks: their scripted experts'
-demos, their oracles, ours through examples/kitchen.py's or examples/libero_scene.py's config). Every method is evaluated by
+demos, their oracles, ours through examples/kitchen.py's or examples/libero_scene.py's config); ``env=objectnav`` on
+object navigation's targets (discrete actions: bc, gcbc and ours; ours is examples/objectnav.py's one run per scene, read
+per target; its episode length and plan spacing replace Meta-World's). Every method is evaluated by
 torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
 comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
 holds an evaluation with the same settings (a call that was stopped, or the same call with more
@@ -37,6 +40,7 @@ from torchrl_vg.baselines import BASELINES, AVDCPolicy, make_baseline, train_bas
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import load_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
+from torchrl_vg.experiment.policy import MLP_PRESETS
 from torchrl_vg.modules import PRESETS
 from torchrl_vg.evaluation import evaluate, write_comparison_table
 from torchrl_vg.evaluation.comparison_table import method_names
@@ -81,25 +85,46 @@ def reused_ours(results: dict, seeds: list[int], resolve=lambda task: task) -> d
     return out
 
 
-def run_ours(cfg: dict, bench: Benchmark, task: str, seed: int, out: Path, reuse: str | None = None) -> tuple[float, list[dict]]:
+#: the comparison's keys that ours gets, so that it is built and scored as the baselines are (a family's own: Benchmark.shared)
+SHARED = {"env": ("image_size", "camera", "max_episode_steps"), "policy": ("preset", "horizon", "n_action_steps", "timestep_spacing"),
+          "eval": ("n_episodes", "seed", "steps_per_subgoal", "max_episode_steps", "n_videos")}
+
+
+def task_rate(results: dict, task_text: str) -> tuple[float, list[dict]]:
+    """One task's final success rate and curve in a run's ``results.json``: a multi-task run's (object navigation's
+    scene) per-task entries, else its overall rate.
+
+    Examples:
+        >>> results = {"final": {"success_rate": 0.5, "go to the duck": 0.2}, "history": [{"step": 9, "success_rate": 0.5, "go to the duck": 0.2}]}
+        >>> task_rate(results, "go to the duck")
+        (0.2, [{'step': 9, 'success_rate': 0.2, 'go to the duck': 0.2}])
+        >>> task_rate(results, "open the door")[0]
+        0.5
+    """
+    final = results["final"]
+    history = [{**h, "success_rate": h.get(task_text, h["success_rate"])} for h in results.get("history", [])]
+    return float(final.get(task_text, final["success_rate"])), history
+
+
+def run_ours(cfg: dict, bench: Benchmark, task: str, task_text: str, seed: int, out: Path, reuse: str | None = None) -> tuple[float, list[dict]]:
     """Our method as its example runs it (the env family's config file and words), at the same budget, or the finished
-    run ``reuse`` names (its results.json); returns its final success rate and its evaluation history."""
+    run ``reuse`` names (its results.json); returns ``task``'s final success rate and its evaluation history (a
+    multi-task run's: that task's entries, :func:`task_rate`)."""
     if reuse:
         results = json.loads(Path(reuse).read_text())
         log.info("ours on %s: reusing %s (iteration %s)", task, reuse, results["final"].get("iteration"))
-        return float(results["final"]["success_rate"]), results.get("history", [])
+        return task_rate(results, task_text)
     r = cfg["run"]
     words = [f"preset={r['preset']}", *bench.ours_words(task), f"video={r['video']}", f"seed={seed}", f"out_dir={out}", f"train.minutes={r['minutes']}"]
     if r["video"] != "oracle":  # the checkpoint plans at the env's size (checked at start-up), not at the preset's model_size
         words.append("video.model_size=null")
     # the sections every method shares, so that ours is built and scored as the baselines are
-    shared = {"env": ("image_size", "camera", "max_episode_steps"), "policy": ("preset", "horizon", "n_action_steps", "timestep_spacing"),
-              "eval": ("n_episodes", "seed", "steps_per_subgoal", "max_episode_steps", "n_videos")}
-    words += [f"{section}.{key}={json.dumps(cfg[section][key])}" for section, keys in shared.items() for key in keys]
+    words += [f"{section}.{key}={json.dumps(cfg[section][key])}" for section, keys in (bench.shared or SHARED).items() for key in keys]
     words += cfg["ours"]["words"]
-    # the main example's run, from the same library parts (reused when an earlier call finished it, resumed when stopped)
+    # the main example's run, from the same library parts (reused when an earlier call finished it, resumed when stopped;
+    # object navigation: the scene's run, trained for its first target and reused for the others)
     results = run_or_reuse(bench.config, words, **bench.ours_kwargs)
-    return float(results["final"]["success_rate"]), results["history"]
+    return task_rate(results, task_text)
 
 
 def run_avdc(cfg: dict, task: str, seed: int, video_model, out: Path) -> float:
@@ -150,8 +175,11 @@ def plot_curves(curves: dict[str, dict[str, list[list[dict]]]], path: Path, name
 def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS)
+    bench = benchmark(cfg["run"]["env"])
+    if bench.compare_words:  # the family's own episode length, plan spacing, policy (object navigation), under the command line
+        cfg = load_experiment_config(CONFIG, [*bench.compare_words, *argv], shorthands=SHORTHANDS)
     r, env_cfg, p, t, e = cfg["run"], cfg["env"], cfg["policy"], cfg["train"], cfg["eval"]
-    out, bench = Path(r["out_dir"]), benchmark(r["env"])
+    out = Path(r["out_dir"])
     if env_cfg["camera"] == "auto":  # the family's own camera (Meta-World: corner; the kitchen: its free camera)
         env_cfg["camera"] = bench.camera
     if "avdc" in r["methods"] and not bench.avdc:
@@ -164,11 +192,16 @@ def main(argv: list[str]) -> dict:
     missing = sorted({path for path in reused.values() if not Path(path).is_file()})
     if missing:
         raise FileNotFoundError(f"ours.results names runs with no results.json: {missing}; give finished runs' results.json files")
-    if p["preset"] not in PRESETS:
-        raise ValueError(f"policy.preset={p['preset']!r} is unknown; use one of {sorted(PRESETS)}")
+    presets = MLP_PRESETS if bench.discrete else PRESETS  # discrete actions: the single-action policies' sizes (nav_small, ...)
+    if p["preset"] not in presets:
+        raise ValueError(f"policy.preset={p['preset']!r} is unknown for env={bench.name}; use one of {sorted(presets)}")
     unknown = [m for m in r["methods"] if m not in METHODS]
     if unknown:
         raise ValueError(f"methods {unknown} are unknown; use any of {list(METHODS)}")
+    continuous = [m for m in r["methods"] if m.startswith("dp_")]
+    if bench.discrete and continuous:
+        raise ValueError(f"methods {continuous} predict continuous action chunks and env={bench.name}'s actions are discrete; "
+                         "drop them (bc, gcbc and ours run on it)")
     oracle = r["video"] == "oracle"
     if not oracle and not Path(str(r["video"])).is_file():
         raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle, <a checkpoint of examples/train_video_model.py> or <a subgoal image model's (video.kind=susie)>")
@@ -206,11 +239,12 @@ def main(argv: list[str]) -> dict:
                                        seed=r["seeds"][0], max_episode_steps=cfg["demos"]["max_episode_steps"], out_dir=demo_dir)
         for seed in r["seeds"]:
             for method in r["methods"]:
-                run_dir = out / task / method / f"seed_{seed}"
+                # ours' run is the task's, or the one run that learns it with others (object navigation: its scene's)
+                run_dir = out / ((bench.ours_run or str)(task) if method == "ours" else task) / method / f"seed_{seed}"
                 log.info("%s on %s (seed %d): %s", method, task, seed, "nothing to train" if method == "avdc" else f"{r['minutes']} min")
                 history = []
                 if method == "ours":
-                    rate, history = run_ours(cfg, bench, task, seed, run_dir, reused.get((task, seed)))
+                    rate, history = run_ours(cfg, bench, task, task_text, seed, run_dir, reused.get((task, seed)))
                 elif (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
                     check_reusable(run_dir / "settings.json", avdc_settings if method == "avdc" else settings)
                     rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]

@@ -67,3 +67,27 @@ def test_reused_runs_of_ours_are_one_per_seed():
         compare.main(["preset=smoke", "tasks=[door-open-v3]", "methods=[ours]", "ours.results={door-open-v3: no/such/results.json}"])
     with pytest.raises(ValueError, match=r"must map a task to its runs' results.json"):
         compare.reused_ours(["a.json"], [0])
+
+
+def test_compare_runs_the_single_action_baselines_and_ours_on_object_navigation(tmp_path):
+    """env=objectnav: its discrete actions take bc and gcbc (the diffusion baselines are refused), ours is the scene's one
+    multi-task run (examples/objectnav.py's), trained for the first target and reused for the second, read per target."""
+    pytest.importorskip("miniworld")
+    compare = load_script("examples/compare.py")
+    words = ["preset=smoke", "env=objectnav", 'tasks=["studio/red box","go to the medkit"]', f"out_dir={tmp_path}", "demos.n_episodes=1",
+             "env.max_episode_steps=10", "eval.n_episodes=1", "eval.max_episode_steps=10", "train.steps=2"]
+    results = compare.main([*words, "methods=[bc,gcbc,ours]"])
+    assert set(results) == {"bc", "gcbc", "ours"} and all(set(r) == {"studio/red box", "studio/medkit"} for r in results.values())
+    assert sorted(p.name for p in tmp_path.iterdir() if (p / "ours").is_dir()) == ["studio"]  # one run for the scene
+    saved = json.loads((tmp_path / "studio" / "ours" / "seed_0" / "results.json").read_text())
+    assert results["ours"]["studio/medkit"] == [saved["final"]["go to the medkit"]]  # its target's rate, not the scene's
+    ours = json.loads((tmp_path / "studio" / "ours" / "seed_0" / "config.json").read_text())
+    assert ours["env"]["scene"] == "studio" and ours["policy"]["preset"] == "nav_small" and ours["eval"]["steps_per_subgoal"] == 3
+    settings = json.loads((tmp_path / "studio" / "red box" / "gcbc" / "seed_0" / "settings.json").read_text())
+    assert settings["policy"]["horizon"] == 1 and settings["eval"]["max_episode_steps"] == 10  # the family's words, then the command's
+    demos = sorted((tmp_path / "demos" / "studio" / "medkit").glob("*.npz"))
+    assert len(demos) == 1  # the navigation expert's, with its actions
+    with pytest.raises(ValueError, match=r"methods \['dp_gcbc'\] predict continuous action chunks and env=objectnav's actions are discrete"):
+        compare.main([*words, "methods=[dp_gcbc]", f"out_dir={tmp_path / 'dp'}"])
+    with pytest.raises(ValueError, match=r"task='red box' is not an object-navigation task"):
+        compare.main(["preset=smoke", "env=objectnav", "tasks=[red box]", "methods=[bc]", f"out_dir={tmp_path / 'bad'}"])

@@ -1,4 +1,5 @@
-"""The env families a sweep runs every method on (``examples/compare.py env=...``): Meta-World, the kitchen and LIBERO.
+"""The env families a sweep runs every method on (``examples/compare.py env=...``): Meta-World, the kitchen, LIBERO and
+object navigation.
 
 A :class:`Benchmark` is what a comparison needs of an env family, in one place: one task's env (the oracle's sim
 state when asked), expert demos with actions (the baselines' data), the oracle, the config of our method's example
@@ -8,7 +9,9 @@ and the words that run it on one task, its envs per episode kind and its action 
                                                                               ->  ours: run_or_reuse(config, words, **ours_kwargs)
 
 LIBERO's demos and oracle are its scripted expert's (:mod:`torchrl_vg.data.libero_expert`); ours runs through
-``examples/libero_scene.py``'s config on the one task.
+``examples/libero_scene.py``'s config on the one task. Object navigation's ours is one multi-task run per scene
+(``examples/objectnav.py``'s, :func:`~torchrl_vg.experiment.make_objectnav_experiment`), read per target; its actions
+are discrete, so only the single-action baselines (bc, gcbc) run on it.
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ from torchrl_vg.envs.kitchen import KITCHEN_TASK_TEXTS, kitchen_action_spec, kit
 from torchrl_vg.envs.libero import (PAPER_TASKS, PAPER_TASKS_BY_TEXT, SCENES, libero_action_spec, make_libero_env, make_libero_envs,
                                     resolve_scene, scene_tasks)
 from torchrl_vg.envs.metaworld import resolve_task
+from torchrl_vg.envs.objectnav import (ObjectNavOracle, make_objectnav_env, objectnav_scene, objectnav_task, objectnav_tasks,
+                                       record_objectnav_demos)
+from torchrl_vg.experiment.objectnav_experiment import OBJECTNAV_WORDS, make_objectnav_experiment
 from torchrl_vg.video import OracleVideoModel
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -51,6 +57,13 @@ class Benchmark:
         ours_kwargs: what :func:`~torchrl_vg.experiment.run_or_reuse` needs beyond the config for this family
             (``resolve``, ``env_factories``, ``action_spec``; none for Meta-World, the default).
         avdc: whether AVDC's action baseline (flow + the simulator's depth) runs on it.
+        discrete: whether its actions are discrete (then the diffusion baselines, which predict continuous chunks, do not run).
+        compare_words: the comparison config's words for it, applied before the command line's (object navigation's
+            episode length and plan spacing in place of Meta-World's).
+        shared: the comparison config's keys handed to ours, section -> keys (``None``: env, policy and eval's of
+            the manipulation families).
+        ours_run: a task -> the name of ours' run that learns it (``None``: the task itself; object navigation: its
+            scene, whose one run learns the three targets).
 
     Examples:
         >>> bench = BENCHMARKS["kitchen"]
@@ -60,6 +73,10 @@ class Benchmark:
         ['task=door-open-v3']
         >>> BENCHMARKS["libero"].ours_words(BENCHMARKS["libero"].resolve_task("put the red mug on the plate"))
         ['env.task=LIVING_ROOM_SCENE6', 'env.tasks=[LIVING_ROOM_SCENE6_put_the_red_mug_on_the_plate]']
+        >>> nav = BENCHMARKS["objectnav"]
+        >>> task = nav.resolve_task("go to the red box")
+        >>> task, nav.ours_words(task), nav.ours_run(task), nav.discrete
+        ('studio/red box', ['env.scene=studio'], 'studio', True)
     """
 
     name: str
@@ -72,6 +89,10 @@ class Benchmark:
     ours_words: Callable[[str], list[str]]
     ours_kwargs: dict[str, Any]
     avdc: bool
+    discrete: bool = False
+    compare_words: tuple[str, ...] = ()
+    shared: dict[str, tuple[str, ...]] | None = None
+    ours_run: Callable[[str], str] | None = None
 
 
 def _metaworld_env(task: str, *, image_size, camera, max_episode_steps: int, sim_state: bool) -> EnvBase:
@@ -160,6 +181,28 @@ def _libero_demos(task: str, n: int, *, image_size, camera, seed: int, max_episo
                                out_dir=out_dir)
 
 
+def _objectnav_task(task: str) -> str:
+    """An object-navigation task's name (``studio/red box``) from its name or its text (``go to the red box``)."""
+    for scene, target in objectnav_tasks():
+        if task in objectnav_task(scene, target):
+            return objectnav_task(scene, target)[0]
+    raise ValueError(f"task={task!r} is not an object-navigation task; use a scene/target name or its text, e.g. "
+                     f"{[objectnav_task(*t)[0] for t in objectnav_tasks()][:3]}")
+
+
+def _objectnav_env(task: str, *, image_size, camera, max_episode_steps: int, sim_state: bool) -> EnvBase:
+    return make_objectnav_env(*task.split("/"), image_size=image_size, max_episode_steps=max_episode_steps, sim_state=sim_state)
+
+
+def _objectnav_demos(task: str, n: int, *, image_size, camera, seed: int, max_episode_steps: int, out_dir):
+    return record_objectnav_demos(*task.split("/"), n, image_size=image_size, seed=seed, keep_actions=True, max_episode_steps=max_episode_steps,
+                                  out_dir=out_dir)
+
+
+def _objectnav_oracle(*, image_size, camera) -> ObjectNavOracle:
+    return ObjectNavOracle(image_size=image_size)
+
+
 BENCHMARKS: dict[str, Benchmark] = {
     "metaworld": Benchmark(
         "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, OracleVideoModel, CONFIGS / "metaworld_door_open.yaml",
@@ -175,6 +218,20 @@ BENCHMARKS: dict[str, Benchmark] = {
         lambda task: [f"env.task={_libero_scene_of(task)}", f"env.tasks=[{task}]"],
         {"resolve": resolve_scene, "env_factories": libero_env_factories, "action_spec": libero_action_spec()}, avdc=False,
     ),
+    # its episodes, plans and policy as examples/objectnav.py's config has them (50 steps, 3 per plan frame, one action per
+    # call); the studio's three targets unless the command line names others
+    "objectnav": Benchmark(
+        "objectnav", None, _objectnav_task, _objectnav_env, _objectnav_demos, _objectnav_oracle, CONFIGS / "objectnav.yaml",
+        lambda task: [f"env.scene={task.split('/')[0]}"],
+        {"resolve": objectnav_scene, "build": make_objectnav_experiment, "load_kwargs": {"shorthands": OBJECTNAV_WORDS, "task_key": "scene"}},
+        avdc=False, discrete=True,
+        compare_words=('run.tasks=["studio/office chair","studio/red box","studio/medkit"]', "env.max_episode_steps=50",
+                       "demos.max_episode_steps=50", "policy.preset=nav_small", "policy.horizon=1", "eval.steps_per_subgoal=3",
+                       "eval.max_episode_steps=50"),
+        shared={"env": ("image_size", "max_episode_steps"), "policy": ("preset", "horizon"),
+                "eval": ("n_episodes", "seed", "steps_per_subgoal", "max_episode_steps", "n_videos")},
+        ours_run=lambda task: task.split("/")[0],
+    ),
 }
 
 
@@ -187,7 +244,7 @@ def benchmark(name: str) -> Benchmark:
         >>> benchmark("calvin")
         Traceback (most recent call last):
         ...
-        ValueError: env='calvin' is unknown; use one of ['kitchen', 'libero', 'metaworld']
+        ValueError: env='calvin' is unknown; use one of ['kitchen', 'libero', 'metaworld', 'objectnav']
     """
     if name not in BENCHMARKS:
         raise ValueError(f"env={name!r} is unknown; use one of {sorted(BENCHMARKS)}")

@@ -80,7 +80,8 @@ class Experiment:
         evaluation and kept for the next ones (:attr:`eval_workers`), or with ``eval.lockstep`` on envs stepped
         together with the policy here. See :func:`make_experiment`."""
         e = self.cfg["eval"]
-        lockstep, count = bool(e.get("lockstep", False)), resolve_num_workers(e["num_workers"], e["n_episodes"], name="eval.num_workers")
+        # (object navigation's config has neither key: one process)
+        lockstep, count = bool(e.get("lockstep", False)), resolve_num_workers(e.get("num_workers", 1), e["n_episodes"], name="eval.num_workers")
         if count > 1 and not lockstep and self.eval_workers is None:
             self.eval_workers = EvaluationWorkers(self.envs["eval"], self.video_model, policy, count)
         return evaluate_tasks(policy, self.envs["eval"], self.video_model, n_episodes=e["n_episodes"],

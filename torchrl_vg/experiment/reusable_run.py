@@ -54,12 +54,16 @@ def check_reusable(saved_file: Path, expected: dict, what: str = "a finished run
 
 
 def run_or_reuse(config: str | Path, words: list[str], *, resolve: Callable[[str], str] = metaworld_task,
-                 env_factories: Callable[[dict], Any] | None = None, action_spec=None) -> dict[str, Any]:
+                 env_factories: Callable[[dict], Any] | None = None, action_spec=None, build: Callable[..., Any] | None = None,
+                 load_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
     """The main example's run for ``config`` and ``words`` (which name its ``out_dir``), built from the library parts as
     the example builds it: reused when finished with the same config, resumed when stopped, else trained. Returns its
     ``results.json`` (see :meth:`RunFolder.finish`). Another env family's example (the kitchen's) gives its task
     resolver (``resolve``), ``env_factories`` (config -> the envs per episode kind) and ``action_spec``
-    (:data:`~torchrl_vg.experiment.benchmarks.BENCHMARKS`' ``ours_kwargs``); the defaults are Meta-World's.
+    (:data:`~torchrl_vg.experiment.benchmarks.BENCHMARKS`' ``ours_kwargs``); the defaults are Meta-World's. An example
+    whose parts differ gives its builder, ``build(cfg, device) -> Experiment`` (object navigation's
+    :func:`~torchrl_vg.experiment.make_objectnav_experiment`), and the rest of its :func:`load_run_config` arguments
+    (``load_kwargs``: its ``shorthands``, ``task_key``).
 
     Raises:
         ValueError: the folder holds a run with another config (the sections that differ are named).
@@ -77,7 +81,7 @@ def run_or_reuse(config: str | Path, words: list[str], *, resolve: Callable[[str
         >>> run_or_reuse(config, words) == first            # still the same run (the key's base value: false)
         True
     """
-    load = functools.partial(load_run_config, config, resolve=resolve)
+    load = functools.partial(load_run_config, config, resolve=resolve, **(load_kwargs or {}))
     cfg = load(words)
     out = Path(cfg["run"]["out_dir"])
     finished, stopped = out / "results.json", checkpoint_folder(out) is not None
@@ -90,8 +94,11 @@ def run_or_reuse(config: str | Path, words: list[str], *, resolve: Callable[[str
     if stopped:  # a run a killed call left: go on from its checkpoint
         cfg = load([*words, "resume=true"])
     folder = RunFolder.open(cfg)
-    experiment = make_experiment(cfg, resolve_device(cfg["run"]["device"]), make_envs=None if env_factories is None else env_factories(cfg),
-                                 action_spec=action_spec)
+    device = resolve_device(cfg["run"]["device"])
+    if build is not None:
+        experiment = build(cfg, device)
+    else:
+        experiment = make_experiment(cfg, device, make_envs=None if env_factories is None else env_factories(cfg), action_spec=action_spec)
     folder.resume(experiment.trainer)
     experiment.trainer.train()
     return json.loads(json.dumps(folder.finish(experiment), default=str))
