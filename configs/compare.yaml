@@ -2,7 +2,8 @@
 #   words: env=metaworld|kitchen|libero|objectnav  preset=small|smoke  video=oracle|<checkpoint.pt>  tasks=[door-open-v3,handle-press-v3]
 #          (kitchen: ["slide cabinet"]; libero: a paper task's name or text, ["put the red mug on the plate"])
 #          (objectnav: scene/target names or texts, ["studio/red box"]; default the studio's three targets)
-#          methods=[bc,gcbc,dp_bc,dp_gcbc,avdc,ours]  seeds=[0,1]  minutes=<budget per method and task>  out_dir=<folder>
+#          methods=[bc,gcbc,dp_bc,dp_gcbc,mt_bc,avdc,ours]  seeds=[0,1]  minutes=<budget per method and task>  out_dir=<folder>
+#          (mt_bc: multi-task BC with task-text features, one run on all the tasks' demos; the paper's multi-task baseline)
 # Ours runs as its example does (configs/metaworld_door_open.yaml, kitchen.yaml, libero_scene.yaml or objectnav.yaml, through
 # torchrl_vg.experiment) with the same preset, video model, wall-time budget and the env, policy and eval keys below
 # (or reuses finished runs: ours.results); the baselines train on expert demos with actions; avdc trains nothing

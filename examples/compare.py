@@ -8,10 +8,12 @@
     python examples/compare.py video=<subgoal_image_model.pt> methods=[dp_gcbc,ours]   # SuSIE* and Ours w/ SuSIE
     python examples/compare.py env=kitchen tasks=["slide cabinet"] methods=[bc,dp_gcbc,ours] out_dir=runs/cmp_kitchen
     python examples/compare.py env=libero tasks=["put the red mug on the plate"] methods=[bc,ours] out_dir=runs/cmp_libero
-    python examples/compare.py env=objectnav methods=[bc,gcbc,ours] out_dir=runs/cmp_nav   # the studio's three targets
+    python examples/compare.py env=objectnav methods=[bc,gcbc,mt_bc,ours] out_dir=runs/cmp_nav   # the studio's three targets
 
 For every task: expert demos with actions (the same the video model sees, 20 per task) feed BC,
-GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; ours explores without any
+GCBC, DP BC and DP GCBC, each trained for the same wall-time budget; multi-task BC (mt_bc, the paper's baseline of its
+multi-task benchmarks: image and task-text features) trains once per seed on every task's demos, at the same budget,
+and is scored on each; ours explores without any
 action label (the main example's run, examples/metaworld_door_open.py, from torchrl_vg.experiment); AVDC
 trains nothing: it reads actions off the video model's plans through dense flow and the simulator's
 depth (torchrl_vg.baselines.AVDCPolicy, the avdc section; Meta-World only). ``env=kitchen`` and ``env=libero`` run the
@@ -36,7 +38,7 @@ from pathlib import Path
 
 import torch
 
-from torchrl_vg.baselines import BASELINES, AVDCPolicy, make_baseline, train_baseline
+from torchrl_vg.baselines import BASELINES, MULTI_TASK_BASELINES, AVDCPolicy, make_baseline, train_baseline
 from torchrl_vg.config import load_experiment_config
 from torchrl_vg.data import load_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
@@ -145,6 +147,51 @@ def run_avdc(cfg: dict, task: str, seed: int, video_model, out: Path) -> float:
     return result["success_rate"]
 
 
+def run_baseline(cfg: dict, method: str, seed: int, run_dir: Path, settings: dict, targets: dict, video_model, what: str) -> dict:
+    """A baseline trained on the demos of ``targets`` (task text -> (env factory, text, action spec, demos); several for a
+    multi-task baseline) for the budget, its curve stopped once flat, scored on each target; or the finished run in
+    ``run_dir`` with the same ``settings`` (its ``eval/eval.json``). Returns ``{"final", "history"}`` (per-task rates by
+    text next to the overall ``success_rate`` when there are several targets, :func:`task_rate`). ``what``: the tasks, for the log."""
+    r, env_cfg, p, t, e = cfg["run"], cfg["env"], cfg["policy"], cfg["train"], cfg["eval"]
+    if (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
+        check_reusable(run_dir / "settings.json", settings)
+        log.info("%s on %s (seed %d): reusing %s", method, what, seed, run_dir / "eval" / "eval.json")
+        history = json.loads((run_dir / "history.json").read_text()) if (run_dir / "history.json").exists() else []
+        return {"final": json.loads((run_dir / "eval" / "eval.json").read_text()), "history": history}
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "settings.json").write_text(json.dumps(settings, indent=2))
+    torch.manual_seed(seed)
+    action_spec = next(iter(targets.values()))[2]
+    baseline = make_baseline(method, action_spec, image_size=env_cfg["image_size"], preset=p["preset"], horizon=p["horizon"],
+                             n_action_steps=p["n_action_steps"], timestep_spacing=p["timestep_spacing"],
+                             task_texts=list(targets) if method in MULTI_TASK_BASELINES else None)
+
+    def scored(where: Path) -> dict:  # every target on the eval section's layouts; one target: its whole result
+        rates = {}
+        for i, (text, (make_env, *_)) in enumerate(targets.items()):
+            result = evaluate(baseline.policy_for(text), make_env, video_model, task_text=text, n_episodes=e["n_episodes"],
+                              max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"], seed=e["seed"],
+                              n_videos=e["n_videos"], progress=False, out_dir=where if len(targets) == 1 else where / f"task_{i:02d}")
+            if len(targets) == 1:
+                return result
+            rates[text] = result["success_rate"]
+        return {"success_rate": sum(rates.values()) / len(rates), **rates}
+
+    demos = [ep for *_, task_demos in targets.values() for ep in task_demos.episodes]
+    # its curve: an evaluation every train.eval_every updates, stopped once flat (train.flat_window) or out of budget
+    trainer = train_baseline(baseline, demos, steps=t["steps"], batch_size=t["batch_size"], lr=t["lr"], time_budget_s=60 * r["minutes"],
+                             out_dir=run_dir, seed=seed, eval_every=t["eval_every"],
+                             evaluate_fn=lambda policy, it: scored(run_dir / "eval" / f"iter_{it:06d}"),
+                             flat_window=t["flat_window"], flat_points=t["flat_points"], min_steps=t["min_steps"])
+    history = trainer.history
+    # its last evaluation is the reported point (else one now, after the last update)
+    result = history[-1] if history and history[-1]["step"] == trainer.step else scored(run_dir / "eval")
+    (run_dir / "eval").mkdir(parents=True, exist_ok=True)
+    (run_dir / "eval" / "eval.json").write_text(json.dumps(result, indent=2, default=str))
+    log.info("%s on %s (seed %d): %d updates, success %.0f%%", method, what, seed, trainer.step, 100 * result["success_rate"])
+    return {"final": result, "history": history}
+
+
 def plot_curves(curves: dict[str, dict[str, list[list[dict]]]], path: Path, names: dict[str, str]) -> Path:
     """Every method's success rate against its updates, one panel per task (each seed's curve, thin), labelled by ``names``."""
     import matplotlib
@@ -223,7 +270,9 @@ def main(argv: list[str]) -> dict:
     # (env only when not Meta-World's: the settings of runs made before it existed stay reusable)
     settings = {"run": {k: r[k] for k in ("preset", "minutes", "video") + (("env",) if bench.name != "metaworld" else ())}, **{k: cfg[k] for k in ("env", "demos", "policy", "train", "eval")}}
     avdc_settings = {"run": {"video": r["video"]}, **{k: cfg[k] for k in ("env", "eval", "avdc")}}  # AVDC trains nothing
-    for task in [bench.resolve_task(t) for t in r["tasks"]]:
+    tasks = [bench.resolve_task(t) for t in r["tasks"]]
+    targets = {}  # task -> (its env factory, its text, its action spec, its demos)
+    for task in tasks:
         make_env = functools.partial(bench.make_env, task, image_size=env_cfg["image_size"], camera=env_cfg["camera"],
                                      max_episode_steps=e["max_episode_steps"], sim_state=oracle)
         probe = make_env()
@@ -237,6 +286,9 @@ def main(argv: list[str]) -> dict:
         else:
             demos = bench.record_demos(task, cfg["demos"]["n_episodes"], image_size=env_cfg["image_size"], camera=env_cfg["camera"],
                                        seed=r["seeds"][0], max_episode_steps=cfg["demos"]["max_episode_steps"], out_dir=demo_dir)
+        targets[task] = (make_env, task_text, action_spec, demos)
+    multi_task: dict[tuple[str, int], dict] = {}  # (method, seed) -> {"final", "history"} of a multi-task baseline's one run
+    for task, (make_env, task_text, action_spec, demos) in targets.items():
         for seed in r["seeds"]:
             for method in r["methods"]:
                 # ours' run is the task's, or the one run that learns it with others (object navigation: its scene's)
@@ -245,43 +297,28 @@ def main(argv: list[str]) -> dict:
                 history = []
                 if method == "ours":
                     rate, history = run_ours(cfg, bench, task, task_text, seed, run_dir, reused.get((task, seed)))
-                elif (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
-                    check_reusable(run_dir / "settings.json", avdc_settings if method == "avdc" else settings)
-                    rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]
-                    history = json.loads((run_dir / "history.json").read_text()) if (run_dir / "history.json").exists() else []
-                    log.info("%s on %s (seed %d): reusing %s", method, task, seed, run_dir / "eval" / "eval.json")
+                elif method in MULTI_TASK_BASELINES:  # one run on every task's demos, trained for the first task, read per task
+                    if (method, seed) not in multi_task:
+                        every = {targets[k][1]: targets[k] for k in tasks}
+                        multi_task[method, seed] = run_baseline(cfg, method, seed, out / "multi_task" / method / f"seed_{seed}",
+                                                                {**settings, "tasks": tasks}, every, video_model, f"{len(tasks)} tasks")
+                    rate, history = task_rate(multi_task[method, seed], task_text)
                 elif method == "avdc":
-                    run_dir.mkdir(parents=True, exist_ok=True)
-                    (run_dir / "settings.json").write_text(json.dumps(avdc_settings, indent=2))
-                    rate = run_avdc(cfg, task, seed, video_model, run_dir)
-                else:
-                    run_dir.mkdir(parents=True, exist_ok=True)
-                    (run_dir / "settings.json").write_text(json.dumps(settings, indent=2))
-                    torch.manual_seed(seed)
-                    baseline = make_baseline(method, action_spec, image_size=env_cfg["image_size"], preset=p["preset"],
-                                             horizon=p["horizon"], n_action_steps=p["n_action_steps"],
-                                             timestep_spacing=p["timestep_spacing"])
-                    scored = functools.partial(evaluate, make_env=make_env, video_model=video_model, task_text=task_text, n_episodes=e["n_episodes"],
-                                               max_steps=e["max_episode_steps"], steps_per_subgoal=e["steps_per_subgoal"], seed=e["seed"],
-                                               n_videos=e["n_videos"], progress=False)
-                    # its curve: an evaluation every train.eval_every updates, stopped once flat (train.flat_window) or out of budget
-                    trainer = train_baseline(baseline, demos.episodes, steps=t["steps"], batch_size=t["batch_size"], lr=t["lr"],
-                                             time_budget_s=60 * r["minutes"], out_dir=run_dir, seed=seed, eval_every=t["eval_every"],
-                                             evaluate_fn=lambda policy, it, scored=scored, run_dir=run_dir: scored(policy, out_dir=run_dir / "eval" / f"iter_{it:06d}"),
-                                             flat_window=t["flat_window"], flat_points=t["flat_points"], min_steps=t["min_steps"])
-                    history = trainer.history
-                    if history and history[-1]["step"] == trainer.step:  # its last evaluation is the reported point
-                        result = history[-1]
+                    if (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
+                        check_reusable(run_dir / "settings.json", avdc_settings)
+                        rate = json.loads((run_dir / "eval" / "eval.json").read_text())["success_rate"]
                     else:
-                        result = scored(baseline.env_policy, out_dir=run_dir / "eval")
-                    (run_dir / "eval").mkdir(parents=True, exist_ok=True)
-                    (run_dir / "eval" / "eval.json").write_text(json.dumps(result, indent=2, default=str))
-                    rate = result["success_rate"]
-                    log.info("%s on %s: %d updates, success %.0f%%", method, task, trainer.step, 100 * rate)
+                        run_dir.mkdir(parents=True, exist_ok=True)
+                        (run_dir / "settings.json").write_text(json.dumps(avdc_settings, indent=2))
+                        rate = run_avdc(cfg, task, seed, video_model, run_dir)
+                else:
+                    rate, history = task_rate(run_baseline(cfg, method, seed, run_dir, settings, {task_text: targets[task]}, video_model, task), task_text)
                 results[method].setdefault(task, []).append(rate)
                 curves[method].setdefault(task, []).append([{k: h[k] for k in ("step", "wall_time", "success_rate")} for h in history])
                 (out / "results.json").write_text(json.dumps({"config": cfg, "results": results, "curves": curves}, indent=2, default=str))
     note = f"Budget: {r['minutes']} min of training per method, task and seed on this machine; video goals: {r['video']}; preset {r['preset']}."
+    if any(m in MULTI_TASK_BASELINES for m in r["methods"]):
+        note += f" Multi-task BC: one run per seed on the demos of all {len(tasks)} tasks, at the same budget (MiniLM task-text features)."
     if "avdc" in r["methods"]:
         note += f" AVDC trains nothing (flow {cfg['avdc']['flow']}, depth and object masks from the simulator)."
     if reused:

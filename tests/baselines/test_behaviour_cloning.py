@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from torchrl_vg.baselines import BASELINES, make_baseline, train_baseline
+from torchrl_vg.baselines import BASELINES, MULTI_TASK_BASELINES, make_baseline, train_baseline
+from torchrl_vg.data.demos import ExpertEpisode
 from torchrl_vg.data import record_expert_episodes
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.evaluation import evaluate
@@ -25,14 +26,15 @@ def demos():
 def test_each_baseline_trains_on_demos_and_evaluates_through_the_shared_path(name, demos, tmp_path):
     torch.manual_seed(0)
     spec = make_metaworld_env("handle-press-v3", image_size=32).action_spec
-    baseline = make_baseline(name, spec, image_size=32, horizon=8, n_action_steps=4)
+    text = "press the handle down"
+    baseline = make_baseline(name, spec, image_size=32, horizon=8, n_action_steps=4, task_texts=[text] if name in MULTI_TASK_BASELINES else None)
     assert baseline.actor.goal_conditioned == name.endswith("gcbc")
     before = {k: v.clone() for k, v in baseline.actor.state_dict().items()}
     trainer = train_baseline(baseline, demos.episodes, steps=4, batch_size=8, out_dir=tmp_path, progress=False)
     assert trainer.step == 4 and trainer.frames() == 0  # offline: nothing collected
     assert any(not torch.equal(before[k], v) for k, v in baseline.actor.state_dict().items())
     make = functools.partial(make_metaworld_env, "handle-press-v3", image_size=32, max_episode_steps=16, sim_state=True, state="full")
-    result = evaluate(baseline.env_policy, make, OracleVideoModel(image_size=32), task_text="press the handle down",
+    result = evaluate(baseline.policy_for(text), make, OracleVideoModel(image_size=32), task_text=text,
                       n_episodes=1, max_steps=16, seed=0, progress=False)
     assert result["n_episodes"] == 1 and 0.0 <= result["success_rate"] <= 1.0 and result["episode_steps"][0] <= 16
 
@@ -93,3 +95,25 @@ def test_demo_ends_are_padded_so_that_chunks_start_in_the_last_steps():
             assert len(last) and (last == 5.0).all()  # the last real action, then its repeats
             assert (batch["goal_pixels"][batch["action_chunk"][:, 0, 0] == 5.0] == 6).all()  # the goal: the last frame
     assert firsts[True] == {0.0, 1.0, 2.0, 3.0, 4.0, 5.0} and firsts[False] == {0.0, 1.0, 2.0}
+
+
+def test_multi_task_bc_tells_the_tasks_apart_by_their_text_alone(tmp_path):
+    """mt_bc: two tasks whose frames are identical and whose actions are opposite can only be told apart by the task text's
+    feature; after training, each task's policy gives its own action (a BC without the text would give their mean, 0)."""
+    torch.manual_seed(0)
+    frames = torch.full((9, 3, 32, 32), 100, dtype=torch.uint8)
+    ups = [ExpertEpisode(frames, "a", "push the block up", torch.full((8, 4), 0.5)) for _ in range(2)]
+    downs = [ExpertEpisode(frames, "b", "push the block down", torch.full((8, 4), -0.5)) for _ in range(2)]
+    spec = make_metaworld_env("handle-press-v3", image_size=32).action_spec
+    texts = ["push the block down", "push the block up"]  # ids in this order, whatever the demos' order
+    baseline = make_baseline("mt_bc", spec, image_size=32, task_texts=texts)
+    train_baseline(baseline, ups + downs, steps=60, batch_size=16, lr=3e-3, out_dir=tmp_path, progress=False)
+    from tensordict import TensorDict
+
+    obs = TensorDict({"pixels": frames[0]}, [])
+    up, down = (baseline.policy_for(t)(obs.clone())["action"] for t in ("push the block up", "push the block down"))
+    assert up.mean() > 0.3 and down.mean() < -0.3, (up, down)
+    with pytest.raises(ValueError, match="not on 'open the door'"):
+        baseline.policy_for("open the door")
+    with pytest.raises(ValueError, match="give task_texts"):
+        make_baseline("mt_bc", spec, image_size=32)

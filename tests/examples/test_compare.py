@@ -76,8 +76,11 @@ def test_compare_runs_the_single_action_baselines_and_ours_on_object_navigation(
     compare = load_script("examples/compare.py")
     words = ["preset=smoke", "env=objectnav", 'tasks=["studio/red box","go to the medkit"]', f"out_dir={tmp_path}", "demos.n_episodes=1",
              "env.max_episode_steps=10", "eval.n_episodes=1", "eval.max_episode_steps=10", "train.steps=2"]
-    results = compare.main([*words, "methods=[bc,gcbc,ours]"])
-    assert set(results) == {"bc", "gcbc", "ours"} and all(set(r) == {"studio/red box", "studio/medkit"} for r in results.values())
+    results = compare.main([*words, "methods=[bc,gcbc,mt_bc,ours]"])
+    assert set(results) == {"bc", "gcbc", "mt_bc", "ours"} and all(set(r) == {"studio/red box", "studio/medkit"} for r in results.values())
+    multi = json.loads((tmp_path / "multi_task" / "mt_bc" / "seed_0" / "eval" / "eval.json").read_text())  # one run, both targets
+    assert results["mt_bc"]["studio/red box"] == [multi["go to the red box"]] and set(json.loads(
+        (tmp_path / "multi_task" / "mt_bc" / "seed_0" / "settings.json").read_text())["tasks"]) == {"studio/red box", "studio/medkit"}
     assert sorted(p.name for p in tmp_path.iterdir() if (p / "ours").is_dir()) == ["studio"]  # one run for the scene
     saved = json.loads((tmp_path / "studio" / "ours" / "seed_0" / "results.json").read_text())
     assert results["ours"]["studio/medkit"] == [saved["final"]["go to the medkit"]]  # its target's rate, not the scene's

@@ -1,4 +1,4 @@
-"""The paper's baselines with action labels: BC, GCBC, DP BC and DP GCBC, trained on expert demos.
+"""The paper's baselines with action labels: BC, GCBC, DP BC, DP GCBC and multi-task BC, trained on expert demos.
 
 Each baseline is one of our policies plus a data source: the same networks, losses and trainer as
 the method, but the replay holds expert demonstrations (with their actions) instead of exploration,
@@ -11,7 +11,12 @@ bc         :class:`GoalConditionedMLPActor` (ResNet18+MLP)  observation (next ac
 gcbc       :class:`GoalConditionedMLPActor`                 observation + goal (stacked)
 dp_bc      :class:`ChunkedDiffusionActor`                   observation (action chunk)
 dp_gcbc    :class:`ChunkedDiffusionActor` (= ours)          observation + goal
+mt_bc      :class:`GoalConditionedMLPActor`                 observation + the task text's feature
 =========  ==============================================  ==========================
+
+``mt_bc`` is the paper's multi-task BC (its appendix, for the multi-task benchmarks): one policy for several tasks,
+the image features concatenated with the task description's text feature (MiniLM here, offline; CLIP in the paper),
+trained on every task's demos and evaluated on each (:meth:`Baseline.policy_for`).
 
 Goals in training are the demo frame ``horizon`` steps later (hindsight, as for our method); at
 evaluation they are the video model's frames, exactly as our policy gets them.
@@ -24,11 +29,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.data import TensorSpec
 from torchrl.objectives.common import LossModule
 
+from torchrl_vg import keys
 from torchrl_vg.data.demos import ExpertEpisode
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.experiment.policy import make_policy
@@ -38,7 +46,31 @@ from torchrl_vg.trainers.video_guided_trainer import VideoGuidedTrainer
 logger = logging.getLogger(__name__)
 
 #: the baselines, in the paper's table order
-BASELINES = ("bc", "gcbc", "dp_bc", "dp_gcbc")
+BASELINES = ("bc", "gcbc", "dp_bc", "dp_gcbc", "mt_bc")
+#: the baselines trained once on several tasks' demos (the others: one per task)
+MULTI_TASK_BASELINES = ("mt_bc",)
+
+
+class WithTaskId(TensorDictModuleBase):
+    """``policy`` acting on one task of a multi-task baseline: writes that task's ``"task_id"`` into every call's input.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> from tensordict.nn import TensorDictModule
+        >>> echo = TensorDictModule(lambda i: i * 1, in_keys=["task_id"], out_keys=["action"])
+        >>> WithTaskId(echo, 2)(TensorDict({}, []))["action"].tolist()
+        2
+    """
+
+    def __init__(self, policy: TensorDictModuleBase, task_id: int) -> None:
+        super().__init__()
+        self.policy, self.task_id = policy, int(task_id)
+        self.in_keys = [k for k in policy.in_keys if k != keys.TASK_ID]
+        self.out_keys = list(policy.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict.set(keys.TASK_ID, torch.full(tensordict.batch_size, self.task_id, dtype=torch.int64))
+        return self.policy(tensordict)
 
 
 @dataclass
@@ -57,6 +89,22 @@ class Baseline:
     loss: LossModule
     ema: PolicyEMA
     env_policy: TensorDictModuleBase
+    task_texts: tuple[str, ...] = ()  # a multi-task baseline's tasks, in the order of its task ids
+
+    def policy_for(self, task_text: str) -> TensorDictModuleBase:
+        """The policy acting on ``task_text``: :attr:`env_policy`, told the task's id when the baseline is multi-task.
+
+        Examples:
+            >>> from torchrl.data import Bounded
+            >>> b = make_baseline("mt_bc", Bounded(-1.0, 1.0, shape=(4,)), image_size=32, task_texts=["open the door", "close the door"])
+            >>> b.policy_for("close the door").task_id, b.policy_for("open the door").in_keys
+            (1, ['pixels'])
+        """
+        if not self.task_texts:
+            return self.env_policy
+        if task_text not in self.task_texts:
+            raise ValueError(f"{self.name} was trained on {list(self.task_texts)}, not on {task_text!r}: train it with that task's demos too")
+        return WithTaskId(self.env_policy, self.task_texts.index(task_text))
 
 
 def make_baseline(
@@ -68,6 +116,8 @@ def make_baseline(
     horizon: int = 16,
     n_action_steps: int = 8,
     timestep_spacing: str = "trailing",
+    task_texts: Sequence[str] | None = None,
+    text_encoder=None,
 ) -> Baseline:
     """Builds one baseline's network, loss, EMA and env policy with :func:`~torchrl_vg.experiment.make_policy`, the
     factory of our policy: the same networks, without goals for ``bc`` and ``dp_bc``.
@@ -81,6 +131,9 @@ def make_baseline(
         preset: ``"paper"`` (ResNet18 encoders, the paper's sizes) or ``"small"`` (CPU).
         horizon, n_action_steps: the diffusion baselines' chunk (16 predicted, 8 executed).
         timestep_spacing: the diffusion baselines' DDIM spacing, as ours (``policy.timestep_spacing``).
+        task_texts: ``mt_bc``: the tasks it learns (their ids in this order).
+        text_encoder: ``mt_bc``: ``texts -> [n, L, dim]`` (default :class:`~torchrl_vg.video.MiniLMTextEncoder`, offline);
+            a task's feature is the mean over its tokens.
 
     Examples:
         >>> from torchrl.data import Bounded
@@ -90,18 +143,32 @@ def make_baseline(
     """
     if name not in BASELINES:
         raise ValueError(f"baseline {name!r} is unknown; use one of {BASELINES}")
+    features, texts = None, ()
+    if name in MULTI_TASK_BASELINES:
+        texts = tuple(task_texts or ())
+        if not texts or len(set(texts)) != len(texts):
+            raise ValueError(f"{name} learns several tasks: give task_texts=[...] (distinct texts, one per task), got {task_texts!r}")
+        if text_encoder is None:
+            from torchrl_vg.video.text import MiniLMTextEncoder  # loads a sentence model: only for the multi-task baseline
+
+            text_encoder = MiniLMTextEncoder()
+        features = text_encoder(list(texts)).mean(dim=1)  # [n, dim]: one feature per task text
+    elif task_texts is not None:
+        raise ValueError(f"task_texts is for the multi-task baselines {MULTI_TASK_BASELINES}, not {name!r}")
     policy = make_policy(action_spec, kind="diffusion" if name.startswith("dp_") else "mlp", image_size=image_size, preset=preset,
                          horizon=horizon, n_action_steps=n_action_steps, timestep_spacing=timestep_spacing,
-                         goal_conditioned=name.endswith("gcbc"))
-    return Baseline(name, policy.actor, policy.loss, policy.ema, policy.env_policy)
+                         goal_conditioned=name.endswith("gcbc"), task_features=features)
+    return Baseline(name, policy.actor, policy.loss, policy.ema, policy.env_policy, texts)
 
 
 def demo_replay_buffer(
-    demos: Sequence[ExpertEpisode], *, horizon: int = 16, batch_size: int = 64, seed: int | None = 0, pad_end: bool = True
+    demos: Sequence[ExpertEpisode], *, horizon: int = 16, batch_size: int = 64, seed: int | None = 0, pad_end: bool = True,
+    tasks: Sequence[str] = (),
 ) -> HindsightReplayBuffer:
     """A replay buffer holding the demos (with actions): the baselines' only data. ``pad_end``: each demo's end is
     padded with ``horizon - 1`` steps at its last frame and action (:meth:`ExpertEpisode.as_steps`), as Diffusion
-    Policy does, so that chunks also start in a demo's last ``horizon - 1`` steps (the approach to success).
+    Policy does, so that chunks also start in a demo's last ``horizon - 1`` steps (the approach to success). ``tasks``: the
+    task texts' ids in this order (a multi-task baseline's :attr:`Baseline.task_texts`); a demo of another task is an error.
 
     Examples:
         >>> import torch
@@ -114,6 +181,11 @@ def demo_replay_buffer(
     pad = horizon - 1 if pad_end else 0
     longest = max(ep.actions.shape[0] if ep.actions is not None else 0 for ep in demos) + pad
     buffer = HindsightReplayBuffer(len(demos), horizon=horizon, batch_size=batch_size, max_episode_steps=max(longest, horizon), seed=seed)
+    if tasks:
+        unknown = sorted({ep.task_text for ep in demos} - set(tasks))
+        if unknown:
+            raise ValueError(f"demos of {unknown} are not among the tasks {list(tasks)} the policy's task ids name")
+        buffer.tasks = list(tasks)  # sampled task ids index these texts, as the actor's task_features rows
     for ep in demos:
         buffer.extend(ep.as_steps(pad_end=pad), task=ep.task_text)
     return buffer
@@ -156,7 +228,7 @@ def train_baseline(
         3
     """
     horizon = getattr(baseline.actor, "horizon", 16)
-    buffer = demo_replay_buffer(demos, horizon=horizon, batch_size=batch_size, seed=seed)
+    buffer = demo_replay_buffer(demos, horizon=horizon, batch_size=batch_size, seed=seed, tasks=baseline.task_texts)
     trainer = VideoGuidedTrainer(
         baseline.loss, None, buffer, baseline.ema, env_policy=baseline.env_policy, warm_start_steps=0, iterations=steps, lr=lr,
         out_dir=out_dir, time_budget_s=time_budget_s, progress=progress, evaluate_fn=evaluate_fn, eval_every=eval_every,

@@ -12,7 +12,8 @@ from pathlib import Path
 from torchrl_vg.evaluation.evaluate import mean_std
 
 #: display names of the methods (the baselines with a * used action labels; AVDC and ours did not)
-METHOD_NAMES = {"bc": "BC*", "gcbc": "GCBC*", "dp_bc": "DP BC*", "dp_gcbc": "DP GCBC*", "avdc": "AVDC", "ours": "Ours"}
+METHOD_NAMES = {"bc": "BC*", "gcbc": "GCBC*", "dp_bc": "DP BC*", "dp_gcbc": "DP GCBC*", "mt_bc": "Multi-task BC* (text)", "avdc": "AVDC",
+                "ours": "Ours"}
 
 #: the rows' names when the goals are a SuSIE-style subgoal image model's (the paper's LIBERO table: SuSIE* is
 #: goal-conditioned BC on its subgoals, "Ours w/ SuSIE" our method on them); BC and DP BC see no goal and keep theirs

@@ -76,6 +76,7 @@ def make_policy(
     goal_augment: str | None = "none",
     goal_augment_p: float = 0.5,
     goal_conditioned: bool = True,
+    task_features: torch.Tensor | None = None,
     device: torch.device | str = "cpu",
 ) -> Policy:
     """Builds a policy: its keywords are the ``policy`` section of the configs (``make_policy(spec, image_size=64,
@@ -99,6 +100,8 @@ def make_policy(
         goal_augment, goal_augment_p: training goals corrupted by :class:`~torchrl_vg.modules.GoalAugmentation`
             (``"shift+blur+noise"``, ...; ``"none"``: the paper) with this probability.
         goal_conditioned: ``False`` for the baselines without goals (BC, DP BC).
+        task_features: ``kind="mlp"`` only: ``[n_tasks, text_dim]`` task-text features the actor concatenates to its
+            image features by ``"task_id"`` (the multi-task BC baseline; see :class:`~torchrl_vg.modules.GoalConditionedMLPActor`).
         device: where the networks live.
 
     Examples:
@@ -118,6 +121,8 @@ def make_policy(
         raise ValueError(f"policy.preset={preset!r} is unknown for policy.kind={kind}; use one of {sorted(presets)}")
     if kind == "mlp" and goal_size is not None:
         raise ValueError(f"policy.goal_size={goal_size} is an option of the diffusion actor: use policy.kind=diffusion or goal_size=null")
+    if kind == "diffusion" and task_features is not None:
+        raise ValueError("task_features (text-conditioned multi-task BC) is an option of the single-action actor: use kind='mlp'")
     augment = GoalAugmentation(goal_augment, p=goal_augment_p) if parse_goal_augment(goal_augment) else None
     if kind == "diffusion":
         actor = ChunkedDiffusionActor(action_spec, image_size=image_size, horizon=horizon, n_action_steps=n_action_steps, preset=preset,
@@ -129,7 +134,7 @@ def make_policy(
     sizes = MLP_PRESETS[preset]
     actor = GoalConditionedMLPActor(action_spec, image_size=image_size, discrete=isinstance(action_spec, (Categorical, OneHot)),
                                     encoder=sizes.encoder, feature_dim=sizes.feature_dim, hidden_dims=sizes.hidden_dims,
-                                    goal_conditioned=goal_conditioned).to(device)
+                                    goal_conditioned=goal_conditioned, task_features=task_features).to(device)
     loss = GoalConditionedBCLoss(actor, goal_augment=augment)
     ema = PolicyEMA(actor)
     return Policy(actor, loss, ema, ema.module)

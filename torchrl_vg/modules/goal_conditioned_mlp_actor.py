@@ -1,5 +1,9 @@
 """The paper's single-action goal-conditioned policy: ResNet18 + 3-layer MLP on (x_t, x_goal).
 
+With a table of task-text features (``task_features``), the image features are concatenated with the text feature of
+each row's ``"task_id"`` before the MLP: the paper's multi-task BC baseline ("concatenate the vision feature with the
+task description feature", its appendix), one policy for several tasks.
+
 Observation and goal are stacked channel-wise into one encoder; a 3-layer MLP maps the features to
 one action: a continuous action in the spec's bounds (regressed with MSE), or logits over discrete
 actions (cross-entropy), as for the visual navigation task. It is also the "single action" ablation
@@ -45,6 +49,9 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
             observation alone when not ``goal_conditioned``).
         out_keys: where the action (and, discrete, the logits) go (default ``["action"]``,
             ``["action", "action_logits"]`` when discrete).
+        task_features: ``[n_tasks, text_dim]`` features of the task texts (e.g. :class:`~torchrl_vg.video.MiniLMTextEncoder`'s),
+            row ``i`` for task id ``i``; given, the actor also reads ``"task_id"`` (int64, as the replay buffer samples
+            it) and concatenates that row to the image features. A frozen table, saved with the weights.
 
     Examples:
         >>> import torch
@@ -62,6 +69,15 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         >>> nav = GoalConditionedMLPActor(Categorical(4), image_size=32, discrete=True, encoder="small", feature_dim=1024, hidden_dims=(256, 128))
         >>> [(m.in_features, m.out_features) for m in nav.mlp if isinstance(m, torch.nn.Linear)]
         [(1024, 256), (256, 128), (128, 4)]
+
+        Multi-task BC: the text feature of each row's task next to its image features.
+
+        >>> from torchrl.data import Bounded
+        >>> bc = GoalConditionedMLPActor(Bounded(-1.0, 1.0, shape=(4,)), image_size=32, encoder="small", goal_conditioned=False,
+        ...                              task_features=torch.randn(3, 8))
+        >>> td = TensorDict({"pixels": torch.zeros(2, 3, 32, 32, dtype=torch.uint8), "task_id": torch.tensor([0, 2])}, [2])
+        >>> bc.in_keys, bc(td)["action"].shape, bc.mlp[0].in_features
+        (['pixels', 'task_id'], torch.Size([2, 4]), 264)
     """
 
     def __init__(
@@ -77,9 +93,18 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         goal_conditioned: bool = True,
         in_keys: Sequence[NestedKey] | None = None,
         out_keys: Sequence[NestedKey] | None = None,
+        task_features: torch.Tensor | None = None,
     ) -> None:
         super().__init__()
         self.in_keys, self.out_keys = actor_keys(in_keys, out_keys, goal_conditioned, [keys.ACTION, keys.ACTION_LOGITS] if discrete else [keys.ACTION])
+        if task_features is not None:
+            if task_features.ndim != 2 or task_features.shape[0] < 1:
+                raise ValueError(f"task_features of shape {tuple(task_features.shape)} must be [n_tasks, text_dim]: one row per task id")
+            self.in_keys.append(keys.TASK_ID)
+            self.register_buffer("task_features", task_features.detach().float().clone())
+        else:
+            self.task_features = None
+        text_dim = 0 if task_features is None else task_features.shape[1]
         is_discrete_spec = isinstance(action_spec, (Categorical, OneHot))
         if discrete != is_discrete_spec:
             raise ValueError(
@@ -107,12 +132,13 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
             raise ValueError(f"hidden_dims={hidden_dims!r} must be one or more positive ints (a width per hidden layer)")
         self.hidden_dims = hidden_dims
         layers: list[nn.Module] = []
-        for d_in, d_out in zip((feature_dim, *hidden_dims), hidden_dims):
+        for d_in, d_out in zip((feature_dim + text_dim, *hidden_dims), hidden_dims):
             layers += [nn.Linear(d_in, d_out), nn.ReLU()]
         self.mlp = nn.Sequential(*layers, nn.Linear(hidden_dims[-1], out_dim))
 
-    def head(self, pixels: torch.Tensor, goal_pixels: torch.Tensor | None = None) -> torch.Tensor:
-        """Raw outputs ``[B, out]``: logits (discrete) or the normalised action before clamping."""
+    def head(self, pixels: torch.Tensor, goal_pixels: torch.Tensor | None = None, task_id: torch.Tensor | None = None) -> torch.Tensor:
+        """Raw outputs ``[B, out]``: logits (discrete) or the normalised action before clamping (``task_id`` ``[B]``:
+        the rows of ``task_features``, when the actor has them)."""
         if not self.goal_conditioned:
             goal_pixels = None
         elif goal_pixels is None:
@@ -123,7 +149,20 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
             if x.dtype != torch.uint8 or tuple(x.shape[-3:]) != (3, *self.image_size):
                 raise ValueError(f"{name} must be uint8 [..., 3, {self.image_size[0]}, {self.image_size[1]}], got {x.dtype} {tuple(x.shape)}")
         images = pixels if goal_pixels is None else torch.cat([pixels, goal_pixels], dim=-3)
-        return self.mlp(self.encoder(images))
+        features = self.encoder(images)
+        if self.task_features is not None:
+            features = torch.cat([features, self.task_text_features(task_id, len(features))], dim=-1)
+        return self.mlp(features)
+
+    def task_text_features(self, task_id: torch.Tensor | None, batch: int) -> torch.Tensor:
+        """The rows of ``task_features`` for ``task_id`` (``[B]`` or ``[B, 1]``), checked: a missing or unknown id is an error."""
+        n = self.task_features.shape[0]
+        if task_id is None:
+            raise ValueError(f"this actor is conditioned on {n} tasks' texts: it needs {keys.TASK_ID!r} (the task's row of task_features)")
+        task_id = task_id.reshape(-1).to(self.task_features.device).long()
+        if task_id.numel() != batch or bool(((task_id < 0) | (task_id >= n)).any()):
+            raise ValueError(f"{keys.TASK_ID}={task_id.tolist()[:8]} must hold one id in [0, {n}) per image ({batch}): the demos' task ids")
+        return self.task_features[task_id]
 
     def normalize(self, action: torch.Tensor) -> torch.Tensor:
         return self.action_norm.normalize(action)
@@ -136,7 +175,8 @@ class GoalConditionedMLPActor(TensorDictModuleBase):
         goal = tensordict.get(self.in_keys[1]) if self.goal_conditioned else None
         batch, device = pixels.shape[:-3], next(self.parameters()).device  # envs on CPU, actor anywhere
         goal = None if goal is None else goal.reshape(-1, *goal.shape[-3:]).to(device)
-        out = self.head(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal).to(pixels.device)
+        task_id = tensordict.get(keys.TASK_ID, None) if self.task_features is not None else None
+        out = self.head(pixels.reshape(-1, *pixels.shape[-3:]).to(device), goal, task_id).to(pixels.device)
         if self.discrete:
             index = out.argmax(-1)
             action = nn.functional.one_hot(index, self.n_actions) if self.one_hot else index

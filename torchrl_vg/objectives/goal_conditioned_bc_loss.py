@@ -77,7 +77,8 @@ class GoalConditionedBCLoss(LossModule):
         goal = tensordict.get(k.goal_pixels) if self.actor.goal_conditioned else None
         if goal is not None and self.goal_augment is not None:
             goal = self.goal_augment(goal)
-        out = self.actor.head(tensordict.get(k.pixels), goal)
+        task_id = tensordict.get(keys.TASK_ID, None) if self.actor.task_features is not None else None  # multi-task BC
+        out = self.actor.head(tensordict.get(k.pixels), goal, task_id)
         target = tensordict.get(k.action, None)
         if target is None:  # a relabelled replay batch: the first action of the slice's chunk
             target = tensordict.get(k.action_chunk)[:, 0]
