@@ -25,7 +25,8 @@ torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goa
 comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
 holds an evaluation with the same settings (a call that was stopped, or the same call with more
 methods) is not trained again: its eval.json is reused (ours: its results.json, when the run's
-config.json is the config this call would give it); other settings there are an error.
+config.json is the config this call would give it); other settings there are an error. A baseline stopped mid-training
+(Ctrl-C, SIGTERM: it checkpoints where it stops) goes on from there, its budget's minutes already spent counted.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from torchrl_vg.evaluation import evaluate, write_comparison_table
 from torchrl_vg.evaluation.comparison_table import method_names
 from torchrl_vg.experiment import check_reusable, run_or_reuse
 from torchrl_vg.experiment.benchmarks import Benchmark, benchmark
+from torchrl_vg.trainers import checkpoint_folder
 from torchrl_vg.video import SubgoalImageModel
 from torchrl_vg.video.subgoal_image_model import is_subgoal_image_checkpoint, load_subgoal_image_model
 from torchrl_vg.video.training import check_video_model, load_video_model
@@ -150,7 +152,8 @@ def run_avdc(cfg: dict, task: str, seed: int, video_model, out: Path) -> float:
 def run_baseline(cfg: dict, method: str, seed: int, run_dir: Path, settings: dict, targets: dict, video_model, what: str) -> dict:
     """A baseline trained on the demos of ``targets`` (task text -> (env factory, text, action spec, demos); several for a
     multi-task baseline) for the budget, its curve stopped once flat, scored on each target; or the finished run in
-    ``run_dir`` with the same ``settings`` (its ``eval/eval.json``). Returns ``{"final", "history"}`` (per-task rates by
+    ``run_dir`` with the same ``settings`` (its ``eval/eval.json``); a stopped one (Ctrl-C, SIGTERM: a checkpoint, no
+    ``eval.json``) goes on from its checkpoint. Returns ``{"final", "history"}`` (per-task rates by
     text next to the overall ``success_rate`` when there are several targets, :func:`task_rate`). ``what``: the tasks, for the log."""
     r, env_cfg, p, t, e = cfg["run"], cfg["env"], cfg["policy"], cfg["train"], cfg["eval"]
     if (run_dir / "eval" / "eval.json").exists():  # a finished run of an earlier (killed) call
@@ -158,6 +161,10 @@ def run_baseline(cfg: dict, method: str, seed: int, run_dir: Path, settings: dic
         log.info("%s on %s (seed %d): reusing %s", method, what, seed, run_dir / "eval" / "eval.json")
         history = json.loads((run_dir / "history.json").read_text()) if (run_dir / "history.json").exists() else []
         return {"final": json.loads((run_dir / "eval" / "eval.json").read_text()), "history": history}
+    stopped = checkpoint_folder(run_dir) is not None  # a killed call's: goes on from its checkpoint if made with these settings
+    if stopped:
+        check_reusable(run_dir / "settings.json", settings, "a stopped run with other settings")
+        log.info("%s on %s (seed %d): resuming the stopped run in %s", method, what, seed, run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "settings.json").write_text(json.dumps(settings, indent=2))
     torch.manual_seed(seed)
@@ -182,7 +189,8 @@ def run_baseline(cfg: dict, method: str, seed: int, run_dir: Path, settings: dic
     trainer = train_baseline(baseline, demos, steps=t["steps"], batch_size=t["batch_size"], lr=t["lr"], time_budget_s=60 * r["minutes"],
                              out_dir=run_dir, seed=seed, eval_every=t["eval_every"],
                              evaluate_fn=lambda policy, it: scored(run_dir / "eval" / f"iter_{it:06d}"),
-                             flat_window=t["flat_window"], flat_points=t["flat_points"], min_steps=t["min_steps"])
+                             flat_window=t["flat_window"], flat_points=t["flat_points"], min_steps=t["min_steps"],
+                             ckpt_every=t["eval_every"], resume=stopped)  # a stop (SIGTERM) also writes one where it stopped
     history = trainer.history
     # its last evaluation is the reported point (else one now, after the last update)
     result = history[-1] if history and history[-1]["step"] == trainer.step else scored(run_dir / "eval")

@@ -117,3 +117,20 @@ def test_multi_task_bc_tells_the_tasks_apart_by_their_text_alone(tmp_path):
         baseline.policy_for("open the door")
     with pytest.raises(ValueError, match="give task_texts"):
         make_baseline("mt_bc", spec, image_size=32)
+
+
+def test_a_stopped_baseline_resumes_to_the_weights_of_an_uninterrupted_run(demos, tmp_path):
+    """train_baseline(resume=True) from a checkpoint taken at update 2 reaches, at update 4, the weights of 4 updates in one go."""
+    spec = make_metaworld_env("handle-press-v3", image_size=32).action_spec
+
+    def trained(out, steps, **kwargs):
+        torch.manual_seed(0)
+        baseline = make_baseline("dp_bc", spec, image_size=32, horizon=8, n_action_steps=4)
+        trainer = train_baseline(baseline, demos.episodes, steps=steps, batch_size=4, out_dir=out, progress=False, ckpt_every=2, **kwargs)
+        return trainer, baseline
+
+    whole, once = trained(tmp_path / "whole", 4)
+    _, _ = trained(tmp_path / "split", 2)
+    again, split = trained(tmp_path / "split", 4, resume=True)
+    assert whole.step == again.step == 4
+    assert all(torch.equal(v, split.actor.state_dict()[k]) for k, v in once.actor.state_dict().items())

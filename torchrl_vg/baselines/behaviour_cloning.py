@@ -41,7 +41,7 @@ from torchrl_vg.data.demos import ExpertEpisode
 from torchrl_vg.data.hindsight_replay_buffer import HindsightReplayBuffer
 from torchrl_vg.experiment.policy import make_policy
 from torchrl_vg.modules.ema import PolicyEMA
-from torchrl_vg.trainers.video_guided_trainer import VideoGuidedTrainer
+from torchrl_vg.trainers.video_guided_trainer import VideoGuidedTrainer, checkpoint_folder
 
 logger = logging.getLogger(__name__)
 
@@ -207,6 +207,8 @@ def train_baseline(
     flat_window: int = 0,
     flat_points: float = 8.0,
     min_steps: int = 0,
+    ckpt_every: int = 0,
+    resume: bool = False,
 ) -> VideoGuidedTrainer:
     """Trains a baseline on the demos with the method's trainer (AdamW, clipping, EMA), offline.
 
@@ -214,6 +216,10 @@ def train_baseline(
     every ``eval_every`` updates (``trainer.history``: its curve); with ``flat_window``, training stops once its curve
     has flattened: the last ``flat_window`` evaluations within ``flat_points`` points of each other, after at least
     ``min_steps`` updates (:func:`curve_flattened`). ``steps`` and ``time_budget_s`` still end it first.
+
+    A stopped baseline goes on where it stopped: SIGINT / SIGTERM end training with a checkpoint in ``out_dir`` (as
+    every ``ckpt_every`` updates), and ``resume=True`` loads the checkpoint there, when there is one (weights, EMA,
+    optimiser, RNG states, the curve so far and the wall time spent of the budget), then trains the updates left.
 
     Returns:
         the trainer (``trainer.step`` updates done; ``baseline.env_policy`` acts with the EMA).
@@ -224,15 +230,20 @@ def train_baseline(
         >>> ep = ExpertEpisode(torch.randint(0, 255, (21, 3, 16, 16), dtype=torch.uint8), "t", "task", torch.rand(20, 4) * 2 - 1)
         >>> b = make_baseline("dp_bc", Bounded(-1.0, 1.0, shape=(4,)), image_size=16, horizon=4, n_action_steps=2)
         >>> with tempfile.TemporaryDirectory() as d:
-        ...     train_baseline(b, [ep], steps=3, batch_size=4, out_dir=d, progress=False).step
-        3
+        ...     first = train_baseline(b, [ep], steps=3, batch_size=4, out_dir=d, progress=False, ckpt_every=3)
+        ...     again = train_baseline(b, [ep], steps=5, batch_size=4, out_dir=d, progress=False, resume=True)  # 2 more
+        >>> first.step, again.step
+        (3, 5)
     """
     horizon = getattr(baseline.actor, "horizon", 16)
     buffer = demo_replay_buffer(demos, horizon=horizon, batch_size=batch_size, seed=seed, tasks=baseline.task_texts)
     trainer = VideoGuidedTrainer(
         baseline.loss, None, buffer, baseline.ema, env_policy=baseline.env_policy, warm_start_steps=0, iterations=steps, lr=lr,
-        out_dir=out_dir, time_budget_s=time_budget_s, progress=progress, evaluate_fn=evaluate_fn, eval_every=eval_every,
+        out_dir=out_dir, time_budget_s=time_budget_s, progress=progress, evaluate_fn=evaluate_fn, eval_every=eval_every, ckpt_every=ckpt_every,
     )
+    if resume and checkpoint_folder(out_dir) is not None:
+        trainer.load_checkpoint()  # the demos' buffer, as saved (the same demos, so the same steps), and the training state
+        logger.info("%s: resumed at update %d (%.0f s of its budget spent)", baseline.name, trainer.step, trainer.wall_time)
     updates = trainer.steps()
     for _ in updates:
         trainer.finish_step(trainer.update())
