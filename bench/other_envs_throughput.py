@@ -1,4 +1,5 @@
-"""Throughput of the LIBERO, kitchen and object-navigation envs: a bare loop vs ours inside a TorchRL Collector.
+"""Throughput of the LIBERO, kitchen and object-navigation envs: a bare loop vs ours inside a TorchRL Collector and
+inside Algorithm 1's collector.
 
 Prints frames per second of
   (default) the kitchen's own ``render()`` (gymnasium-robotics defaults), for reference,
@@ -12,8 +13,11 @@ Prints frames per second of
   (w) our env wrapper alone: ``make_libero_env`` / ``make_kitchen_env`` / ``make_objectnav_env``
       stepped by TorchRL's ``step_and_maybe_reset`` with a RandomPolicy (the issue's "env wrapper"),
   (b) the same env in torchrl's ``Collector`` with a RandomPolicy (adds the collector's batching),
-measured alternately (a, w, b, a, w, b, ...) in one run, on one env build per env (LIBERO builds take
-10-50 s, and a new build starts from other initial states); and the ratios w/a and b/a.
+  (c) the same env in Algorithm 1's :class:`~torchrl_vg.collectors.VideoGuidedCollector`: its random exploration
+      (the bootstrap's whole episodes of random chunks, ``ChunkedRandomPolicy``; navigation:
+      ``DiscreteChunkedRandomPolicy``), each episode written into the replay buffer (what a run's exploration costs),
+measured alternately (a, w, b, c, a, w, b, c, ...) in one run, on one env build per env (LIBERO builds take
+10-50 s, and a new build starts from other initial states); and the ratios w/a, b/a and c/a.
 
     python bench/other_envs_throughput.py                 # pinned to one core, 128x128
     python bench/other_envs_throughput.py --cores 0 --sizes 64 128
@@ -128,6 +132,32 @@ def collector_fps(env, frames: int, frames_per_batch: int = 100) -> float:
     return fps
 
 
+def video_guided_fps(env, frames: int, episode_steps: int, random_policy=None, random_policy_kwargs=None) -> float:
+    """(c): ``env``'s random exploration in Algorithm 1's collector: :class:`VideoGuidedCollector`'s bootstrap episodes
+    (``episode_steps`` steps of random chunks each, stored in a :class:`HindsightReplayBuffer`), after one warm-up episode.
+    The collector is not shut down, since that would close ``env``, which the next rounds step."""
+    from torchrl_vg.collectors import VideoGuidedCollector
+    from torchrl_vg.data import HindsightReplayBuffer
+    from torchrl_vg.video import VideoModel
+
+    class StartFrame(VideoModel):  # plans of the start frame: the video-guided side is not measured here
+        num_frames = 1
+
+        def generate(self, pixels, tasks, *, num_frames=None, generator=None):
+            return pixels.unsqueeze(1).clone()
+
+    n = max(frames // episode_steps, 1)
+    buffer = HindsightReplayBuffer({"random": n + 1, "video": 1}, horizon=16, random_fraction=0.3, max_episode_steps=episode_steps, seed=0)
+    extra = {} if random_policy is None else {"random_policy": random_policy, "random_policy_kwargs": random_policy_kwargs or {}}
+    collector = VideoGuidedCollector({env.task_text: lambda: env}, StartFrame(), None, buffer, episode_steps=episode_steps,
+                                     n_random_init=1, seed=0, **extra)
+    collector.bootstrap(progress=False)  # warm-up episode
+    collector.n_random_init = n
+    start = time.perf_counter()
+    collector.bootstrap(progress=False)
+    return n * episode_steps / (time.perf_counter() - start)
+
+
 def exact_renderer(name: str, env, size: int):
     """A renderer with the exact meshes on the env's model, camera and hidden groups, and the env's
     data to render, for (r0)."""
@@ -160,12 +190,14 @@ def main() -> None:
     print(f"frames={args.frames} rounds={args.rounds} cores={used} max_mesh_faces={faces}")
     print(
         f"{'env':>10} {'size':>5} {'default fps':>12} {'(r0) exact render':>18} {'(r) render fps':>15} {'r/r0':>5} "
-        f"{'(a) bare fps':>13} {'(w) wrapper fps':>16} {'w/a':>6} {'(b) collector fps':>18} {'b/a':>6}"
+        f"{'(a) bare fps':>13} {'(w) wrapper fps':>16} {'w/a':>6} {'(b) collector fps':>18} {'b/a':>6} {'(c) ours fps':>13} {'c/a':>6}"
     )
     for name in args.envs:
         for size in args.sizes:
             if name == "objectnav":
-                bare, render, loop, coll = [], [], [], []
+                from torchrl_vg.exploration import DiscreteChunkedRandomPolicy
+
+                bare, render, loop, coll, ours = [], [], [], [], []
                 for _ in range(args.rounds):  # cheap builds: a fresh env per round
                     a, r = objectnav_bare_fps(size, args.frames * 4)
                     bare.append(a)
@@ -173,11 +205,12 @@ def main() -> None:
                     env = make_objectnav_env("house", "duck", image_size=size, seed=0)
                     loop.append(env_loop_fps(env, args.frames * 4))
                     coll.append(collector_fps(env, args.frames * 4))
+                    ours.append(video_guided_fps(env, args.frames * 4, 50, DiscreteChunkedRandomPolicy, {"chunk_len": 1}))
                     env.close()
-                a, r, w, b = (statistics.median(v) for v in (bare, render, loop, coll))
+                a, r, w, b, c = (statistics.median(v) for v in (bare, render, loop, coll, ours))
                 print(
                     f"{name:>10} {size:>5} {'nan':>12} {'nan':>18} {r:>15.1f} {'nan':>5} {a:>13.1f} {w:>16.1f} {w / a:>6.3f} "
-                    f"{b:>18.1f} {b / a:>6.3f}"
+                    f"{b:>18.1f} {b / a:>6.3f} {c:>13.1f} {c / a:>6.3f}"
                 )
                 continue
             if name == "libero":  # one build (10-50 s) serves every round of (a), (r), (r0), (w) and (b)
@@ -185,10 +218,10 @@ def main() -> None:
                 env = make_libero_env(PAPER_TASKS[0], image_size=size, max_episode_steps=120, seed=0, max_mesh_faces=faces)
             else:
                 default = kitchen_default_fps(size, max(args.frames // 20, 10))
-                env = make_kitchen_env("microwave", image_size=size, seed=0, max_mesh_faces=faces)
+                env = make_kitchen_env("microwave", image_size=size, max_episode_steps=120, seed=0, max_mesh_faces=faces)
             exact_r, data = exact_renderer(name, env, size) if faces is not None else (None, None)
             exact_render = None if exact_r is None else lambda: exact_r.render_pixels(data)
-            bare, render, exact, loop, coll = [], [], [], [], []
+            bare, render, exact, loop, coll, ours = [], [], [], [], [], []
             for _ in range(args.rounds):
                 a, r, r0 = mujoco_bare_fps(env, args.frames, exact_render)
                 bare.append(a)
@@ -196,14 +229,15 @@ def main() -> None:
                 exact.append(r0)
                 loop.append(env_loop_fps(env, args.frames))
                 coll.append(collector_fps(env, args.frames))
+                ours.append(video_guided_fps(env, args.frames, 120))
             if exact_r is not None:
                 exact_r.close()
             env.close()
-            a, r, w, b = (statistics.median(v) for v in (bare, render, loop, coll))
+            a, r, w, b, c = (statistics.median(v) for v in (bare, render, loop, coll, ours))
             r0 = statistics.median(exact)
             print(
                 f"{name:>10} {size:>5} {default:>12.1f} {r0:>18.1f} {r:>15.1f} {r / r0:>5.2f} "
-                f"{a:>13.1f} {w:>16.1f} {w / a:>6.3f} {b:>18.1f} {b / a:>6.3f}"
+                f"{a:>13.1f} {w:>16.1f} {w / a:>6.3f} {b:>18.1f} {b / a:>6.3f} {c:>13.1f} {c / a:>6.3f}"
             )
 
 
