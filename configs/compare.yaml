@@ -13,7 +13,8 @@ run:
   out_dir: runs/compare
   env: metaworld           # metaworld | kitchen | libero | objectnav (torchrl_vg.experiment.benchmarks; ours: examples/kitchen.py's,
                            #   examples/libero_scene.py's or examples/objectnav.py's config; objectnav: discrete actions, so bc,
-                           #   gcbc and ours only, and its own episode length, plan spacing and policy preset: Benchmark.compare_words)
+                           #   gcbc, mt_bc and ours only (its default methods), and its own tasks, episode length, plan spacing and
+                           #   policy preset: Benchmark.compare_words, after the preset, before the command line)
   preset: small
   ablation: none           # (unused here; keeps the config format of the main example)
   tasks: [door-open-v3, handle-press-v3]

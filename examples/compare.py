@@ -19,7 +19,7 @@ trains nothing: it reads actions off the video model's plans through dense flow 
 depth (torchrl_vg.baselines.AVDCPolicy, the avdc section; Meta-World only). ``env=kitchen`` and ``env=libero`` run the
 same on the kitchen's subtasks and the paper's LIBERO tasks (torchrl_vg.experiment.benchmarks: their scripted experts'
 demos, their oracles, ours through examples/kitchen.py's or examples/libero_scene.py's config); ``env=objectnav`` on
-object navigation's targets (discrete actions: bc, gcbc and ours; ours is examples/objectnav.py's one run per scene, read
+object navigation's targets (discrete actions: bc, gcbc, mt_bc and ours; ours is examples/objectnav.py's one run per scene, read
 per target; its episode length and plan spacing replace Meta-World's). Every method is evaluated by
 torchrl_vg.evaluation.evaluate with the same seeds, episodes and video-model goals. Writes
 comparison.md / .csv / .png and results.json under out_dir. A baseline whose run folder already
@@ -190,7 +190,7 @@ def run_baseline(cfg: dict, method: str, seed: int, run_dir: Path, settings: dic
                              out_dir=run_dir, seed=seed, eval_every=t["eval_every"],
                              evaluate_fn=lambda policy, it: scored(run_dir / "eval" / f"iter_{it:06d}"),
                              flat_window=t["flat_window"], flat_points=t["flat_points"], min_steps=t["min_steps"],
-                             ckpt_every=t["eval_every"], resume=stopped)  # a stop (SIGTERM) also writes one where it stopped
+                             ckpt_every=t["eval_every"] or 1000, resume=stopped)  # a stop (SIGTERM) also writes one where it stopped
     history = trainer.history
     # its last evaluation is the reported point (else one now, after the last update)
     result = history[-1] if history and history[-1]["step"] == trainer.step else scored(run_dir / "eval")
@@ -256,7 +256,7 @@ def main(argv: list[str]) -> dict:
     continuous = [m for m in r["methods"] if m.startswith("dp_")]
     if bench.discrete and continuous:
         raise ValueError(f"methods {continuous} predict continuous action chunks and env={bench.name}'s actions are discrete; "
-                         "drop them (bc, gcbc and ours run on it)")
+                         "drop them (bc, gcbc, mt_bc and ours run on it)")
     oracle = r["video"] == "oracle"
     if not oracle and not Path(str(r["video"])).is_file():
         raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle, <a checkpoint of examples/train_video_model.py> or <a subgoal image model's (video.kind=susie)>")
@@ -326,7 +326,8 @@ def main(argv: list[str]) -> dict:
                 (out / "results.json").write_text(json.dumps({"config": cfg, "results": results, "curves": curves}, indent=2, default=str))
     note = f"Budget: {r['minutes']} min of training per method, task and seed on this machine; video goals: {r['video']}; preset {r['preset']}."
     if any(m in MULTI_TASK_BASELINES for m in r["methods"]):
-        note += f" Multi-task BC: one run per seed on the demos of all {len(tasks)} tasks, at the same budget (MiniLM task-text features)."
+        note += (f" Multi-task BC: one run per seed on the demos of all {len(tasks)} tasks, at the same budget (MiniLM task-text features;"
+                 " its budget also pays every task's evaluations).")
     if "avdc" in r["methods"]:
         note += f" AVDC trains nothing (flow {cfg['avdc']['flow']}, depth and object masks from the simulator)."
     if reused:

@@ -42,7 +42,7 @@ def main(argv: list[str]) -> dict:
     out = folder.path
     log.info("preset %s, scene %s, video %s -> %s", run["preset"], cfg["env"]["scene"], cfg["video"]["model"], out.resolve())
 
-    # 1-4: the envs, the video model, the policy, the buffer and the collector (torchrl_vg.experiment.make_objectnav_experiment)
+    # 1-4: the envs, the video model, the policy, the buffer, the collector and the trainer (torchrl_vg.experiment.make_objectnav_experiment)
     x = make_objectnav_experiment(cfg, resolve_device(run["device"]))
     trainer = x.trainer
     folder.resume(trainer)  # resume=true: the checkpoint's weights, buffer, schedule and RNG states (eval_only: no buffer)

@@ -32,6 +32,7 @@ def test_each_baseline_trains_on_demos_and_evaluates_through_the_shared_path(nam
     before = {k: v.clone() for k, v in baseline.actor.state_dict().items()}
     trainer = train_baseline(baseline, demos.episodes, steps=4, batch_size=8, out_dir=tmp_path, progress=False)
     assert trainer.step == 4 and trainer.frames() == 0  # offline: nothing collected
+    assert trainer.buffer.horizon == 8  # the goal distance asked for, also of the single-action baselines (no horizon of their own)
     assert any(not torch.equal(before[k], v) for k, v in baseline.actor.state_dict().items())
     make = functools.partial(make_metaworld_env, "handle-press-v3", image_size=32, max_episode_steps=16, sim_state=True, state="full")
     result = evaluate(baseline.policy_for(text), make, OracleVideoModel(image_size=32), task_text=text,

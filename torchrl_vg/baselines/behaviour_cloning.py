@@ -64,9 +64,16 @@ class WithTaskId(TensorDictModuleBase):
 
     def __init__(self, policy: TensorDictModuleBase, task_id: int) -> None:
         super().__init__()
-        self.policy, self.task_id = policy, int(task_id)
+        self.policy = policy
+        # a buffer, so that a weight sync (EvaluationWorkers.sync: the state dict) also carries which task it plays
+        self.register_buffer("task_index", torch.tensor(int(task_id)))
         self.in_keys = [k for k in policy.in_keys if k != keys.TASK_ID]
         self.out_keys = list(policy.out_keys)
+
+    @property
+    def task_id(self) -> int:
+        """The task id written into every call's input."""
+        return int(self.task_index)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict.set(keys.TASK_ID, torch.full(tensordict.batch_size, self.task_id, dtype=torch.int64))
@@ -90,6 +97,7 @@ class Baseline:
     ema: PolicyEMA
     env_policy: TensorDictModuleBase
     task_texts: tuple[str, ...] = ()  # a multi-task baseline's tasks, in the order of its task ids
+    horizon: int = 16  # the hindsight goal's distance and the demo ends' padding (the diffusion actor's chunk has its own)
 
     def policy_for(self, task_text: str) -> TensorDictModuleBase:
         """The policy acting on ``task_text``: :attr:`env_policy`, told the task's id when the baseline is multi-task.
@@ -129,7 +137,8 @@ def make_baseline(
     Keyword Args:
         image_size: the env's image size.
         preset: ``"paper"`` (ResNet18 encoders, the paper's sizes) or ``"small"`` (CPU).
-        horizon, n_action_steps: the diffusion baselines' chunk (16 predicted, 8 executed).
+        horizon, n_action_steps: the diffusion baselines' chunk (16 predicted, 8 executed); ``horizon`` is also the
+            single-action baselines' hindsight goal distance (GCBC's goal: the demo frame ``horizon`` steps on).
         timestep_spacing: the diffusion baselines' DDIM spacing, as ours (``policy.timestep_spacing``).
         task_texts: ``mt_bc``: the tasks it learns (their ids in this order).
         text_encoder: ``mt_bc``: ``texts -> [n, L, dim]`` (default :class:`~torchrl_vg.video.MiniLMTextEncoder`, offline);
@@ -147,7 +156,7 @@ def make_baseline(
     if name in MULTI_TASK_BASELINES:
         texts = tuple(task_texts or ())
         if not texts or len(set(texts)) != len(texts):
-            raise ValueError(f"{name} learns several tasks: give task_texts=[...] (distinct texts, one per task), got {task_texts!r}")
+            raise ValueError(f"{name} is conditioned on its tasks' texts: give task_texts=[...] (distinct texts, one per task), got {task_texts!r}")
         if text_encoder is None:
             from torchrl_vg.video.text import MiniLMTextEncoder  # loads a sentence model: only for the multi-task baseline
 
@@ -158,7 +167,7 @@ def make_baseline(
     policy = make_policy(action_spec, kind="diffusion" if name.startswith("dp_") else "mlp", image_size=image_size, preset=preset,
                          horizon=horizon, n_action_steps=n_action_steps, timestep_spacing=timestep_spacing,
                          goal_conditioned=name.endswith("gcbc"), task_features=features)
-    return Baseline(name, policy.actor, policy.loss, policy.ema, policy.env_policy, texts)
+    return Baseline(name, policy.actor, policy.loss, policy.ema, policy.env_policy, texts, horizon)
 
 
 def demo_replay_buffer(
@@ -235,7 +244,7 @@ def train_baseline(
         >>> first.step, again.step
         (3, 5)
     """
-    horizon = getattr(baseline.actor, "horizon", 16)
+    horizon = getattr(baseline.actor, "horizon", baseline.horizon)  # the single-action actors have none: the baseline's
     buffer = demo_replay_buffer(demos, horizon=horizon, batch_size=batch_size, seed=seed, tasks=baseline.task_texts)
     trainer = VideoGuidedTrainer(
         baseline.loss, None, buffer, baseline.ema, env_policy=baseline.env_policy, warm_start_steps=0, iterations=steps, lr=lr,

@@ -11,7 +11,7 @@ and the words that run it on one task, its envs per episode kind and its action 
 LIBERO's demos and oracle are its scripted expert's (:mod:`torchrl_vg.data.libero_expert`); ours runs through
 ``examples/libero_scene.py``'s config on the one task. Object navigation's ours is one multi-task run per scene
 (``examples/objectnav.py``'s, :func:`~torchrl_vg.experiment.make_objectnav_experiment`), read per target; its actions
-are discrete, so only the single-action baselines (bc, gcbc) run on it.
+are discrete, so only the single-action baselines (bc, gcbc, mt_bc) run on it.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ class Benchmark:
         avdc: whether AVDC's action baseline (flow + the simulator's depth) runs on it.
         discrete: whether its actions are discrete (then the diffusion baselines, which predict continuous chunks, do not run).
         compare_words: the comparison config's words for it, applied before the command line's (object navigation's
-            episode length and plan spacing in place of Meta-World's).
+            tasks, methods, episode length and plan spacing in place of Meta-World's); they come after the preset's keys.
         shared: the comparison config's keys handed to ours, section -> keys (``None``: env, policy and eval's of
             the manipulation families).
         ours_run: a task -> the name of ours' run that learns it (``None``: the task itself; object navigation: its
@@ -225,7 +225,7 @@ BENCHMARKS: dict[str, Benchmark] = {
         lambda task: [f"env.scene={task.split('/')[0]}"],
         {"resolve": objectnav_scene, "build": make_objectnav_experiment, "load_kwargs": {"shorthands": OBJECTNAV_WORDS, "task_key": "scene"}},
         avdc=False, discrete=True,
-        compare_words=('run.tasks=["studio/office chair","studio/red box","studio/medkit"]', "env.max_episode_steps=50",
+        compare_words=('run.tasks=["studio/office chair","studio/red box","studio/medkit"]', "run.methods=[bc,gcbc,mt_bc,ours]", "env.max_episode_steps=50",
                        "demos.max_episode_steps=50", "policy.preset=nav_small", "policy.horizon=1", "eval.steps_per_subgoal=3",
                        "eval.max_episode_steps=50"),
         shared={"env": ("image_size", "max_episode_steps"), "policy": ("preset", "horizon"),
