@@ -104,8 +104,15 @@ def task_rate(results: dict, task_text: str) -> tuple[float, list[dict]]:
         (0.2, [{'step': 9, 'success_rate': 0.2, 'go to the duck': 0.2}])
         >>> task_rate(results, "open the door")[0]
         0.5
+        >>> task_rate({**results, "exploration": {"go to the duck": {}, "go to the barrel": {}}}, "go to the red box")
+        Traceback (most recent call last):
+        ...
+        ValueError: the run learned ['go to the duck', 'go to the barrel'], not 'go to the red box': give a run that learned it
     """
     final = results["final"]
+    learned = list(results.get("exploration", {}))  # a multi-task run's tasks: its overall rate is none of theirs alone
+    if len(learned) > 1 and task_text not in final:
+        raise ValueError(f"the run learned {learned}, not {task_text!r}: give a run that learned it")
     history = [{**h, "success_rate": h.get(task_text, h["success_rate"])} for h in results.get("history", [])]
     return float(final.get(task_text, final["success_rate"])), history
 
