@@ -1,6 +1,8 @@
 import functools
 import importlib.util
 import json
+import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -135,3 +137,27 @@ def test_a_stopped_baseline_resumes_to_the_weights_of_an_uninterrupted_run(demos
     again, split = trained(tmp_path / "split", 4, resume=True)
     assert whole.step == again.step == 4
     assert all(torch.equal(v, split.actor.state_dict()[k]) for k, v in once.actor.state_dict().items())
+
+
+def test_a_stop_asked_in_the_evaluation_that_flattens_the_curve_still_stops(demos, tmp_path):
+    """SIGTERM during the evaluation that ends a baseline's training (its flat curve) raises with a checkpoint there; the
+    resumed baseline is done at once (no update more): the stop is not lost, so that the caller (compare.py) stops too."""
+    spec = make_metaworld_env("handle-press-v3", image_size=32).action_spec
+    evaluations = []
+
+    def evaluate_fn(policy, iteration):
+        evaluations.append(iteration)
+        if len(evaluations) == 2:  # the evaluation after which the last two agree: the curve is flat
+            os.kill(os.getpid(), signal.SIGTERM)
+        return {"success_rate": 0.5}
+
+    def run(**kwargs):
+        torch.manual_seed(0)
+        baseline = make_baseline("bc", spec, image_size=32, horizon=8)
+        return train_baseline(baseline, demos.episodes, steps=10, batch_size=4, out_dir=tmp_path, progress=False, evaluate_fn=evaluate_fn,
+                              eval_every=2, flat_window=2, ckpt_every=2, **kwargs)
+
+    with pytest.raises(KeyboardInterrupt, match="stopped at step 4"):
+        run()
+    again = run(resume=True)
+    assert again.step == 4 and len(evaluations) == 2 and [h["success_rate"] for h in again.history] == [0.5, 0.5]

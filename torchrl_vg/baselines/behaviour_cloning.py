@@ -253,14 +253,19 @@ def train_baseline(
     if resume and checkpoint_folder(out_dir) is not None:
         trainer.load_checkpoint()  # the demos' buffer, as saved (the same demos, so the same steps), and the training state
         logger.info("%s: resumed at update %d (%.0f s of its budget spent)", baseline.name, trainer.step, trainer.wall_time)
-    updates = trainer.steps()
-    for _ in updates:
-        trainer.finish_step(trainer.update())
-        if flat_window and trainer.step >= min_steps and curve_flattened(trainer.history, flat_window, flat_points):
-            rates = [round(100 * h["success_rate"]) for h in trainer.history[-flat_window:]]
-            logger.info("the curve has flattened at update %d (the last %d evaluations: %s %%): stopping", trainer.step, flat_window, rates)
-            updates.close()
-            break
+
+    def flattened() -> bool:
+        if not (flat_window and trainer.step >= min_steps and curve_flattened(trainer.history, flat_window, flat_points)):
+            return False
+        rates = [round(100 * h["success_rate"]) for h in trainer.history[-flat_window:]]
+        logger.info("the curve has flattened at update %d (the last %d evaluations: %s %%): stopping", trainer.step, flat_window, rates)
+        return True
+
+    if not flattened():  # a baseline stopped in the evaluation that flattened its curve is done: no update more
+        for _ in trainer.steps():
+            trainer.finish_step(trainer.update())
+            if flattened():
+                trainer.end_early()  # the trainer's steps end here, unless a stop was asked in this step: it raises then
     baseline.ema.module  # noqa: B018 - copy the final average into the acting policy
     return trainer
 

@@ -251,6 +251,7 @@ class VideoGuidedTrainer:
         self.out_dir = Path(out_dir)
         self._replay_missing = False  # set by load_checkpoint(replay=False): save_checkpoint then refuses
         self._stop_requested = False  # set by request_stop (or SIGINT / SIGTERM) while train() runs
+        self._end_early = False  # set by end_early: steps() ends after this step
         self._clock_start: float | None = None  # set by bootstrap(): the time budget counts from there
         self._start_time, self._last_rate = 0.0, float("nan")  # the wall clock's zero and the last success rate, in steps()
         self._step_end: dict = {"metrics": {}, "saved": False, "out_of_time": False}  # what finish_step() leaves to steps()
@@ -371,6 +372,7 @@ class VideoGuidedTrainer:
                              elapsed_s=time.perf_counter() - self._start_time, desc="train", disable=not self.progress)
         self._last_rate = self.history[-1]["success_rate"] if self.history else float("nan")
         self._stop_requested = False
+        self._end_early = False
         previous_handlers = _stop_on_signals(self.request_stop)
         try:
             while self.step < stop:
@@ -388,6 +390,8 @@ class VideoGuidedTrainer:
                     raise KeyboardInterrupt(f"training stopped at step {self.step}; checkpoint in {folder}")
                 if self._step_end["out_of_time"]:
                     logger.info("time budget of %.0f s reached at step %d (iteration %d)", self.time_budget_s, self.step, self.iteration)
+                    break
+                if self._end_early:  # after the stop check: a stop asked in this step's evaluation still stops the caller
                     break
         finally:
             bar.close()
@@ -476,6 +480,12 @@ class VideoGuidedTrainer:
         See the class's last example (a stop asked from an evaluation hook).
         """
         self._stop_requested = True
+
+    def end_early(self) -> None:
+        """Makes :meth:`steps` end after the current step, as if its updates were done (a caller's own stopping rule,
+        such as a flattened evaluation curve). A stop request (:meth:`request_stop`, SIGINT / SIGTERM) of the same step
+        still wins: it writes its checkpoint and raises ``KeyboardInterrupt``, so that the caller stops too."""
+        self._end_early = True
 
     # -- checkpoints ------------------------------------------------------------------------------
     @property
