@@ -268,7 +268,7 @@ def main(argv: list[str]) -> dict:
     if not oracle and not Path(str(r["video"])).is_file():
         raise ValueError(f"video={r['video']!r} is neither oracle nor a file: use oracle, <a checkpoint of examples/train_video_model.py> or <a subgoal image model's (video.kind=susie)>")
     if oracle:
-        video_model = bench.oracle(image_size=env_cfg["image_size"], camera=env_cfg["camera"])
+        video_model = bench.oracle(image_size=env_cfg["image_size"], camera=env_cfg["camera"], max_episode_steps=env_cfg["max_episode_steps"])
     else:  # a video model's checkpoint, or a SuSIE-style subgoal image model's (its rows: SuSIE*, Ours w/ SuSIE)
         video_model = (load_subgoal_image_model if is_subgoal_image_checkpoint(r["video"]) else load_video_model)(r["video"])
     subgoal_images = isinstance(video_model, SubgoalImageModel)

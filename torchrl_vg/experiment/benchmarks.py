@@ -51,7 +51,8 @@ class Benchmark:
             (and the sim state the oracle plans from when ``sim_state``).
         record_demos: ``(task, n, *, image_size, camera, seed, max_episode_steps, out_dir)`` -> the expert's demos with
             their actions, saved to ``out_dir``.
-        oracle: ``(*, image_size, camera)`` -> its oracle video model.
+        oracle: ``(*, image_size, camera, max_episode_steps)`` -> its oracle video model, as ours' example builds it
+            (object navigation's plans a path of at most ``max_episode_steps``; the others' experts have their own limit).
         config: our method's example config.
         ours_words: a task -> the words that run our example on it alone.
         ours_kwargs: what :func:`~torchrl_vg.experiment.run_or_reuse` needs beyond the config for this family
@@ -77,6 +78,8 @@ class Benchmark:
         >>> task = nav.resolve_task("go to the red box")
         >>> task, nav.ours_words(task), nav.ours_run(task), nav.discrete
         ('studio/red box', ['env.scene=studio'], 'studio', True)
+        >>> nav.oracle(image_size=16, camera=None, max_episode_steps=10).max_steps  # the episodes' limit, as ours' oracle
+        10
     """
 
     name: str
@@ -199,22 +202,34 @@ def _objectnav_demos(task: str, n: int, *, image_size, camera, seed: int, max_ep
                                   out_dir=out_dir)
 
 
-def _objectnav_oracle(*, image_size, camera) -> ObjectNavOracle:
-    return ObjectNavOracle(image_size=image_size)
+def _metaworld_oracle(*, image_size, camera, max_episode_steps: int) -> OracleVideoModel:
+    return OracleVideoModel(image_size=image_size, camera=camera)  # its expert's own step limit, as the main example's
+
+
+def _kitchen_oracle(*, image_size, camera, max_episode_steps: int) -> KitchenOracle:
+    return KitchenOracle(image_size=image_size, camera=camera)
+
+
+def _libero_oracle(*, image_size, camera, max_episode_steps: int) -> LiberoOracle:
+    return LiberoOracle(image_size=image_size, camera=camera)
+
+
+def _objectnav_oracle(*, image_size, camera, max_episode_steps: int) -> ObjectNavOracle:
+    return ObjectNavOracle(image_size=image_size, max_steps=max_episode_steps)  # as examples/objectnav.py's oracle
 
 
 BENCHMARKS: dict[str, Benchmark] = {
     "metaworld": Benchmark(
-        "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, OracleVideoModel, CONFIGS / "metaworld_door_open.yaml",
+        "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, _metaworld_oracle, CONFIGS / "metaworld_door_open.yaml",
         lambda task: [f"task={task}"], {}, avdc=True,
     ),
     "kitchen": Benchmark(
-        "kitchen", None, _kitchen_task, _kitchen_env, _kitchen_demos, KitchenOracle, CONFIGS / "kitchen.yaml",
+        "kitchen", None, _kitchen_task, _kitchen_env, _kitchen_demos, _kitchen_oracle, CONFIGS / "kitchen.yaml",
         lambda task: [f'env.tasks=["{task}"]'],
         {"resolve": kitchen_scene, "env_factories": kitchen_env_factories, "action_spec": kitchen_action_spec()}, avdc=False,
     ),
     "libero": Benchmark(
-        "libero", "agentview", _libero_task, _libero_env, _libero_demos, LiberoOracle, CONFIGS / "libero_scene.yaml",
+        "libero", "agentview", _libero_task, _libero_env, _libero_demos, _libero_oracle, CONFIGS / "libero_scene.yaml",
         lambda task: [f"env.task={_libero_scene_of(task)}", f"env.tasks=[{task}]"],
         {"resolve": resolve_scene, "env_factories": libero_env_factories, "action_spec": libero_action_spec()}, avdc=False,
     ),
