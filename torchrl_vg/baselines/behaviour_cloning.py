@@ -215,6 +215,7 @@ def train_baseline(
     eval_every: int = 0,
     flat_window: int = 0,
     flat_points: float = 8.0,
+    flat_rise: float | None = None,
     min_steps: int = 0,
     ckpt_every: int = 0,
     resume: bool = False,
@@ -223,8 +224,9 @@ def train_baseline(
 
     With ``evaluate_fn(policy, iteration) -> {"success_rate", ...}`` and ``eval_every``, the EMA policy is evaluated
     every ``eval_every`` updates (``trainer.history``: its curve); with ``flat_window``, training stops once its curve
-    has flattened: the last ``flat_window`` evaluations within ``flat_points`` points of each other, after at least
-    ``min_steps`` updates (:func:`curve_flattened`). ``steps`` and ``time_budget_s`` still end it first.
+    has flattened: the last ``flat_window`` evaluations within ``flat_points`` points of each other (and, with
+    ``flat_rise``, their mean at most that many points above the ``flat_window`` before them: no slow climb), after at
+    least ``min_steps`` updates (:func:`curve_flattened`). ``steps`` and ``time_budget_s`` still end it first.
 
     A stopped baseline goes on where it stopped: SIGINT / SIGTERM end training with a checkpoint in ``out_dir`` (as
     every ``ckpt_every`` updates), and ``resume=True`` loads the checkpoint there, when there is one (weights, EMA,
@@ -255,7 +257,7 @@ def train_baseline(
         logger.info("%s: resumed at update %d (%.0f s of its budget spent)", baseline.name, trainer.step, trainer.wall_time)
 
     def flattened() -> bool:
-        if not (flat_window and trainer.step >= min_steps and curve_flattened(trainer.history, flat_window, flat_points)):
+        if not (flat_window and trainer.step >= min_steps and curve_flattened(trainer.history, flat_window, flat_points, flat_rise)):
             return False
         rates = [round(100 * h["success_rate"]) for h in trainer.history[-flat_window:]]
         logger.info("the curve has flattened at update %d (the last %d evaluations: %s %%): stopping", trainer.step, flat_window, rates)
@@ -270,16 +272,31 @@ def train_baseline(
     return trainer
 
 
-def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0) -> bool:
-    """Whether the last ``window`` evaluations of ``history`` (dicts with ``"success_rate"``) lie within ``points``
-    percentage points of each other (``False`` with fewer evaluations).
+def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0, rise: float | None = None) -> bool:
+    """Whether the curve in ``history`` (dicts with ``"success_rate"``) has flattened: its last ``window`` evaluations lie
+    within ``points`` percentage points of each other and, with ``rise``, their mean is at most ``rise`` points above
+    the mean of the ``window`` evaluations before them (``False`` with fewer evaluations than that needs).
+
+    Why the second test: at 25 episodes an evaluation is +-10 points, so two of a curve that climbs slowly (0, 4, 8, 12 %:
+    a diffusion policy early on) lie within 8 points of each other and the first test alone calls it flat; comparing the
+    last block of evaluations with the block before sees the climb. A falling or level curve passes.
 
     Examples:
         >>> curve = [{"success_rate": r} for r in (0.0, 0.32, 0.60, 0.64, 0.56)]
         >>> curve_flattened(curve, 2), curve_flattened(curve, 3), curve_flattened(curve, 4), curve_flattened(curve[:1], 2)
         (True, True, False, False)
+        >>> climbing = [{"success_rate": r} for r in (0.0, 0.04, 0.08, 0.12)]
+        >>> curve_flattened(climbing, 2), curve_flattened(climbing, 2, rise=4), curve_flattened(climbing[:3], 2, rise=4)
+        (True, False, False)
+        >>> falling = [{"success_rate": r} for r in (0.72, 0.48, 0.24, 0.20)]
+        >>> curve_flattened(falling, 2, rise=4)
+        True
     """
-    if window < 1 or len(history) < window:
+    needed = window * (2 if rise is not None else 1)
+    if window < 1 or len(history) < needed:
         return False
-    rates = [100 * h["success_rate"] for h in history[-window:]]
-    return max(rates) - min(rates) <= points + 1e-9
+    rates = [100 * h["success_rate"] for h in history[-needed:]]
+    last, before = rates[-window:], rates[:-window]
+    if max(last) - min(last) > points + 1e-9:
+        return False
+    return rise is None or sum(last) / window - sum(before) / window <= rise + 1e-9
