@@ -49,6 +49,7 @@ train:                     # the baselines (ours: the main example's config at t
   flat_points: 8
   flat_rise: 4             # ... and their mean is at most flat_rise points above the flat_window evaluations before them
                            #   (a slowly climbing curve, 0/4/8/12 %, is not flat; null: the first test only)
+  flat_floor: 10           # ... and their mean is at least flat_floor % (a curve that has not left 0 trains its whole budget)
   min_steps: 3000          # ... and not before this many updates (a curve still at 0 is not flat yet)
 
 eval:                      # the same as the main example's eval at this preset, so that every method is scored alike

@@ -196,7 +196,7 @@ def run_baseline(cfg: dict, method: str, seed: int, run_dir: Path, settings: dic
     trainer = train_baseline(baseline, demos, steps=t["steps"], batch_size=t["batch_size"], lr=t["lr"], time_budget_s=60 * r["minutes"],
                              out_dir=run_dir, seed=seed, eval_every=t["eval_every"],
                              evaluate_fn=lambda policy, it: scored(run_dir / "eval" / f"iter_{it:06d}"),
-                             flat_window=t["flat_window"], flat_points=t["flat_points"], flat_rise=t["flat_rise"], min_steps=t["min_steps"],
+                             flat_window=t["flat_window"], flat_points=t["flat_points"], flat_rise=t["flat_rise"], flat_floor=t["flat_floor"], min_steps=t["min_steps"],
                              ckpt_every=t["eval_every"] or 1000, resume=stopped)  # a stop (SIGTERM) also writes one where it stopped
     history = trainer.history
     # its last evaluation is the reported point (else one now, after the last update)
@@ -343,7 +343,8 @@ def main(argv: list[str]) -> dict:
     note += " Updates and training minutes at the reported point (mean over tasks and seeds): " + ", ".join(
         f"{names.get(m, m)} {sum(h['step'] for h in ends) / len(ends):,.0f} / {sum(h['wall_time'] for h in ends) / len(ends) / 60:.0f} min"
         for m, ends in spent.items() if ends) + (f". Baselines stop when their last {t['flat_window']} evaluations lie within {t['flat_points']} points"
-           + (f" and average at most {t['flat_rise']} points above the {t['flat_window']} before them" if t["flat_rise"] is not None else "") + ".")
+           + (f" and average at most {t['flat_rise']} points above the {t['flat_window']} before them" if t["flat_rise"] is not None else "")
+           + (f" and at least {t['flat_floor']} % (below it a method trains its whole budget)" if t["flat_floor"] else "") + ".")
     paths = write_comparison_table(results, out, note=note, names=names)
     plot_curves(curves, out / "comparison_curves.png", names)
     log.info("table: %s (csv %s, plot %s, curves %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve(),

@@ -216,6 +216,7 @@ def train_baseline(
     flat_window: int = 0,
     flat_points: float = 8.0,
     flat_rise: float | None = None,
+    flat_floor: float = 0.0,
     min_steps: int = 0,
     ckpt_every: int = 0,
     resume: bool = False,
@@ -225,8 +226,9 @@ def train_baseline(
     With ``evaluate_fn(policy, iteration) -> {"success_rate", ...}`` and ``eval_every``, the EMA policy is evaluated
     every ``eval_every`` updates (``trainer.history``: its curve); with ``flat_window``, training stops once its curve
     has flattened: the last ``flat_window`` evaluations within ``flat_points`` points of each other (and, with
-    ``flat_rise``, their mean at most that many points above the ``flat_window`` before them: no slow climb), after at
-    least ``min_steps`` updates (:func:`curve_flattened`). ``steps`` and ``time_budget_s`` still end it first.
+    ``flat_rise``, their mean at most that many points above the ``flat_window`` before them: no slow climb; and their
+    mean at least ``flat_floor`` percent: a curve that has not left 0 is not flat), after at least ``min_steps``
+    updates (:func:`curve_flattened`). ``steps`` and ``time_budget_s`` still end it first.
 
     A stopped baseline goes on where it stopped: SIGINT / SIGTERM end training with a checkpoint in ``out_dir`` (as
     every ``ckpt_every`` updates), and ``resume=True`` loads the checkpoint there, when there is one (weights, EMA,
@@ -257,7 +259,7 @@ def train_baseline(
         logger.info("%s: resumed at update %d (%.0f s of its budget spent)", baseline.name, trainer.step, trainer.wall_time)
 
     def flattened() -> bool:
-        if not (flat_window and trainer.step >= min_steps and curve_flattened(trainer.history, flat_window, flat_points, flat_rise)):
+        if not (flat_window and trainer.step >= min_steps and curve_flattened(trainer.history, flat_window, flat_points, flat_rise, flat_floor)):
             return False
         rates = [round(100 * h["success_rate"]) for h in trainer.history[-flat_window:]]
         logger.info("the curve has flattened at update %d (the last %d evaluations: %s %%): stopping", trainer.step, flat_window, rates)
@@ -272,14 +274,17 @@ def train_baseline(
     return trainer
 
 
-def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0, rise: float | None = None) -> bool:
+def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0, rise: float | None = None, floor: float = 0.0) -> bool:
     """Whether the curve in ``history`` (dicts with ``"success_rate"``) has flattened: its last ``window`` evaluations lie
     within ``points`` percentage points of each other and, with ``rise``, their mean is at most ``rise`` points above
-    the mean of the ``window`` evaluations before them (``False`` with fewer evaluations than that needs).
+    the mean of the ``window`` evaluations before them, and their mean is at least ``floor`` percent (``False`` with
+    fewer evaluations than that needs).
 
     Why the second test: at 25 episodes an evaluation is +-10 points, so two of a curve that climbs slowly (0, 4, 8, 12 %:
     a diffusion policy early on) lie within 8 points of each other and the first test alone calls it flat; comparing the
-    last block of evaluations with the block before sees the climb. A falling or level curve passes.
+    last block of evaluations with the block before sees the climb. A falling or level curve passes. Why the floor: a
+    curve still near 0 (DP BC at 0 / 4 / 8 / 4 % after 4,000 updates) is level only because it has not started; below
+    the floor a method trains its whole budget, so that "it fails" is said of the budget, not of the stopping rule.
 
     Examples:
         >>> curve = [{"success_rate": r} for r in (0.0, 0.32, 0.60, 0.64, 0.56)]
@@ -291,12 +296,15 @@ def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0, r
         >>> falling = [{"success_rate": r} for r in (0.72, 0.48, 0.24, 0.20)]
         >>> curve_flattened(falling, 2, rise=4)
         True
+        >>> not_started = [{"success_rate": r} for r in (0.0, 0.04, 0.08, 0.04)]
+        >>> curve_flattened(not_started, 2, rise=4), curve_flattened(not_started, 2, rise=4, floor=10)
+        (True, False)
     """
     needed = window * (2 if rise is not None else 1)
     if window < 1 or len(history) < needed:
         return False
     rates = [100 * h["success_rate"] for h in history[-needed:]]
     last, before = rates[-window:], rates[:-window]
-    if max(last) - min(last) > points + 1e-9:
+    if max(last) - min(last) > points + 1e-9 or sum(last) / window < floor - 1e-9:
         return False
     return rise is None or sum(last) / window - sum(before) / window <= rise + 1e-9
