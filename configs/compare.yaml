@@ -47,8 +47,8 @@ train:                     # the baselines (ours: the main example's config at t
   eval_every: 1000         # updates between the evaluations of a baseline's curve (its last one is the reported point; 0: one at the end)
   flat_window: 2           # stop once the last flat_window evaluations lie within flat_points points (0: train the whole budget)
   flat_points: 8
-  flat_rise: 4             # ... and their mean is at most flat_rise points above the flat_window evaluations before them
-                           #   (a slowly climbing curve, 0/4/8/12 %, is not flat; null: the first test only)
+  flat_rise: 4             # ... and the evaluations of the last third of the updates average at most flat_rise points above
+                           #   the middle third's (a slow climb, 0/4/8/12 %, is not flat; null: the first test only)
   flat_floor: 10           # ... and their mean is at least flat_floor % (a curve that has not left 0 trains its whole budget)
   min_steps: 3000          # ... and not before this many updates (a curve still at 0 is not flat yet)
 

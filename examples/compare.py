@@ -343,8 +343,9 @@ def main(argv: list[str]) -> dict:
     note += " Updates and training minutes at the reported point (mean over tasks and seeds): " + ", ".join(
         f"{names.get(m, m)} {sum(h['step'] for h in ends) / len(ends):,.0f} / {sum(h['wall_time'] for h in ends) / len(ends) / 60:.0f} min"
         for m, ends in spent.items() if ends) + (f". Baselines stop when their last {t['flat_window']} evaluations lie within {t['flat_points']} points"
-           + (f" and average at most {t['flat_rise']} points above the {t['flat_window']} before them" if t["flat_rise"] is not None else "")
-           + (f" and at least {t['flat_floor']} % (below it a method trains its whole budget)" if t["flat_floor"] else "") + ".")
+           + (f" and average at least {t['flat_floor']} % (below it a method trains its whole budget)" if t["flat_floor"] else "")
+           + (f", and the last third of their updates' evaluations average at most {t['flat_rise']} points above the middle third's"
+              if t["flat_rise"] is not None else "") + ".")
     paths = write_comparison_table(results, out, note=note, names=names)
     plot_curves(curves, out / "comparison_curves.png", names)
     log.info("table: %s (csv %s, plot %s, curves %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve(),

@@ -51,18 +51,19 @@ def test_smoke_preset_runs_end_to_end_and_resumes(tmp_path, caplog):
     assert json.loads((out / "config.json").read_text())["eval"]["max_episode_steps"] == 30
 
 
-def test_trained_video_model_is_trained_once_and_cached(tmp_path):
+def test_trained_video_model_is_trained_once_and_cached(tmp_path, caplog):
     words = ["preset=smoke", "video=trained", f"video.cache_dir={tmp_path / 'cache'}", "train.iterations=2", "eval.n_episodes=1"]
     first = run_example(*words, f"out_dir={tmp_path / 'a'}")
     assert first.returncode == 0, first.stderr[-3000:]
     assert "training the small video model" in first.stderr
     cached = list((tmp_path / "cache").rglob("video_model.pt"))
     assert len(cached) == 1 and list((tmp_path / "cache").rglob("generated_vs_real.png"))
-    # the cached model, now editing the plans retrieved from its own training demos (the default demos beside it)
-    second = run_example(*words, f"out_dir={tmp_path / 'b'}", "video.edit=0.5")
-    assert second.returncode == 0, second.stderr[-3000:]
-    assert "video model: reusing" in second.stderr and "recording" not in second.stderr
-    assert "editing the nearest demo's plan (strength 0.5" in second.stderr and "RetrievalEditVideoModel" in second.stderr
+    # the cached model, now editing the plans retrieved from its own training demos (the default demos beside it;
+    # in-process: the command line ran above, and an interpreter costs ~10 s)
+    caplog.set_level(logging.INFO)
+    load_example().main([*words, f"out_dir={tmp_path / 'b'}", "video.edit=0.5"])
+    assert "video model: reusing" in caplog.text and "recording" not in caplog.text
+    assert "editing the nearest demo's plan (strength 0.5" in caplog.text and "RetrievalEditVideoModel" in caplog.text
     # another learning rate: refused, naming the words that reuse the cached model (in-process: an interpreter costs ~10 s)
     with pytest.raises(ValueError, match=r"trained with other lr=0.0001.*pass video.lr=0.0001 to use it"):
         load_example().main([*words, f"out_dir={tmp_path / 'c'}", "video.lr=0.002"])
@@ -111,16 +112,16 @@ def test_example_rejects_bad_words(tmp_path):
         example.main(["env.image_size=64", "task=door-open", "resume=true", f"out_dir={tmp_path}"])
 
 
-def test_nearest_demo_video_model_records_its_demos_once(tmp_path):
+def test_nearest_demo_video_model_records_its_demos_once(tmp_path, caplog):
     words = ["preset=smoke", "video=nearest", f"video.cache_dir={tmp_path / 'cache'}", "train.iterations=2", "eval.n_episodes=1"]
-    first = run_example(*words, f"out_dir={tmp_path / 'a'}")
-    assert first.returncode == 0, first.stderr[-3000:]
-    assert "recording" in first.stderr and json.loads((tmp_path / "a" / "results.json").read_text())["history"]
+    caplog.set_level(logging.INFO)
+    load_example().main([*words, f"out_dir={tmp_path / 'a'}"])  # in-process (the command line: the tests above)
+    assert "recording" in caplog.text and json.loads((tmp_path / "a" / "results.json").read_text())["history"]
     demos = list((tmp_path / "cache").rglob("*.npz"))
     assert demos
-    again = run_example(*words[:-2], "eval_only=true", f"out_dir={tmp_path / 'a'}", f"video=nearest:{demos[0].parent}")
-    assert again.returncode == 0, again.stderr[-3000:]
-    assert "recording" not in again.stderr and list((tmp_path / "a" / "eval_only").glob("*_1ep_seed1000_nearest-*"))
+    caplog.clear()
+    load_example().main([*words[:-2], "eval_only=true", f"out_dir={tmp_path / 'a'}", f"video=nearest:{demos[0].parent}"])
+    assert "recording" not in caplog.text and list((tmp_path / "a" / "eval_only").glob("*_1ep_seed1000_nearest-*"))
     # demos of another size than the env's: one clear error before training, not at the first plan
     with pytest.raises(ValueError, match=r"the video model plans \(32, 32\) frames but env.image_size=64"):
         load_example().main(["preset=smoke", "env.image_size=64", f"video=nearest:{demos[0].parent}", f"out_dir={tmp_path / 'c'}"])

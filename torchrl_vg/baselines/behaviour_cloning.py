@@ -226,9 +226,9 @@ def train_baseline(
     With ``evaluate_fn(policy, iteration) -> {"success_rate", ...}`` and ``eval_every``, the EMA policy is evaluated
     every ``eval_every`` updates (``trainer.history``: its curve); with ``flat_window``, training stops once its curve
     has flattened: the last ``flat_window`` evaluations within ``flat_points`` points of each other (and, with
-    ``flat_rise``, their mean at most that many points above the ``flat_window`` before them: no slow climb; and their
-    mean at least ``flat_floor`` percent: a curve that has not left 0 is not flat), after at least ``min_steps``
-    updates (:func:`curve_flattened`). ``steps`` and ``time_budget_s`` still end it first.
+    ``flat_floor``, averaging at least that many percent: a curve that has not left 0 is not flat; with ``flat_rise``,
+    the evaluations of the last third of the updates at most that many points above the middle third's: no slow
+    climb), after at least ``min_steps`` updates (:func:`curve_flattened`). ``steps`` and ``time_budget_s`` still end it first.
 
     A stopped baseline goes on where it stopped: SIGINT / SIGTERM end training with a checkpoint in ``out_dir`` (as
     every ``ckpt_every`` updates), and ``resume=True`` loads the checkpoint there, when there is one (weights, EMA,
@@ -275,36 +275,42 @@ def train_baseline(
 
 
 def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0, rise: float | None = None, floor: float = 0.0) -> bool:
-    """Whether the curve in ``history`` (dicts with ``"success_rate"``) has flattened: its last ``window`` evaluations lie
-    within ``points`` percentage points of each other and, with ``rise``, their mean is at most ``rise`` points above
-    the mean of the ``window`` evaluations before them, and their mean is at least ``floor`` percent (``False`` with
-    fewer evaluations than that needs).
+    """Whether the curve in ``history`` (dicts with ``"success_rate"`` and ``"step"``) has flattened: its last ``window``
+    evaluations lie within ``points`` percentage points of each other and average at least ``floor`` percent and, with
+    ``rise``, the evaluations of the last third of its updates average at most ``rise`` points above those of the
+    middle third (``False`` with fewer evaluations than that needs).
 
-    Why the second test: at 25 episodes an evaluation is +-10 points, so two of a curve that climbs slowly (0, 4, 8, 12 %:
-    a diffusion policy early on) lie within 8 points of each other and the first test alone calls it flat; comparing the
-    last block of evaluations with the block before sees the climb. A falling or level curve passes. Why the floor: a
-    curve still near 0 (DP BC at 0 / 4 / 8 / 4 % after 4,000 updates) is level only because it has not started; below
-    the floor a method trains its whole budget, so that "it fails" is said of the budget, not of the stopping rule.
+    Why the third test: at 25 episodes an evaluation is +-10 points, so two of a curve that climbs slowly (0, 4, 8, 12 %:
+    a diffusion policy early on) lie within 8 points of each other and the first test alone calls it flat. Comparing
+    thirds of the updates done (not a fixed number of evaluations) sees a climb of any speed once the run is long enough:
+    it stops when training as long again gave little. A falling or level curve passes. Why the floor: a curve still
+    near 0 (DP BC at 0 / 4 / 8 / 4 % after 4,000 updates) is level only because it has not started; below the floor a
+    method trains its whole budget, so that "it fails" is said of the budget, not of the stopping rule.
 
     Examples:
-        >>> curve = [{"success_rate": r} for r in (0.0, 0.32, 0.60, 0.64, 0.56)]
-        >>> curve_flattened(curve, 2), curve_flattened(curve, 3), curve_flattened(curve, 4), curve_flattened(curve[:1], 2)
+        >>> def curve(*rates):
+        ...     return [{"step": 1000 * (i + 1), "success_rate": r / 100} for i, r in enumerate(rates)]
+        >>> c = curve(0, 32, 60, 64, 56)
+        >>> curve_flattened(c, 2), curve_flattened(c, 3), curve_flattened(c, 4), curve_flattened(c[:1], 2)
         (True, True, False, False)
-        >>> climbing = [{"success_rate": r} for r in (0.0, 0.04, 0.08, 0.12)]
-        >>> curve_flattened(climbing, 2), curve_flattened(climbing, 2, rise=4), curve_flattened(climbing[:3], 2, rise=4)
-        (True, False, False)
-        >>> falling = [{"success_rate": r} for r in (0.72, 0.48, 0.24, 0.20)]
-        >>> curve_flattened(falling, 2, rise=4)
-        True
-        >>> not_started = [{"success_rate": r} for r in (0.0, 0.04, 0.08, 0.04)]
-        >>> curve_flattened(not_started, 2, rise=4), curve_flattened(not_started, 2, rise=4, floor=10)
+        >>> curve_flattened(curve(0, 4, 8, 12), 2), curve_flattened(curve(0, 4, 8, 12), 2, rise=4)  # a slow climb
+        (True, False)
+        >>> curve_flattened(curve(0, 4, 8, 12, 20, 24, 20), 2, rise=4)  # 5k-7k: 21 %, 3k-4k: 10 %
+        False
+        >>> curve_flattened(curve(72, 48, 24, 20), 2, rise=4), curve_flattened(curve(76, 92, 100, 96, 96), 2, rise=4)
+        (True, True)
+        >>> curve_flattened(curve(0, 4, 8, 4), 2, rise=4), curve_flattened(curve(0, 4, 8, 4), 2, rise=4, floor=10)
         (True, False)
     """
-    needed = window * (2 if rise is not None else 1)
-    if window < 1 or len(history) < needed:
+    if window < 1 or len(history) < window:
         return False
-    rates = [100 * h["success_rate"] for h in history[-needed:]]
-    last, before = rates[-window:], rates[:-window]
+    rates = [100 * h["success_rate"] for h in history]
+    last = rates[-window:]
     if max(last) - min(last) > points + 1e-9 or sum(last) / window < floor - 1e-9:
         return False
-    return rise is None or sum(last) / window - sum(before) / window <= rise + 1e-9
+    if rise is None:
+        return True
+    end = history[-1]["step"]
+    late = [r for h, r in zip(history, rates) if h["step"] > 2 * end / 3]
+    middle = [r for h, r in zip(history, rates) if end / 3 < h["step"] <= 2 * end / 3]
+    return bool(middle) and sum(late) / len(late) - sum(middle) / len(middle) <= rise + 1e-9
