@@ -27,7 +27,7 @@ run:
 env:
   image_size: 64
   camera: auto             # auto: the env family's own (Meta-World: corner; the kitchen: its free camera; LIBERO: agentview)
-  max_episode_steps: 120   # ours' random exploration episodes (the baselines learn from demos)
+  max_episode_steps: 120   # ours' random exploration episodes (the baselines learn from demos); object navigation's oracle plans within it
 
 demos:                     # the expert's demos with their actions (record_expert_episodes / _kitchen_ / _libero_demos): the baselines' data
   n_episodes: 20           # 15-20 per task in the paper
@@ -49,8 +49,9 @@ train:                     # the baselines (ours: the main example's config at t
   flat_points: 8
   flat_rise: 4             # ... and the evaluations of the last third of the updates average at most flat_rise points above
                            #   the middle third's (a slow climb, 0/4/8/12 %, is not flat; null: the first test only)
-  flat_floor: 10           # ... and their mean is at least flat_floor % (a curve that has not left 0 trains its whole budget)
-  min_steps: 3000          # ... and not before this many updates (a curve still at 0 is not flat yet)
+  flat_floor: 10           # ... and the last flat_window evaluations average at least flat_floor % (a curve that has not left 0
+                           #   trains its whole budget; null or 0: no floor)
+  min_steps: 3000          # ... and not before this many updates
 
 eval:                      # the same as the main example's eval at this preset, so that every method is scored alike
   n_episodes: 25

@@ -207,6 +207,25 @@ def run_baseline(cfg: dict, method: str, seed: int, run_dir: Path, settings: dic
     return {"final": result, "history": history}
 
 
+def stopping_rule(t: dict) -> str:
+    """The table note's sentence on when a baseline stops (the train section's flat-curve keys; none with flat_window 0).
+
+    Examples:
+        >>> stopping_rule({"flat_window": 0})
+        ''
+        >>> stopping_rule({"flat_window": 2, "flat_points": 8, "flat_floor": 10, "flat_rise": None})
+        ' Baselines stop when their last 2 evaluations lie within 8 points and average at least 10 % (below it a method trains its whole budget).'
+    """
+    if not t["flat_window"]:
+        return ""
+    rule = f" Baselines stop when their last {t['flat_window']} evaluations lie within {t['flat_points']} points"
+    if t["flat_floor"]:
+        rule += f" and average at least {t['flat_floor']} % (below it a method trains its whole budget)"
+    if t["flat_rise"] is not None:
+        rule += f", and the last third of their updates' evaluations average at most {t['flat_rise']} points above the middle third's"
+    return rule + "."
+
+
 def plot_curves(curves: dict[str, dict[str, list[list[dict]]]], path: Path, names: dict[str, str]) -> Path:
     """Every method's success rate against its updates, one panel per task (each seed's curve, thin), labelled by ``names``."""
     import matplotlib
@@ -342,10 +361,7 @@ def main(argv: list[str]) -> dict:
     spent = {m: [c[-1] for per_seed in per_task.values() for c in per_seed if c] for m, per_task in curves.items()}
     note += " Updates and training minutes at the reported point (mean over tasks and seeds): " + ", ".join(
         f"{names.get(m, m)} {sum(h['step'] for h in ends) / len(ends):,.0f} / {sum(h['wall_time'] for h in ends) / len(ends) / 60:.0f} min"
-        for m, ends in spent.items() if ends) + (f". Baselines stop when their last {t['flat_window']} evaluations lie within {t['flat_points']} points"
-           + (f" and average at least {t['flat_floor']} % (below it a method trains its whole budget)" if t["flat_floor"] else "")
-           + (f", and the last third of their updates' evaluations average at most {t['flat_rise']} points above the middle third's"
-              if t["flat_rise"] is not None else "") + ".")
+        for m, ends in spent.items() if ends) + "." + stopping_rule(t)
     paths = write_comparison_table(results, out, note=note, names=names)
     plot_curves(curves, out / "comparison_curves.png", names)
     log.info("table: %s (csv %s, plot %s, curves %s)", paths["md"].resolve(), paths["csv"].resolve(), paths["png"].resolve(),

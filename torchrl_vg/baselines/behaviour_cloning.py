@@ -216,7 +216,7 @@ def train_baseline(
     flat_window: int = 0,
     flat_points: float = 8.0,
     flat_rise: float | None = None,
-    flat_floor: float = 0.0,
+    flat_floor: float | None = 0.0,
     min_steps: int = 0,
     ckpt_every: int = 0,
     resume: bool = False,
@@ -232,7 +232,8 @@ def train_baseline(
 
     A stopped baseline goes on where it stopped: SIGINT / SIGTERM end training with a checkpoint in ``out_dir`` (as
     every ``ckpt_every`` updates), and ``resume=True`` loads the checkpoint there, when there is one (weights, EMA,
-    optimiser, RNG states, the curve so far and the wall time spent of the budget), then trains the updates left.
+    optimiser, RNG states, the curve so far and the wall time spent of the budget), then trains the updates left (none
+    when its curve had already flattened).
 
     Returns:
         the trainer (``trainer.step`` updates done; ``baseline.env_policy`` acts with the EMA).
@@ -274,7 +275,7 @@ def train_baseline(
     return trainer
 
 
-def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0, rise: float | None = None, floor: float = 0.0) -> bool:
+def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0, rise: float | None = None, floor: float | None = 0.0) -> bool:
     """Whether the curve in ``history`` (dicts with ``"success_rate"`` and ``"step"``) has flattened: its last ``window``
     evaluations lie within ``points`` percentage points of each other and average at least ``floor`` percent and, with
     ``rise``, the evaluations of the last third of its updates average at most ``rise`` points above those of the
@@ -306,10 +307,12 @@ def curve_flattened(history: Sequence[dict], window: int, points: float = 8.0, r
         return False
     rates = [100 * h["success_rate"] for h in history]
     last = rates[-window:]
-    if max(last) - min(last) > points + 1e-9 or sum(last) / window < floor - 1e-9:
+    if max(last) - min(last) > points + 1e-9 or sum(last) / window < (floor or 0.0) - 1e-9:
         return False
     if rise is None:
         return True
+    if any("step" not in h for h in history):
+        raise ValueError("curve_flattened(rise=...) compares thirds of the updates: give each evaluation its 'step' (the trainer's history has it)")
     end = history[-1]["step"]
     late = [r for h, r in zip(history, rates) if h["step"] > 2 * end / 3]
     middle = [r for h, r in zip(history, rates) if end / 3 < h["step"] <= 2 * end / 3]

@@ -215,7 +215,7 @@ def _libero_oracle(*, image_size, camera, max_episode_steps: int) -> LiberoOracl
 
 
 def _objectnav_oracle(*, image_size, camera, max_episode_steps: int) -> ObjectNavOracle:
-    return ObjectNavOracle(image_size=image_size, max_steps=max_episode_steps)  # as examples/objectnav.py's oracle
+    return ObjectNavOracle(image_size=image_size, max_steps=max_episode_steps)  # as examples/objectnav.py's (its num_frames: 7, the default)
 
 
 BENCHMARKS: dict[str, Benchmark] = {

@@ -482,9 +482,12 @@ class VideoGuidedTrainer:
         self._stop_requested = True
 
     def end_early(self) -> None:
-        """Makes :meth:`steps` end after the current step, as if its updates were done (a caller's own stopping rule,
-        such as a flattened evaluation curve). A stop request (:meth:`request_stop`, SIGINT / SIGTERM) of the same step
-        still wins: it writes its checkpoint and raises ``KeyboardInterrupt``, so that the caller stops too."""
+        """Makes :meth:`steps` end after the current step (a caller's own stopping rule, such as a flattened evaluation
+        curve), without the last step's work: no final checkpoint (unless ``ckpt_every`` falls on it), no final
+        evaluation, no collector shutdown; the caller owns those. A stop request (:meth:`request_stop`, SIGINT / SIGTERM)
+        of the same step still wins: it writes its checkpoint and raises ``KeyboardInterrupt``, so that the caller
+        stops too. The flag lasts one :meth:`steps` call. Used by :func:`~torchrl_vg.baselines.train_baseline`, whose
+        example shows the phases it ends."""
         self._end_early = True
 
     # -- checkpoints ------------------------------------------------------------------------------
