@@ -202,16 +202,9 @@ def _objectnav_demos(task: str, n: int, *, image_size, camera, seed: int, max_ep
                                   out_dir=out_dir)
 
 
-def _metaworld_oracle(*, image_size, camera, max_episode_steps: int) -> OracleVideoModel:
-    return OracleVideoModel(image_size=image_size, camera=camera)  # its expert's own step limit, as the main example's
-
-
-def _kitchen_oracle(*, image_size, camera, max_episode_steps: int) -> KitchenOracle:
-    return KitchenOracle(image_size=image_size, camera=camera)
-
-
-def _libero_oracle(*, image_size, camera, max_episode_steps: int) -> LiberoOracle:
-    return LiberoOracle(image_size=image_size, camera=camera)
+def _own_step_limit(oracle_cls):
+    """An oracle factory whose expert plans within its own step limit, as ours' example builds it (the episodes' is unused)."""
+    return lambda *, image_size, camera, max_episode_steps: oracle_cls(image_size=image_size, camera=camera)
 
 
 def _objectnav_oracle(*, image_size, camera, max_episode_steps: int) -> ObjectNavOracle:
@@ -220,16 +213,16 @@ def _objectnav_oracle(*, image_size, camera, max_episode_steps: int) -> ObjectNa
 
 BENCHMARKS: dict[str, Benchmark] = {
     "metaworld": Benchmark(
-        "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, _metaworld_oracle, CONFIGS / "metaworld_door_open.yaml",
+        "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, _own_step_limit(OracleVideoModel), CONFIGS / "metaworld_door_open.yaml",
         lambda task: [f"task={task}"], {}, avdc=True,
     ),
     "kitchen": Benchmark(
-        "kitchen", None, _kitchen_task, _kitchen_env, _kitchen_demos, _kitchen_oracle, CONFIGS / "kitchen.yaml",
+        "kitchen", None, _kitchen_task, _kitchen_env, _kitchen_demos, _own_step_limit(KitchenOracle), CONFIGS / "kitchen.yaml",
         lambda task: [f'env.tasks=["{task}"]'],
         {"resolve": kitchen_scene, "env_factories": kitchen_env_factories, "action_spec": kitchen_action_spec()}, avdc=False,
     ),
     "libero": Benchmark(
-        "libero", "agentview", _libero_task, _libero_env, _libero_demos, _libero_oracle, CONFIGS / "libero_scene.yaml",
+        "libero", "agentview", _libero_task, _libero_env, _libero_demos, _own_step_limit(LiberoOracle), CONFIGS / "libero_scene.yaml",
         lambda task: [f"env.task={_libero_scene_of(task)}", f"env.tasks=[{task}]"],
         {"resolve": resolve_scene, "env_factories": libero_env_factories, "action_spec": libero_action_spec()}, avdc=False,
     ),
