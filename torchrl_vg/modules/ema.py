@@ -10,7 +10,6 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping
 
-from diffusers.training_utils import EMAModel
 from torch import nn
 
 
@@ -47,6 +46,10 @@ class PolicyEMA:
         inv_gamma: float = 1.0,
         update_after_step: int = 0,
     ) -> None:
+        # imported here, not at the top: diffusers.training_utils pulls in DiffusionPipeline and every diffusers model
+        # (~30 % of `import torchrl_vg`'s time), which the env, evaluation and Ray worker processes never need
+        from diffusers.training_utils import EMAModel
+
         self.policy = policy
         self._module = copy.deepcopy(policy).requires_grad_(False).eval()
         self._ema = EMAModel(

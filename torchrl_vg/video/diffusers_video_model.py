@@ -32,7 +32,6 @@ from typing import Any
 
 import torch
 import torch.nn.functional as F
-from diffusers import DiffusionPipeline
 from PIL import Image
 
 from torchrl_vg.expert_episode import ExpertEpisode
@@ -166,6 +165,8 @@ class DiffusersVideoModel(VideoModel):
             raise FileNotFoundError(f"{folder} has no model_index.json: not a folder written by a diffusers pipeline's save_pretrained")
         dtype = kwargs.get("dtype")
         try:
+            from diffusers import DiffusionPipeline  # here: it imports every diffusers model (PolicyEMA says why)
+
             pipeline = DiffusionPipeline.from_pretrained(folder, local_files_only=True, **({"dtype": dtype} if dtype else {}))
         except Exception as err:  # noqa: BLE001 - any failure to load gets the same message
             raise ValueError(f"{folder} does not load as a diffusers pipeline ({type(err).__name__}: {err})") from err

@@ -26,7 +26,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import torch
-from diffusers.training_utils import EMAModel
 
 from torchrl_vg.acceleration import grad_scaler, resolve_autocast_dtype
 from torchrl_vg.expert_episode import ExpertEpisode
@@ -65,6 +64,8 @@ class _NetEMA:
     default: decay 0 at the first step) would throw away for the first few fine-tuning steps' weights."""
 
     def __init__(self, net: torch.nn.Module, decay: float) -> None:
+        from diffusers.training_utils import EMAModel  # here: it imports every diffusers model (PolicyEMA says why)
+
         self.net = net
         self.average = EMAModel(net.parameters(), decay=decay, min_decay=decay, use_ema_warmup=False)
         self.average.optimization_step = 10**9  # past any warm-up: EMAModel.get_decay returns ``decay`` itself
