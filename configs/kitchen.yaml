@@ -1,5 +1,5 @@
 # python examples/kitchen.py [word=value ...] [section.key=value ...]
-#   words: preset=paper|small|smoke  video=nearest[:<demo dir>]|trained|<checkpoint.pt>
+#   words: preset=paper|small|smoke  video=oracle|nearest[:<demo dir>]|trained|<checkpoint.pt>
 #          seed=<int>  out_dir=<folder>  resume=true  eval_only=true  ablation=<name>  device=cpu|cuda
 # Order: this file, then the preset, then the ablation, then the command line. Sections mirror the torchrl_vg components
 # they feed (torchrl_vg.experiment.make_experiment, as configs/metaworld_door_open.yaml).
@@ -49,7 +49,7 @@ video:                    # the video model that plans subgoals (torchrl_vg.expe
   compile: auto
   cache_dir: runs/video_models   # trained video models and the demos (kitchen_demos_<size>px) are kept here
   edit: null
-  consensus: 1            # K > 1: the medoid of K sampled plans (ConsensusVideoModel); 1: the paper's one plan
+  consensus: 1            # K >= 3: the medoid of K sampled plans (ConsensusVideoModel); 1: the paper's one plan
   refine_every: 0
   refine_steps: 100
   refine_max_episodes: 50

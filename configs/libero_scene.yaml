@@ -54,7 +54,7 @@ video:                    # the video model that plans subgoals (torchrl_vg.expe
   compile: auto
   cache_dir: runs/video_models   # trained video models and the demos (<scene>_demos_<size>px; the expert's: <scene>_expert_...) are kept here
   edit: null
-  consensus: 1            # K > 1: the medoid of K sampled plans (ConsensusVideoModel); 1: the paper's one plan
+  consensus: 1            # K >= 3: the medoid of K sampled plans (ConsensusVideoModel); 1: the paper's one plan
   refine_every: 0
   refine_steps: 100
   refine_max_episodes: 50

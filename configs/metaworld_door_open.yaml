@@ -51,7 +51,7 @@ video:                    # the video model that plans subgoals
   compile: auto           # torch.compile the UNet when training one: auto (when a C++ compiler is there) | true | false
   cache_dir: runs/video_models   # trained video models are kept here and reused by later runs
   edit: null              # a strength in (0, 1]: the diffusion model edits the nearest demo's plan (RetrievalEditVideoModel) instead of sampling from noise (null: off; 1 for reference_plan models)
-  consensus: 1            # K > 1: each plan is the medoid of K plans sampled at once (ConsensusVideoModel: the most typical
+  consensus: 1            # K >= 3: each plan is the medoid of K plans sampled at once (ConsensusVideoModel: the most typical
                           #   draw, no reward or critic); 1: one plan, the paper's
   refine_every: 0         # closing the loop (torchrl_vg.video.refine): every N video-guided episodes, fine-tune the video model on the
                           #   run's successful ones (the env's success flag), mixed with its demos; 0: off (the paper: frozen)

@@ -46,7 +46,7 @@ video:                    # the video model that plans subgoals (torchrl_vg.expe
   compile: auto
   cache_dir: runs/video_models   # trained video models and the demos (objectnav_<scene>_demos_<size>px) are kept here
   edit: null
-  consensus: 1            # K > 1: the medoid of K sampled plans (ConsensusVideoModel); 1: the paper's one plan
+  consensus: 1            # K >= 3: the medoid of K sampled plans (ConsensusVideoModel); 1: the paper's one plan
   edit_demos: null
 
 policy:                   # torchrl_vg.experiment.make_policy (GoalConditionedMLPActor, one action per call)

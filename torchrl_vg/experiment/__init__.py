@@ -9,7 +9,7 @@ from torchrl_vg.experiment.policy import POLICY_KINDS, Policy, make_policy
 from torchrl_vg.experiment.run_config import FIXED_ON_RESUME, SHORTHANDS, check_run_config, load_run_config, save_config
 from torchrl_vg.experiment.run_folder import RunFolder
 from torchrl_vg.experiment.reusable_run import check_reusable, run_or_reuse
-from torchrl_vg.experiment.video_models import make_video_model, nearest_demo_dir, own_size, trained_video_dir
+from torchrl_vg.experiment.video_models import make_video_model, nearest_demo_dir, oracle_video_model, own_size, trained_video_dir
 
 __all__ = [
     "FIXED_ON_RESUME",
@@ -29,6 +29,7 @@ __all__ = [
     "make_policy",
     "make_video_model",
     "nearest_demo_dir",
+    "oracle_video_model",
     "own_size",
     "run_or_reuse",
     "save_config",

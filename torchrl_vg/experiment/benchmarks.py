@@ -18,23 +18,24 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from torchrl.envs import EnvBase
 
 from torchrl_vg.data import record_expert_episodes
-from torchrl_vg.data.kitchen_expert import KitchenOracle, record_kitchen_demos
-from torchrl_vg.data.libero_expert import LiberoOracle, record_libero_demos
+from torchrl_vg.data.kitchen_expert import record_kitchen_demos
+from torchrl_vg.data.libero_expert import record_libero_demos
 from torchrl_vg.envs import make_metaworld_env
 from torchrl_vg.envs.kitchen import KITCHEN_TASK_TEXTS, kitchen_action_spec, kitchen_scene, make_kitchen_env, make_kitchen_envs
 from torchrl_vg.envs.libero import (PAPER_TASKS, PAPER_TASKS_BY_TEXT, SCENES, libero_action_spec, make_libero_env, make_libero_envs,
                                     resolve_scene, scene_tasks)
 from torchrl_vg.envs.metaworld import resolve_task
-from torchrl_vg.envs.objectnav import (ObjectNavOracle, make_objectnav_env, objectnav_scene, objectnav_task, objectnav_tasks,
+from torchrl_vg.envs.objectnav import (make_objectnav_env, objectnav_scene, objectnav_task, objectnav_tasks,
                                        record_objectnav_demos)
 from torchrl_vg.experiment.objectnav_experiment import OBJECTNAV_WORDS, make_objectnav_experiment
-from torchrl_vg.video import OracleVideoModel
+from torchrl_vg.experiment.video_models import oracle_video_model
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -51,7 +52,8 @@ class Benchmark:
             (and the sim state the oracle plans from when ``sim_state``).
         record_demos: ``(task, n, *, image_size, camera, seed, max_episode_steps, out_dir)`` -> the expert's demos with
             their actions, saved to ``out_dir``.
-        oracle: ``(*, image_size, camera, max_episode_steps)`` -> its oracle video model, as ours' example builds it
+        oracle: ``(*, image_size, camera, max_episode_steps)`` -> its oracle video model: the family's
+            :func:`~torchrl_vg.experiment.video_models.oracle_video_model`, the factory ours' ``video=oracle`` uses too
             (object navigation's plans a path of at most ``max_episode_steps``; the others' experts have their own limit).
         config: our method's example config.
         ours_words: a task -> the words that run our example on it alone.
@@ -202,34 +204,25 @@ def _objectnav_demos(task: str, n: int, *, image_size, camera, seed: int, max_ep
                                   out_dir=out_dir)
 
 
-def _own_step_limit(oracle_cls):
-    """An oracle factory whose expert plans within its own step limit, as ours' example builds it (the episodes' is unused)."""
-    return lambda *, image_size, camera, max_episode_steps: oracle_cls(image_size=image_size, camera=camera)
-
-
-def _objectnav_oracle(*, image_size, camera, max_episode_steps: int) -> ObjectNavOracle:
-    return ObjectNavOracle(image_size=image_size, max_steps=max_episode_steps)  # as examples/objectnav.py's (its num_frames: 7, the default)
-
-
 BENCHMARKS: dict[str, Benchmark] = {
     "metaworld": Benchmark(
-        "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, _own_step_limit(OracleVideoModel), CONFIGS / "metaworld_door_open.yaml",
+        "metaworld", "corner", resolve_task, _metaworld_env, _metaworld_demos, partial(oracle_video_model, "metaworld"), CONFIGS / "metaworld_door_open.yaml",
         lambda task: [f"task={task}"], {}, avdc=True,
     ),
     "kitchen": Benchmark(
-        "kitchen", None, _kitchen_task, _kitchen_env, _kitchen_demos, _own_step_limit(KitchenOracle), CONFIGS / "kitchen.yaml",
+        "kitchen", None, _kitchen_task, _kitchen_env, _kitchen_demos, partial(oracle_video_model, "kitchen"), CONFIGS / "kitchen.yaml",
         lambda task: [f'env.tasks=["{task}"]'],
         {"resolve": kitchen_scene, "env_factories": kitchen_env_factories, "action_spec": kitchen_action_spec()}, avdc=False,
     ),
     "libero": Benchmark(
-        "libero", "agentview", _libero_task, _libero_env, _libero_demos, _own_step_limit(LiberoOracle), CONFIGS / "libero_scene.yaml",
+        "libero", "agentview", _libero_task, _libero_env, _libero_demos, partial(oracle_video_model, "libero"), CONFIGS / "libero_scene.yaml",
         lambda task: [f"env.task={_libero_scene_of(task)}", f"env.tasks=[{task}]"],
         {"resolve": resolve_scene, "env_factories": libero_env_factories, "action_spec": libero_action_spec()}, avdc=False,
     ),
     # its episodes, plans and policy as examples/objectnav.py's config has them (50 steps, 3 per plan frame, one action per
     # call); the studio's three targets unless the command line names others
     "objectnav": Benchmark(
-        "objectnav", None, _objectnav_task, _objectnav_env, _objectnav_demos, _objectnav_oracle, CONFIGS / "objectnav.yaml",
+        "objectnav", None, _objectnav_task, _objectnav_env, _objectnav_demos, partial(oracle_video_model, "objectnav"), CONFIGS / "objectnav.yaml",
         lambda task: [f"env.scene={task.split('/')[0]}"],
         {"resolve": objectnav_scene, "build": make_objectnav_experiment, "load_kwargs": {"shorthands": OBJECTNAV_WORDS, "task_key": "scene"}},
         avdc=False, discrete=True,
