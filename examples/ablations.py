@@ -59,6 +59,27 @@ def plot_exploration(curves: dict[str, dict[str, list[list[bool]]]], labels: dic
     return path
 
 
+def spent_sentence(spent: dict[str, list[dict]], curves: dict[str, dict[str, list[list[bool]]]], labels: dict[str, str]) -> str:
+    """What each variant's wall-time budget bought (iterations, env frames, minutes at its last evaluation, mean over
+    tasks and seeds) and how many of its video-guided episodes succeeded: the variants differ in updates per minute
+    (w/o video collects no plans), so a reader needs both beside the table.
+
+    Examples:
+        >>> spent_sentence({"full": [{"iteration": 4000, "frames": 35000, "wall_time": 3600}]}, {"full": {"t": [[True, False]]}}, {"full": "Ours"})
+        'At the last evaluation (mean over tasks and seeds): Ours 4,000 iterations, 35,000 frames, 60 min, 1 of 2 video-guided episodes succeeded.'
+    """
+    parts = []
+    for variant, ends in spent.items():
+        if not ends:
+            continue
+        mean = {k: sum(e[k] for e in ends) / len(ends) for k in ("iteration", "frames", "wall_time")}
+        episodes = [ok for per_seed in curves.get(variant, {}).values() for run in per_seed for ok in run]
+        explored = f", {sum(episodes)} of {len(episodes)} video-guided episodes succeeded" if episodes else ", no video-guided episode"
+        parts.append(f"{labels.get(variant, variant)} {mean['iteration']:,.0f} iterations, {mean['frames']:,.0f} frames, "
+                     f"{mean['wall_time'] / 60:.0f} min{explored}")
+    return "At the last evaluation (mean over tasks and seeds): " + "; ".join(parts) + "." if parts else ""
+
+
 def main(argv: list[str]) -> dict:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     cfg = load_experiment_config(CONFIG, argv, shorthands=SHORTHANDS)
@@ -72,6 +93,7 @@ def main(argv: list[str]) -> dict:
     out = Path(r["out_dir"])
     results: dict[str, dict[str, list[float]]] = {v: {} for v in r["variants"]}
     curves: dict[str, dict[str, list[list[bool]]]] = {v: {} for v in r["variants"]}
+    spent: dict[str, list[dict]] = {v: [] for v in r["variants"]}  # each run's last evaluation: its iterations, frames, wall time
     for task in r["tasks"]:
         for seed in r["seeds"]:
             for variant in r["variants"]:
@@ -83,10 +105,13 @@ def main(argv: list[str]) -> dict:
                 results[variant].setdefault(task, []).append(float(run["final"]["success_rate"]) if run["final"] else 0.0)
                 curve = next(iter(run.get("exploration_curve", {}).values()), [])
                 curves[variant].setdefault(task, []).append([bool(ok) for _, ok in curve])
+                if run["final"]:
+                    spent[variant].append({k: run["final"][k] for k in ("iteration", "frames", "wall_time")})
                 (out / "results.json").write_text(json.dumps({"config": cfg, "results": results, "exploration": curves}, indent=2))
     labels = {v: variants[v]["label"] for v in r["variants"]}
     minutes = f"{r['minutes']} min of policy training" if r["minutes"] is not None else "the preset's budget"
     note = f"Every run: the main example at preset {r['preset']}, video={r['video']}, {minutes}, seeds {r['seeds']}; no action labels."
+    note += " " + spent_sentence(spent, curves, labels)
     paths = write_comparison_table(results, out, names=labels, stem="ablations", note=note,
                                    caption="Success rate (%) at the last evaluation; mean ± std over seeds where there are several.")
     plot = plot_exploration(curves, labels, out / "ablations_exploration.png")

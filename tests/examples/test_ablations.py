@@ -17,6 +17,7 @@ def test_the_ablation_table_runs_each_variant_once_and_reuses_it(tmp_path, caplo
     assert len(first["exploration"]["full"]["handle-press-v3"][0]) >= 1
     table = (tmp_path / "ablations.md").read_text()
     assert "| Ours (full) |" in table and "| w/o video |" in table and "no action labels" in table
+    assert "Ours (full) 3 iterations" in table and "w/o video 3 iterations" in table and "no video-guided episode." in table
     assert (tmp_path / "ablations_exploration.png").stat().st_size > 0 and (tmp_path / "ablations.png").stat().st_size > 0
     run = json.loads((tmp_path / "handle-press-v3" / "wo_video" / "seed_0" / "config.json").read_text())
     assert run["explore"]["video_every"] == 0 and run["run"]["preset"] == "smoke"
