@@ -128,7 +128,7 @@ def make_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
 
     Examples:
         >>> v = {"model": "oracle", "model_size": None, "edit": None, "reference_plan": False}
-        >>> type(make_video_model({"video": v, "env": {"image_size": 16, "camera": "corner", "max_episode_steps": 120}})).__name__
+        >>> type(make_video_model({"video": v, "env": {"image_size": 16, "camera": "corner"}})).__name__
         'OracleVideoModel'
     """
     size, env_size = own_size(cfg), cfg["env"]["image_size"]
@@ -209,16 +209,17 @@ def oracle_family(cfg: dict[str, Any]) -> str:
     return "libero" if libero_demo_source(demos) is not None else "metaworld"
 
 
-def oracle_video_model(family: str, *, image_size, camera, max_episode_steps: int, num_frames: int | None = None):
+def oracle_video_model(family: str, *, image_size, camera, max_episode_steps: int | None = None, num_frames: int | None = None):
     """The oracle video model of an env ``family`` (one of :data:`ORACLE_FAMILIES`): its scripted expert, run in a copy
     of each episode's env, planning the frames it passes. The one factory behind ours' ``video=oracle`` and the goals
     ``examples/compare.py`` gives the baselines, so that every method follows the same plans.
 
     Meta-World's, the kitchen's and LIBERO's experts plan within their own step limits (``max_episode_steps`` is
-    unused); object navigation's within the episode's, in ``num_frames`` frames (its default 7 when ``None``).
+    unused, so it may be ``None``); object navigation's within the episode's, in ``num_frames`` frames (its default 7 when
+    ``None``).
 
     Examples:
-        >>> oracle_video_model("metaworld", image_size=16, camera="corner", max_episode_steps=120).image_size
+        >>> oracle_video_model("metaworld", image_size=16, camera="corner").image_size
         16
         >>> oracle_video_model("objectnav", image_size=16, camera=None, max_episode_steps=10).max_steps
         10
@@ -226,6 +227,10 @@ def oracle_video_model(family: str, *, image_size, camera, max_episode_steps: in
         Traceback (most recent call last):
         ...
         ValueError: no oracle for env family 'calvin'; use one of ('metaworld', 'kitchen', 'libero', 'objectnav')
+        >>> oracle_video_model("objectnav", image_size=16, camera=None)
+        Traceback (most recent call last):
+        ...
+        ValueError: the object-navigation oracle plans within the episode's step limit: give max_episode_steps (env.max_episode_steps)
     """
     if family == "metaworld":
         return OracleVideoModel(image_size=image_size, camera=camera)
@@ -234,6 +239,8 @@ def oracle_video_model(family: str, *, image_size, camera, max_episode_steps: in
     if family == "libero":  # LIBERO's scripted expert in a copy of the task
         return LiberoOracle(image_size=image_size, camera=camera)
     if family == "objectnav":  # the navigation expert in a copy of the scene
+        if max_episode_steps is None:
+            raise ValueError("the object-navigation oracle plans within the episode's step limit: give max_episode_steps (env.max_episode_steps)")
         from torchrl_vg.envs.objectnav import ObjectNavOracle  # (MiniWorld's GL only when used)
 
         return ObjectNavOracle(image_size=image_size, max_steps=max_episode_steps, **({} if num_frames is None else {"num_frames": num_frames}))
@@ -247,7 +254,7 @@ def _base_video_model(cfg: dict[str, Any], device: torch.device | str = "cpu"):
     choice = str(v["model"])
     if choice == "oracle":
         return oracle_video_model(oracle_family(cfg), image_size=env["image_size"], camera=env.get("camera"),
-                                  max_episode_steps=env["max_episode_steps"], num_frames=v.get("num_frames"))
+                                  max_episode_steps=env.get("max_episode_steps"), num_frames=v.get("num_frames"))
     if choice == "nearest" or choice.startswith("nearest:"):  # retrieval from action-free demos: no training
         return NearestDemoVideoModel(demo_episodes(cfg, nearest_demo_dir(cfg)))
     if choice.startswith("diffusers:"):  # a pretrained pipeline: its own size unless video.model_size gives one
