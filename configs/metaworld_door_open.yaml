@@ -137,7 +137,7 @@ presets:
     demos.n_episodes: 200           # the video model's figures were measured on 200 demos (~5 min to record)
     policy.preset: small
     policy.goal_size: 32            # with goal_augment below: door-open with the trained model's plans 12 % at iteration 2,000
-    policy.goal_augment: shift+blur+noise   #   and exploration 18 % vs 0 % / 0 % for the paper's goal pathway (docs/grounding.md)
+    policy.goal_augment: shift+blur+noise   #   and exploration 22 % (8 of 36) vs 0 of 27 for the paper's goal pathway (docs/grounding.md)
     policy.timestep_spacing: trailing   # the same 2 final policies: oracle plans 48 % vs leading's 20 %, trained plans 46 vs 36 %
     video.preset: small_p2          # small on 2x2 pixel patches: x0 error at t = 99 0.016 vs 0.023 after a CPU hour
     video.model_size: 32            # trained and sampled at 32x32: ~5x the steps of 64x64 in an fp32 CPU hour (plans: docs/grounding.md)
