@@ -15,7 +15,8 @@ Prints frames per second of
   (b) the same env in torchrl's ``Collector`` with a RandomPolicy (adds the collector's batching),
   (c) the same env in Algorithm 1's :class:`~torchrl_vg.collectors.VideoGuidedCollector`: its random exploration
       (the bootstrap's whole episodes of random chunks, ``ChunkedRandomPolicy``; navigation:
-      ``DiscreteChunkedRandomPolicy``), each episode written into the replay buffer (what a run's exploration costs),
+      ``DiscreteChunkedRandomPolicy``), each episode written into the replay buffer (what a run's exploration costs;
+      frames per second of the frames stored, which is fewer than the steps asked for where episodes end early),
 measured alternately (a, w, b, c, a, w, b, c, ...) in one run, on one env build per env (LIBERO builds take
 10-50 s, and a new build starts from other initial states); and the ratios w/a, b/a and c/a.
 
@@ -153,9 +154,10 @@ def video_guided_fps(env, frames: int, episode_steps: int, random_policy=None, r
                                      n_random_init=1, seed=0, **extra)
     collector.bootstrap(progress=False)  # warm-up episode
     collector.n_random_init = n
-    start = time.perf_counter()
+    stats = collector.stats[env.task_text]["random"]
+    frames_before, start = stats.frames, time.perf_counter()
     collector.bootstrap(progress=False)
-    return n * episode_steps / (time.perf_counter() - start)
+    return (stats.frames - frames_before) / (time.perf_counter() - start)  # the frames stored (an episode may end early)
 
 
 def exact_renderer(name: str, env, size: int):

@@ -119,12 +119,11 @@ def test_a_video_episode_samples_the_video_model_only_for_the_steps_it_keeps():
     collector = VideoGuidedCollector(make, model, policy, buffer, episode_steps=10, n_random_init=0, video_every=1, n_random_extra=0,
                                      steps_per_subgoal=3)
     transform = collector.transforms["open the door"]
-    assert model.calls == 0  # nor for the reset TorchRL's collector makes when it is built
+    assert model.calls == 0  # nothing is reset or planned before the first episode
     for i in (1, 2):
         before = model.calls
         collector.step(i)
-        # the reset's plan and the replan once its 2 frames x 3 steps are spent; not the collector's own reset after
-        # the last step (its steps are thrown away), which planned a third time before
+        # the reset's plan and the replan once its 2 frames x 3 steps are spent; no reset after the last step
         assert model.calls - before == 2 and transform.planned_resets == 0
         _, episode = buffer.episodes[-1]
         assert episode.batch_size == torch.Size([10])
@@ -243,7 +242,7 @@ def test_shutdown_frees_the_envs_and_keeps_the_summary_and_state():
     collector, _ = make_collector([("door-open-v3", "open the door")])
     collector.bootstrap(progress=False)
     collector.step(2)
-    envs = [weakref.ref(find_pixel_wrapper(c.env)) for c in collector._collectors.values()]
+    envs = [weakref.ref(find_pixel_wrapper(env)) for env in collector._envs.values()]
     assert all(ref() is not None for ref in envs)
     state, summary = collector.state_dict(), collector.summary()
     collector.shutdown()
@@ -268,7 +267,7 @@ import gc, weakref
 from tests.collectors.test_video_guided_collector import make_collector
 from torchrl_vg.envs.pixel_env import find_pixel_wrapper
 collector, _ = make_collector([("door-open-v3", "open the door"), ("drawer-open-v3", "open the drawer")])
-envs = [weakref.ref(find_pixel_wrapper(c.env)) for c in collector._collectors.values()]
+envs = [weakref.ref(find_pixel_wrapper(env)) for env in collector._envs.values()]
 collector.shutdown()
 gc.collect()
 print(sum(ref() is not None for ref in envs), len(envs))
@@ -278,3 +277,37 @@ print(sum(ref() is not None for ref in envs), len(envs))
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=root, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split()[-2:] == ["0", "4"]  # none of the 4 envs alive
+
+
+def test_an_episode_that_ends_early_takes_no_step_or_reset_after_its_end():
+    """A rollout per episode: a TorchRL Collector filled its batch (8 steps here) and reset after it, for nothing."""
+    from torchrl.envs import Transform
+
+    from torchrl_vg.envs.objectnav import DONE, make_objectnav_env
+    from torchrl_vg.exploration import DiscreteChunkedRandomPolicy
+
+    class Count(Transform):  # counts on the class: TorchRL clones a transform when it wraps a transformed env
+        steps = resets = 0
+
+        def _step(self, tensordict, next_tensordict):
+            type(self).steps += 1
+            return next_tensordict
+
+        def _reset(self, tensordict, tensordict_reset):
+            type(self).resets += 1
+            return tensordict_reset
+
+    def make():  # `done` ends the episode at once: every random action below is `done`
+        return make_objectnav_env("studio", "red box", image_size=16, max_episode_steps=8, done_ends_episode=True).append_transform(Count())
+
+    inbox = _Episodes()
+    policy = TensorDictModule(GoalDifference(), in_keys=["pixels", "goal_pixels"], out_keys=["action"])
+    probs = [1.0 if a == DONE else 0.0 for a in range(4)]
+    collector = VideoGuidedCollector({"go to the red box": make}, StillModel(), policy, inbox, episode_steps=8, n_random_init=3,
+                                     video_every=0, random_policy=DiscreteChunkedRandomPolicy,
+                                     random_policy_kwargs={"chunk_len": 1, "probs": probs})
+    collector.bootstrap(progress=False)
+    assert [episode.batch_size for _, episode in inbox.episodes] == [torch.Size([1])] * 3
+    assert all(int(episode["action"].reshape(-1)[0]) == DONE for _, episode in inbox.episodes)
+    assert (Count.steps, Count.resets) == (3, 3)  # one step and one seeded reset per episode, in both envs together
+    collector.shutdown()

@@ -1,14 +1,16 @@
 """Collection on the paper's schedule: random-chunk exploration and video-guided rollouts.
 
-Each task gets two TorchRL ``Collector``s over its own env: one runs the random policy
-(``random_policy``: :class:`ChunkedRandomPolicy` by default, :class:`DiscreteChunkedRandomPolicy`
-for discrete actions, or any factory ``(action_spec, *, seed, **random_policy_kwargs) -> policy``),
-the other the goal-conditioned actor (EMA weights) with :class:`VideoSubgoalTransform` goals from
-the video model. Every batch a collector yields holds one whole episode (``frames_per_batch``
-equals the episode length), which goes into the :class:`HindsightReplayBuffer` tagged by source.
-An episode that ends before its step limit (object navigation's ``done`` action) is cut at its
-first ``done``; the steps after it (the collector's own reset, then a throw-away episode) are
-dropped, so the next batch still starts from its own seeded reset.
+Each task gets two envs of its own: one runs the random policy (``random_policy``:
+:class:`ChunkedRandomPolicy` by default, :class:`DiscreteChunkedRandomPolicy` for discrete actions, or
+any factory ``(action_spec, *, seed, **random_policy_kwargs) -> policy``), the other the
+goal-conditioned actor (EMA weights) with :class:`VideoSubgoalTransform` goals from the video model.
+Each episode is one TorchRL ``EnvBase.rollout`` from its own seeded reset that stops at its first
+``done`` (the step limit, or an early end: a success that terminates, object navigation's ``done``
+action), and goes whole into the :class:`HindsightReplayBuffer` tagged by source. (A TorchRL
+``Collector`` yields a fixed number of frames: it resets after the episode's last step and, after an
+early end, steps the policy and env through a throw-away episode until its batch is full; nothing of
+that was kept. Measured on object navigation, whose episodes end early and whose resets cost several
+steps: ``bench/other_envs_throughput.py``.)
 
 Schedule (Algorithm 1, with the paper's names): ``n_random_init`` random episodes per task before
 training (n_r), ``n_random_extra`` more every ``random_every`` iterations (n_r', q_r), and one
@@ -43,8 +45,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.collectors import Collector
-from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
+from torchrl.envs import Compose, EnvBase, ExplorationType, InitTracker, TransformedEnv, set_exploration_type
 from tqdm.auto import tqdm
 
 from torchrl_vg import keys
@@ -67,10 +68,11 @@ RandomPolicyFactory = Callable[..., TensorDictModuleBase]
 
 
 def first_episode(batch, mode: str = "random", task: str = "", limit: int | None = None):
-    """The steps of ``batch`` (``[T]``, one collector batch) up to and including its first ``done``.
+    """The steps of ``batch`` (``[T]``: a rollout or a collector's batch) up to and including its first ``done``;
+    a clear error when it holds none (an env whose step limit is longer than the episode's ``limit``).
 
-    A batch whose env ended the episode early (a ``done`` action) goes on after the collector's own
-    reset; those steps belong to no episode of the schedule and are dropped.
+    Steps after the first ``done`` (a collector's batch goes on after its own reset) belong to no episode of
+    the schedule and are dropped.
 
     Examples:
         >>> import torch
@@ -161,7 +163,7 @@ class VideoGuidedCollector:
         seed: seeds every episode (:func:`episode_seed`): layouts, random draws, subgoal budgets, policy noise.
         num_workers: worker processes for random episodes and a multi-task run's video-guided ones (an int, or
             ``"auto"``: the cores this process may use), capped by the episodes asked for at once; 1 runs them in
-            this process through a TorchRL ``Collector``. For more than one, the env factories, video model and policies must pickle
+            this process. For more than one, the env factories, video model and policies must pickle
             (``functools.partial`` of an env factory). The random policy must have ``seed_envs`` (both random
             policies here do).
 
@@ -258,8 +260,8 @@ class VideoGuidedCollector:
         self.stats = {task: {"random": ModeStats(), "video": ModeStats()} for task in self.tasks}
         #: per task, the step of each recent video-guided episode's first success (-1: none), newest last
         self.success_steps = {task: collections.deque(maxlen=1024) for task in self.tasks}
-        self._collectors: dict[tuple[str, str], Collector] = {}
-        self._iterators: dict[tuple[str, str], object] = {}
+        self._envs: dict[tuple[str, str], EnvBase] = {}
+        self._policies: dict[tuple[str, str], TensorDictModuleBase] = {}
         self.random_policies: dict[str, TensorDictModuleBase] = {}
         self.transforms: dict[str, VideoSubgoalTransform] = {}
         for i, (task, make_env) in enumerate(make_envs.items()):
@@ -273,18 +275,13 @@ class VideoGuidedCollector:
                 )
             self.random_policies[task] = policy_r
             transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task], seed=seed + 1000 * i + 1)
-            transform.planned_resets = 0  # TorchRL's Collector resets its env once when built: no episode starts there
+            transform.planned_resets = 0  # a reset no episode starts from (none here) plans nothing: collect_episode allows one
             self.transforms[task] = transform
             video_env = TransformedEnv(make_video_envs[task](), Compose(InitTracker(), transform))
             video_env.set_seed(seed + 1000 * i + 500)
             for mode, env, pol in (("random", random_env, policy_r), ("video", video_env, policy)):
                 self._seeders[task, mode] = find_pixel_wrapper(env)
-                # reset_at_each_iter: each batch (= one episode) starts from a reset seeded just
-                # before it (see _collect); the collector's own reset after `done` is discarded.
-                self._collectors[task, mode] = Collector(
-                    env, pol, frames_per_batch=self.episode_steps[mode], total_frames=-1, reset_at_each_iter=True,
-                    auto_register_policy_transforms=False,
-                )
+                self._envs[task, mode], self._policies[task, mode] = env, pol
         self.iteration = 0
         #: set by :meth:`shutdown`: the envs are closed
         self.closed = False
@@ -333,19 +330,19 @@ class VideoGuidedCollector:
             self._weights_version = read_weights(weights[0], weights[1], self._weights_version, policy=self.policy,
                                                  video_model=video_module(self.video_model))
         key = (task, mode)
-        if key not in self._iterators:
-            self._iterators[key] = iter(self._collectors[key])
         seed = episode_seed(self.seed, self.tasks.index(task), mode, index)
         if self._seeders[key] is not None:
             self._seeders[key].seed_next_reset(seed)
         (self.random_policies[task] if mode == "random" else self.transforms[task]).seed_envs({0: seed})
-        if mode == "video":  # this episode's reset plans; the collector's own reset after its last step does not
+        if mode == "video":  # this episode's reset plans
             self.transforms[task].planned_resets = 1
+        env, policy = self._envs[key], self._policies[key]
         cuda = list(range(torch.cuda.device_count())) if torch.cuda.is_initialized() else []
-        with torch.random.fork_rng(devices=cuda):  # the acting policy's noise: this episode's; the learner's streams left as they were
-            torch.manual_seed(seed)
-            batch = next(self._iterators[key])
-        return first_episode(batch, mode, task, self.episode_steps[mode]).clone()  # the TorchRL collector reuses its batch
+        with torch.random.fork_rng(devices=cuda), torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            torch.manual_seed(seed)  # the acting policy's noise: this episode's; the learner's streams left as they were
+            # one episode: from the seeded reset to its first done (no reset after it, no steps past it)
+            batch = env.rollout(self.episode_steps[mode], policy, tensordict=env.reset(), auto_reset=False, break_when_any_done=True)
+        return first_episode(batch, mode, task, self.episode_steps[mode])  # (raises if the env's step limit is longer)
 
     def _check_open(self) -> None:
         if self.closed:
@@ -466,17 +463,18 @@ class VideoGuidedCollector:
         return {t: g for t, p in self.random_policies.items() if isinstance(g := getattr(p, "generator", None), torch.Generator)}
 
     def shutdown(self) -> None:
-        """Stops the TorchRL collectors (closing their envs) and the random episodes' worker processes; the
+        """Closes the envs and stops the random episodes' worker processes; the
         collector collects nothing after it (:attr:`closed`), but its :meth:`summary` and :meth:`state_dict` stay."""
         if not self.closed:
             self._final_state = self.state_dict()  # what a checkpoint of the shut-down collector holds (nothing changes after)
         self.closed = True
-        for collector in self._collectors.values():
-            collector.shutdown()
+        for env in self._envs.values():
+            if not env.is_closed:
+                env.close()
         # every reference to the envs dropped, so that their simulators and renderers are freed (a LIBERO env holds
         # over a gigabyte; a trainer shuts the collector down before building the final evaluation's envs)
-        self._iterators.clear()
-        self._collectors.clear()
+        self._envs.clear()
+        self._policies.clear()
         self._seeders.clear()
         self.transforms.clear()
         gc.collect()
