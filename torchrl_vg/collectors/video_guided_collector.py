@@ -67,28 +67,24 @@ _SEED_MODES = (*_MODES, "eval")  # evaluation's episodes are seeded by the same 
 RandomPolicyFactory = Callable[..., TensorDictModuleBase]
 
 
-def first_episode(batch, mode: str = "random", task: str = "", limit: int | None = None):
-    """The steps of ``batch`` (``[T]``: a rollout or a collector's batch) up to and including its first ``done``;
-    a clear error when it holds none (an env whose step limit is longer than the episode's ``limit``).
-
-    Steps after the first ``done`` (a collector's batch goes on after its own reset) belong to no episode of
-    the schedule and are dropped.
+def ended_episode(rollout, mode: str = "random", task: str = "", limit: int | None = None):
+    """``rollout`` (``[T]``, stopped at its first ``done``) when its last step ends the episode; a clear error when it
+    does not (an env whose step limit is longer than the episode's ``limit``).
 
     Examples:
         >>> import torch
         >>> from tensordict import TensorDict
-        >>> done = torch.tensor([False, True, False, True]).reshape(4, 1)
-        >>> first_episode(TensorDict({("next", "done"): done}, [4])).shape
+        >>> ended_episode(TensorDict({("next", "done"): torch.tensor([[False], [True]])}, [2])).shape
         torch.Size([2])
+        >>> ended_episode(TensorDict({("next", "done"): torch.tensor([[False], [False]])}, [2]), "random", "open the door", 2)
+        Traceback (most recent call last):
+        ...
+        RuntimeError: a random episode of 'open the door' did not end within its 2 steps: make its env with max_episode_steps=2
     """
-    done = batch.get(("next", keys.DONE)).reshape(-1)
-    ends = done.nonzero().reshape(-1)
-    if ends.numel() == 0:
-        raise RuntimeError(
-            f"a {mode} batch of {task!r} did not end an episode: make its env with max_episode_steps={limit or done.numel()}"
-        )
-    end = int(ends[0]) + 1
-    return batch if end == done.numel() else batch[:end]
+    if not bool(rollout.get(("next", keys.DONE))[-1].any()):
+        steps = limit or rollout.shape[0]
+        raise RuntimeError(f"a {mode} episode of {task!r} did not end within its {steps} steps: make its env with max_episode_steps={steps}")
+    return rollout
 
 
 def episode_seed(seed: int, task_index: int, mode: str, episode: int) -> int:
@@ -275,7 +271,7 @@ class VideoGuidedCollector:
                 )
             self.random_policies[task] = policy_r
             transform = VideoSubgoalTransform(video_model, steps_per_subgoal=steps_per_subgoal, tasks=[task], seed=seed + 1000 * i + 1)
-            transform.planned_resets = 0  # a reset no episode starts from (none here) plans nothing: collect_episode allows one
+            transform.planned_resets = 0  # only the reset collect_episode asks for plans (it allows one); any other plans nothing
             self.transforms[task] = transform
             video_env = TransformedEnv(make_video_envs[task](), Compose(InitTracker(), transform))
             video_env.set_seed(seed + 1000 * i + 500)
@@ -342,7 +338,7 @@ class VideoGuidedCollector:
             torch.manual_seed(seed)  # the acting policy's noise: this episode's; the learner's streams left as they were
             # one episode: from the seeded reset to its first done (no reset after it, no steps past it)
             batch = env.rollout(self.episode_steps[mode], policy, tensordict=env.reset(), auto_reset=False, break_when_any_done=True)
-        return first_episode(batch, mode, task, self.episode_steps[mode])  # (raises if the env's step limit is longer)
+        return ended_episode(batch, mode, task, self.episode_steps[mode])  # (raises if the env's step limit is longer)
 
     def _check_open(self) -> None:
         if self.closed:
